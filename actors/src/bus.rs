@@ -1,0 +1,160 @@
+//! Small helpers every actor uses: wall time, publishing and querying typed messages,
+//! replying with typed errors, and the counters behind `status/<actor>`.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::{anyhow, bail, Result};
+use sayzen_schemas::{decode, encode, ActorStatus, DecodeError, ErrorReply, Header, Message};
+use zenoh::query::Query;
+use zenoh::Session;
+
+/// Wall time in ns since the Unix epoch.
+pub fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// Counters of one actor: messages handled and malformed payloads refused, per key.
+#[derive(Clone, Debug, Default)]
+pub struct Counters {
+    actor: String,
+    handled: BTreeMap<String, u64>,
+    malformed: BTreeMap<String, u64>,
+    last_error: Option<String>,
+}
+
+impl Counters {
+    /// Counters for `actor`.
+    pub fn new(actor: &str) -> Self {
+        Counters {
+            actor: actor.to_string(),
+            ..Default::default()
+        }
+    }
+
+    /// One message on `key` handled.
+    pub fn handled(&mut self, key: &str) {
+        *self.handled.entry(key.to_string()).or_default() += 1;
+    }
+
+    /// One malformed payload on `key` refused: logged with its reason and counted.
+    pub fn malformed(&mut self, key: &str, err: &DecodeError) {
+        tracing::warn!(actor = %self.actor, "refused: {err}");
+        *self.malformed.entry(key.to_string()).or_default() += 1;
+        self.last_error = Some(err.to_string());
+    }
+
+    /// Malformed payloads refused on all keys.
+    pub fn malformed_total(&self) -> u64 {
+        self.malformed.values().sum()
+    }
+
+    /// As the status message.
+    pub fn status(&self) -> ActorStatus {
+        ActorStatus {
+            header: Header::new(&self.actor),
+            actor: self.actor.clone(),
+            handled: self.handled.clone(),
+            malformed: self.malformed.clone(),
+            last_error: self.last_error.clone(),
+        }
+    }
+}
+
+/// The payload bytes of a query (empty if it has none).
+pub fn query_bytes(query: &Query) -> Vec<u8> {
+    query.payload().map(|p| p.to_bytes().to_vec()).unwrap_or_default()
+}
+
+/// Decodes a query's payload as `T`, counting and answering with an error if it is not one.
+pub async fn decode_query<T: Message>(query: &Query, counters: &mut Counters) -> Option<T> {
+    let key = query.key_expr().as_str().to_string();
+    match decode::<T>(&key, &query_bytes(query)) {
+        Ok(msg) => {
+            counters.handled(&key);
+            Some(msg)
+        }
+        Err(err) => {
+            counters.malformed(&key, &err);
+            let code = match err {
+                DecodeError::Version { .. } => "version",
+                _ => "malformed",
+            };
+            reply_error(query, code, &err.to_string()).await;
+            None
+        }
+    }
+}
+
+/// Replies to a query with a message.
+pub async fn reply<T: Message>(query: &Query, msg: &T) {
+    if let Err(e) = query.reply(query.key_expr().clone(), encode(msg)).await {
+        tracing::warn!("reply on {} failed: {e}", query.key_expr());
+    }
+}
+
+/// Replies to a query with a typed error.
+pub async fn reply_error(query: &Query, code: &str, message: &str) {
+    let err = ErrorReply {
+        header: Header::new("sayzen"),
+        code: code.to_string(),
+        message: message.to_string(),
+    };
+    if let Err(e) = query.reply_err(encode(&err)).await {
+        tracing::warn!("error reply on {} failed: {e}", query.key_expr());
+    }
+}
+
+/// Sends a query carrying `req` to `key` and decodes the first reply as `R`; an error reply
+/// becomes an error with its message.
+pub async fn request<Q: Message, R: Message>(
+    session: &Session,
+    key: &str,
+    req: &Q,
+    timeout: Duration,
+) -> Result<R> {
+    fetch(session, key, Some(encode(req)), timeout).await
+}
+
+/// Sends a query without a payload to `key` and decodes the first reply as `R`.
+pub async fn get<R: Message>(session: &Session, key: &str, timeout: Duration) -> Result<R> {
+    fetch(session, key, None, timeout).await
+}
+
+async fn fetch<R: Message>(
+    session: &Session,
+    key: &str,
+    payload: Option<Vec<u8>>,
+    timeout: Duration,
+) -> Result<R> {
+    let get = session.get(key).timeout(timeout);
+    let replies = match payload {
+        Some(p) => get.payload(p).await,
+        None => get.await,
+    }
+    .map_err(|e| anyhow!("query {key}: {e}"))?;
+    let Ok(reply) = replies.recv_async().await else {
+        bail!("no answer on {key} within {timeout:?}: is the actor running?");
+    };
+    match reply.result() {
+        Ok(sample) => Ok(decode::<R>(key, &sample.payload().to_bytes())?),
+        Err(err) => {
+            let bytes = err.payload().to_bytes();
+            match decode::<ErrorReply>(key, &bytes) {
+                Ok(e) => bail!("{key} refused ({}): {}", e.code, e.message),
+                Err(_) => bail!("{key} refused: {}", String::from_utf8_lossy(&bytes)),
+            }
+        }
+    }
+}
+
+/// Publishes one message on `key`.
+pub async fn put<T: Message>(session: &Session, key: &str, msg: &T) -> Result<()> {
+    session
+        .put(key, encode(msg))
+        .await
+        .map_err(|e| anyhow!("publish {key}: {e}"))
+}

@@ -1,0 +1,75 @@
+//! The recorder actor: subscribes to the bus and hands every sample to
+//! `sayzen_recorder::Recorder`; answers `recorder/status`; finishes the file on shutdown.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use anyhow::{anyhow, Result};
+use sayzen_recorder::{Recorder, RecorderConfig};
+use sayzen_schemas::{Keys, RecorderStatus};
+use tokio::sync::watch;
+use zenoh::Session;
+
+use crate::bus::{self, now_ns};
+
+/// Where and what to record.
+#[derive(Clone, Debug)]
+pub struct RecorderActorConfig {
+    /// The MCAP file to write.
+    pub path: String,
+    /// Key expression to subscribe to; `None` records `sayzen/<robot>/**`.
+    pub topics: Option<String>,
+    /// File metadata: build, command line, configuration.
+    pub info: BTreeMap<String, String>,
+}
+
+/// Runs the recorder until `shutdown` turns true, then finishes the file and returns its
+/// final counters.
+pub async fn run(
+    session: Session,
+    keys: Keys,
+    cfg: RecorderActorConfig,
+    mut shutdown: watch::Receiver<bool>,
+    ready: Option<tokio::sync::oneshot::Sender<()>>,
+) -> Result<RecorderStatus> {
+    let z = |e: zenoh::Error| anyhow!("{e}");
+    let robot = keys.prefix().trim_start_matches("sayzen/").to_string();
+    let rec_cfg = RecorderConfig {
+        robot,
+        info: cfg.info.clone(),
+        ..Default::default()
+    };
+    let mut rec = Recorder::create(&cfg.path, rec_cfg)?;
+    let topics = cfg.topics.clone().unwrap_or_else(|| keys.all());
+    let sub = session.declare_subscriber(&topics).await.map_err(z)?;
+    let status_q = session.declare_queryable(keys.recorder_status()).await.map_err(z)?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive("recorder", &session.zid().to_string()))
+        .await
+        .map_err(z)?;
+    if let Some(tx) = ready {
+        let _ = tx.send(());
+    }
+    tracing::info!("recording {topics} to {}", cfg.path);
+    let mut ticker = tokio::time::interval(Duration::from_millis(200));
+    loop {
+        tokio::select! {
+            biased;
+            _ = shutdown.changed() => break,
+            Ok(sample) = sub.recv_async() => {
+                let key = sample.key_expr().as_str();
+                rec.record(key, &sample.payload().to_bytes(), now_ns())?;
+            }
+            _ = ticker.tick() => rec.poll(now_ns())?,
+            Ok(query) = status_q.recv_async() => bus::reply(&query, &rec.status()).await,
+        }
+    }
+    // Take what is still queued before closing.
+    while let Ok(Some(sample)) = sub.try_recv() {
+        rec.record(sample.key_expr().as_str(), &sample.payload().to_bytes(), now_ns())?;
+    }
+    let status = rec.finish(now_ns())?;
+    tracing::info!("recording closed: {}", cfg.path);
+    Ok(status)
+}

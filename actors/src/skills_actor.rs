@@ -1,0 +1,214 @@
+//! The skill actor: `describe`, `affordance`, `goal`, `cancel` queryables and the
+//! `feedback` / `result` publications of DESIGN.md for one skill. A goal runs closed loop:
+//! every `sim/obs` it asks the policy for an action and publishes it on `sim/cmd`.
+//!
+//! The policy here is the scripted expert of `sayzen_sim::experts` (privileged state from
+//! `sim/state`); the learned policies take its place behind the same keys.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{anyhow, Result};
+use sayzen_schemas::{
+    encode, AffordanceReply, AffordanceRequest, ArgKind, CancelRequest, GoalReply, Header, Keys,
+    ObjectKind, Outcome, SkillFeedback, SkillGoal, SkillResult, SkillSpec, Stamper, WorldState,
+};
+use sayzen_sim::experts::{Expert, Step, Task};
+use tokio::sync::watch;
+use zenoh::Session;
+
+use crate::bus::{self, now_ns, Counters};
+
+/// The skills sayzen has, by name.
+pub const SKILLS: [&str; 2] = ["pick", "place"];
+
+/// The language templates of a skill.
+pub fn spec(skill: &str) -> Option<(Vec<String>, Vec<ArgKind>)> {
+    let t = |v: &[(&str, ArgKind)]| {
+        (
+            v.iter().map(|(s, _)| s.to_string()).collect(),
+            v.iter().map(|(_, a)| *a).collect(),
+        )
+    };
+    match skill {
+        "pick" => Some(t(&[("pick up the {}", ArgKind::Block)])),
+        "place" => Some(t(&[
+            ("place it in the {}", ArgKind::Bowl),
+            ("place it on the {}", ArgKind::Block),
+            ("place it at the {} side", ArgKind::Zone),
+        ])),
+        _ => None,
+    }
+}
+
+fn skill_of(task: &Task) -> &'static str {
+    match task {
+        Task::Pick(_) => "pick",
+        _ => "place",
+    }
+}
+
+/// Whether the expert could carry out `text` in `state`: 1 feasible, 0 not (the learned
+/// value functions replace this).
+pub fn scripted_affordance(text: &str, state: &WorldState) -> f64 {
+    let Some(task) = Task::parse(text) else { return 0.0 };
+    let find = |n: &str| state.objects.iter().find(|o| o.name == n);
+    let ok = match (&task, &state.held) {
+        (Task::Pick(x), None) => match find(x) {
+            Some(o) if o.kind == ObjectKind::Block => !state.objects.iter().any(|b| {
+                b.name != o.name
+                    && b.kind == ObjectKind::Block
+                    && (b.pose.position[0] - o.pose.position[0]).hypot(b.pose.position[1] - o.pose.position[1]) < 0.04
+                    && b.pose.position[2] > o.pose.position[2] + 0.02
+            }),
+            _ => false,
+        },
+        (Task::PlaceIn(y), Some(_)) => find(y).is_some_and(|o| o.kind == ObjectKind::Bowl),
+        (Task::PlaceOn(y), Some(h)) => y != h && find(y).is_some_and(|o| o.kind == ObjectKind::Block),
+        (Task::PlaceAt(_), Some(_)) => true,
+        _ => false,
+    };
+    if ok {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+type Running = Arc<Mutex<BTreeMap<String, watch::Sender<bool>>>>;
+
+/// Runs one skill actor until `shutdown` turns true.
+pub async fn run(session: Session, keys: Keys, skill: &'static str, mut shutdown: watch::Receiver<bool>) -> Result<()> {
+    let z = |e: zenoh::Error| anyhow!("{e}");
+    let (templates, args) = spec(skill).ok_or_else(|| anyhow!("unknown skill `{skill}` (known: {})", SKILLS.join(", ")))?;
+    let describe_q = session.declare_queryable(keys.skill_describe(skill)).await.map_err(z)?;
+    let afford_q = session.declare_queryable(keys.skill_affordance(skill)).await.map_err(z)?;
+    let goal_q = session.declare_queryable(keys.skill_goal(skill)).await.map_err(z)?;
+    let cancel_q = session.declare_queryable(keys.skill_cancel(skill)).await.map_err(z)?;
+    let actor = format!("skills/{skill}");
+    let status_q = session.declare_queryable(keys.actor_status(&format!("skills-{skill}"))).await.map_err(z)?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive(&format!("skills-{skill}"), &session.zid().to_string()))
+        .await
+        .map_err(z)?;
+    let mut counters = Counters::new(&actor);
+    let running: Running = Arc::default();
+    loop {
+        tokio::select! {
+            _ = shutdown.changed() => break,
+            Ok(q) = describe_q.recv_async() => {
+                counters.handled(q.key_expr().as_str());
+                let s = SkillSpec { header: Header::new(&actor), name: skill.into(), templates: templates.clone(), args: args.clone() };
+                bus::reply(&q, &s).await;
+            }
+            Ok(q) = afford_q.recv_async() => {
+                let Some(req) = bus::decode_query::<AffordanceRequest>(&q, &mut counters).await else { continue };
+                match bus::get::<WorldState>(&session, &keys.sim_state(), Duration::from_secs(2)).await {
+                    Ok(state) => {
+                        let values = req.candidates.iter().map(|c| scripted_affordance(c, &state)).collect();
+                        bus::reply(&q, &AffordanceReply { header: Header::new(&actor), values }).await;
+                    }
+                    Err(e) => bus::reply_error(&q, "internal", &format!("cannot read the world: {e}")).await,
+                }
+            }
+            Ok(q) = goal_q.recv_async() => {
+                let Some(goal) = bus::decode_query::<SkillGoal>(&q, &mut counters).await else { continue };
+                let refuse = |why: String| GoalReply { header: Header::new(&actor), goal_id: goal.goal_id.clone(), accepted: false, reason: Some(why) };
+                let task = match Task::parse(&goal.text) {
+                    Some(t) if skill_of(&t) == skill => t,
+                    _ => { bus::reply(&q, &refuse(format!("`{}` is not a {skill} skill text", goal.text))).await; continue; }
+                };
+                if sayzen_schemas::keys::check_chunk(&goal.goal_id).is_err() {
+                    bus::reply(&q, &refuse(format!("goal id `{}` is not a valid key chunk", goal.goal_id))).await;
+                    continue;
+                }
+                let busy = running.lock().map(|r| !r.is_empty()).unwrap_or(true);
+                if busy {
+                    bus::reply(&q, &refuse("another goal is running".into())).await;
+                    continue;
+                }
+                let (tx, rx) = watch::channel(false);
+                if let Ok(mut r) = running.lock() { r.insert(goal.goal_id.clone(), tx); }
+                bus::reply(&q, &GoalReply { header: Header::new(&actor), goal_id: goal.goal_id.clone(), accepted: true, reason: None }).await;
+                tracing::info!("{actor}: goal {} `{}`", goal.goal_id, goal.text);
+                let (session, keys, running) = (session.clone(), keys.clone(), running.clone());
+                tokio::spawn(async move {
+                    let id = goal.goal_id.clone();
+                    if let Err(e) = run_goal(&session, &keys, skill, goal, task, rx).await {
+                        tracing::error!("goal {id}: {e}");
+                    }
+                    if let Ok(mut r) = running.lock() { r.remove(&id); }
+                });
+            }
+            Ok(q) = cancel_q.recv_async() => {
+                let Some(req) = bus::decode_query::<CancelRequest>(&q, &mut counters).await else { continue };
+                let found = running.lock().ok().and_then(|r| r.get(&req.id).map(|tx| tx.send(true).is_ok())).unwrap_or(false);
+                if found {
+                    bus::reply(&q, &req).await;
+                } else {
+                    bus::reply_error(&q, "unknown_id", &format!("no running goal `{}`", req.id)).await;
+                }
+            }
+            Ok(q) = status_q.recv_async() => bus::reply(&q, &counters.status()).await,
+        }
+    }
+    Ok(())
+}
+
+async fn run_goal(
+    session: &Session,
+    keys: &Keys,
+    skill: &str,
+    goal: SkillGoal,
+    task: Task,
+    mut cancel: watch::Receiver<bool>,
+) -> Result<()> {
+    let z = |e: zenoh::Error| anyhow!("{e}");
+    let obs_sub = session.declare_subscriber(keys.sim_obs()).await.map_err(z)?;
+    let cmd_pub = session.declare_publisher(keys.sim_cmd()).await.map_err(z)?;
+    let actor = format!("skills/{skill}");
+    let mut cmd_stamp = Stamper::new(actor.clone());
+    let mut fb_stamp = Stamper::new(actor.clone());
+    let mut expert = Expert::new(task);
+    let mut ticks = 0u64;
+    let (outcome, reason) = loop {
+        tokio::select! {
+            _ = cancel.changed() => break (Outcome::Cancelled, "cancelled".to_string()),
+            sample = tokio::time::timeout(Duration::from_secs(3), obs_sub.recv_async()) => {
+                let Ok(Ok(_obs)) = sample else { break (Outcome::Failed, "no observation from the sim for 3 s".to_string()) };
+                let state: WorldState = match bus::get(session, &keys.sim_state(), Duration::from_secs(2)).await {
+                    Ok(s) => s,
+                    Err(e) => break (Outcome::Failed, format!("cannot read the world: {e}")),
+                };
+                match expert.act(&state) {
+                    Step::Act(mut a) => {
+                        a.header = cmd_stamp.next(state.tick, now_ns());
+                        a.header.goal = Some(goal.goal_id.clone());
+                        a.header.plan = Some(goal.plan_id.clone());
+                        if let Err(e) = cmd_pub.put(encode(&a)).await { tracing::warn!("publish sim/cmd: {e}"); }
+                        ticks += 1;
+                        let mut fb = SkillFeedback { header: fb_stamp.next(state.tick, now_ns()), goal_id: goal.goal_id.clone(), ticks, phase: expert.phase().to_string() };
+                        fb.header.goal = Some(goal.goal_id.clone());
+                        let _ = bus::put(session, &keys.skill_feedback(skill, &goal.goal_id), &fb).await;
+                    }
+                    Step::Done => break (Outcome::Succeeded, "done".to_string()),
+                    Step::Failed(why) => break (Outcome::Failed, why),
+                }
+            }
+        }
+    };
+    let mut result = SkillResult {
+        header: Header::new(&actor),
+        goal_id: goal.goal_id.clone(),
+        outcome,
+        ticks,
+        reason,
+    };
+    result.header.stamp_ns = now_ns();
+    result.header.goal = Some(goal.goal_id.clone());
+    result.header.plan = Some(goal.plan_id.clone());
+    tracing::info!("{actor}: goal {} {:?} after {ticks} ticks: {}", goal.goal_id, outcome, result.reason);
+    bus::put(session, &keys.skill_result(skill, &goal.goal_id), &result).await
+}

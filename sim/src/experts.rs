@@ -1,0 +1,530 @@
+//! Scripted experts that use privileged world state: "pick up the X", "place it in / on Y",
+//! "place it at the ZONE side". They are the teachers of the learned skills, and a
+//! stand-in skill until those exist.
+
+use nalgebra::Vector3;
+use rand::{seq::SliceRandom, Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sayzen_schemas::{Action, Header, ObjectKind, SceneSpec, WorldState};
+
+use crate::convert::msg_to_pose;
+use crate::predicates::{Predicate, Zone, ZONES};
+use crate::scene::{BLOCK_HALF, BOWL_BASE, BOWL_RADIUS, COLORS, WORK_HALF};
+use crate::{SimConfig, World};
+
+/// Height the cup travels at between objects.
+const TRAVEL_Z: f64 = 0.15;
+/// Tick budget of one expert run.
+pub const TICK_BUDGET: u32 = 150;
+
+/// What an expert is asked to do.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Task {
+    /// Pick up the named block.
+    Pick(String),
+    /// Place the held block in the named bowl.
+    PlaceIn(String),
+    /// Place the held block on the named block.
+    PlaceOn(String),
+    /// Place the held block in a zone of the table.
+    PlaceAt(Zone),
+}
+
+impl Task {
+    /// Parses a skill text: `pick up the X`, `place it in the Y`, `place it on the Y`,
+    /// `place it at the ZONE side`, `place it in the middle`. These are the skills' own
+    /// templates, not free instructions.
+    pub fn parse(text: &str) -> Option<Task> {
+        let t = text.trim().to_lowercase();
+        let t = t.trim_end_matches('.');
+        if let Some(x) = t.strip_prefix("pick up the ") {
+            return Some(Task::Pick(x.trim().to_string()));
+        }
+        if t == "place it in the middle" {
+            return Some(Task::PlaceAt(Zone::Middle));
+        }
+        if let Some(z) = t.strip_prefix("place it at the ").and_then(|r| r.strip_suffix(" side")) {
+            return Zone::parse(z.trim()).map(Task::PlaceAt);
+        }
+        if let Some(y) = t.strip_prefix("place it in the ") {
+            return Some(Task::PlaceIn(y.trim().to_string()));
+        }
+        if let Some(y) = t.strip_prefix("place it on the ") {
+            return Some(Task::PlaceOn(y.trim().to_string()));
+        }
+        None
+    }
+
+    /// The skill text of this task.
+    pub fn text(&self) -> String {
+        match self {
+            Task::Pick(x) => format!("pick up the {x}"),
+            Task::PlaceIn(y) => format!("place it in the {y}"),
+            Task::PlaceOn(y) => format!("place it on the {y}"),
+            Task::PlaceAt(Zone::Middle) => "place it in the middle".to_string(),
+            Task::PlaceAt(z) => format!("place it at the {} side", z.name()),
+        }
+    }
+
+    /// The predicate that says the task is done, given the block that is held for places.
+    pub fn goal(&self, held: &str) -> Predicate {
+        match self {
+            Task::Pick(x) => Predicate::Held(x.clone()),
+            Task::PlaceIn(y) => Predicate::In(held.to_string(), y.clone()),
+            Task::PlaceOn(y) => Predicate::On(held.to_string(), y.clone()),
+            Task::PlaceAt(z) => Predicate::At(held.to_string(), *z),
+        }
+    }
+}
+
+/// What the expert does this tick.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Step {
+    /// Send this action.
+    Act(Action),
+    /// The task is done (by the expert's own reading of the state).
+    Done,
+    /// The task cannot be done, and why.
+    Failed(String),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Phase {
+    Rise,
+    Approach,
+    Descend,
+    Lift,
+    Release(u32),
+    Retreat,
+}
+
+/// A scripted expert running one task.
+#[derive(Clone, Debug)]
+pub struct Expert {
+    task: Task,
+    phase: Phase,
+    ticks: u32,
+    retries: u32,
+    /// Where a place goes, fixed once chosen.
+    spot: Option<[f64; 2]>,
+    /// The block being placed, fixed at the start.
+    held: Option<String>,
+    /// Cup height at which a place lets go, fixed at the start.
+    release_z: Option<f64>,
+    max_step: f64,
+}
+
+fn toward(from: &Vector3<f64>, to: &Vector3<f64>, max: f64) -> [f64; 3] {
+    let d = to - from;
+    [d.x.clamp(-max, max), d.y.clamp(-max, max), d.z.clamp(-max, max)]
+}
+
+fn action(d: [f64; 3], suction: bool) -> Step {
+    Step::Act(Action {
+        header: Header::new("expert"),
+        dx: d[0],
+        dy: d[1],
+        dz: d[2],
+        dyaw: 0.0,
+        suction,
+    })
+}
+
+fn position(state: &WorldState, name: &str) -> Option<Vector3<f64>> {
+    state
+        .objects
+        .iter()
+        .find(|o| o.name == name)
+        .map(|o| Vector3::from(o.pose.position))
+}
+
+/// A free point of the zone: on a grid, nearest the zone's centre first, clear of blocks
+/// (other than `held`) and bowls.
+pub fn free_spot(state: &WorldState, zone: Zone, held: &str) -> Option<[f64; 2]> {
+    let [cx, cy] = zone.centre();
+    let lim = WORK_HALF - 0.03;
+    let mut cands = Vec::new();
+    for i in -8..=8 {
+        for j in -8..=8 {
+            let (x, y) = (cx + i as f64 * 0.025, cy + j as f64 * 0.025);
+            if x.abs() <= lim && y.abs() <= lim && zone.contains(x, y) {
+                cands.push([x, y]);
+            }
+        }
+    }
+    cands.sort_by(|a, b| {
+        let da = (a[0] - cx).powi(2) + (a[1] - cy).powi(2);
+        let db = (b[0] - cx).powi(2) + (b[1] - cy).powi(2);
+        da.total_cmp(&db)
+    });
+    cands.into_iter().find(|p| {
+        state.objects.iter().filter(|o| o.name != held).all(|o| {
+            let d = ((o.pose.position[0] - p[0]).powi(2) + (o.pose.position[1] - p[1]).powi(2)).sqrt();
+            match o.kind {
+                ObjectKind::Block => d > 0.065,
+                ObjectKind::Bowl => d > BOWL_RADIUS + 0.04,
+            }
+        })
+    })
+}
+
+impl Expert {
+    /// An expert for `task` with the sim's default step limit.
+    pub fn new(task: Task) -> Expert {
+        Expert {
+            task,
+            phase: Phase::Rise,
+            ticks: 0,
+            retries: 0,
+            spot: None,
+            held: None,
+            release_z: None,
+            max_step: SimConfig::default().max_step[0],
+        }
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// Phase name, for progress reports.
+    pub fn phase(&self) -> &'static str {
+        match self.phase {
+            Phase::Rise => "rise",
+            Phase::Approach => "approach",
+            Phase::Descend => "descend",
+            Phase::Lift => "lift",
+            Phase::Release(_) => "release",
+            Phase::Retreat => "retreat",
+        }
+    }
+
+    /// The next step given the current world state.
+    pub fn act(&mut self, state: &WorldState) -> Step {
+        self.ticks += 1;
+        if self.ticks > TICK_BUDGET {
+            return Step::Failed(format!("no success within {TICK_BUDGET} ticks"));
+        }
+        let tip = Vector3::from(msg_to_pose(&state.ee_pose).translation.vector);
+        match self.task.clone() {
+            Task::Pick(x) => self.pick(state, &x, tip),
+            task => self.place(state, &task, tip),
+        }
+    }
+
+    fn pick(&mut self, state: &WorldState, x: &str, tip: Vector3<f64>) -> Step {
+        let Some(obj) = state.objects.iter().find(|o| o.name == x) else {
+            return Step::Failed(format!("there is no {x} on the table"));
+        };
+        if obj.kind != ObjectKind::Block {
+            return Step::Failed(format!("the {x} cannot be picked up"));
+        }
+        match (&state.held, self.phase) {
+            (Some(h), Phase::Lift) if h == x => {}
+            (Some(h), _) if h == x => self.phase = Phase::Lift,
+            (Some(h), _) => return Step::Failed(format!("already holding the {h}")),
+            (None, Phase::Lift) => self.phase = Phase::Rise,
+            _ => {}
+        }
+        let p = Vector3::from(obj.pose.position);
+        let top = p.z + BLOCK_HALF;
+        // Something resting on the block hides its top face.
+        if state.objects.iter().any(|o| {
+            o.name != x
+                && o.kind == ObjectKind::Block
+                && (o.pose.position[0] - p.x).hypot(o.pose.position[1] - p.y) < 2.0 * BLOCK_HALF
+                && o.pose.position[2] > p.z + BLOCK_HALF
+        }) {
+            return Step::Failed(format!("something is on top of the {x}"));
+        }
+        let above = Vector3::new(p.x, p.y, top + 0.08);
+        loop {
+            match self.phase {
+                Phase::Rise => {
+                    if tip.z >= top + 0.06 || (tip.xy() - p.xy()).norm() < 0.01 {
+                        self.phase = Phase::Approach;
+                        continue;
+                    }
+                    return action(toward(&tip, &Vector3::new(tip.x, tip.y, top + 0.08), self.max_step), false);
+                }
+                Phase::Approach => {
+                    if (tip.xy() - p.xy()).norm() < 0.004 && (tip.z - above.z).abs() < 0.03 {
+                        self.phase = Phase::Descend;
+                        continue;
+                    }
+                    let mut goal = above;
+                    goal.z = goal.z.max(tip.z.min(TRAVEL_Z));
+                    if (tip.xy() - p.xy()).norm() < 0.02 {
+                        goal.z = above.z;
+                    }
+                    return action(toward(&tip, &goal, self.max_step), false);
+                }
+                Phase::Descend => {
+                    if tip.z < top - 0.005 {
+                        // Pressed past the face without a grip: back off and retry.
+                        self.retries += 1;
+                        if self.retries > 2 {
+                            return Step::Failed(format!("could not get a grip on the {x}"));
+                        }
+                        self.phase = Phase::Approach;
+                        return action([0.0, 0.0, 0.03], false);
+                    }
+                    let goal = Vector3::new(p.x, p.y, top - 0.002);
+                    let step = if tip.z - top < 0.03 { 0.01 } else { self.max_step };
+                    return action(toward(&tip, &goal, step), true);
+                }
+                Phase::Lift => {
+                    if tip.z >= TRAVEL_Z - 0.02 {
+                        return Step::Done;
+                    }
+                    return action(toward(&tip, &Vector3::new(tip.x, tip.y, TRAVEL_Z), self.max_step), true);
+                }
+                Phase::Release(_) | Phase::Retreat => {
+                    self.phase = Phase::Rise;
+                }
+            }
+        }
+    }
+
+    fn place(&mut self, state: &WorldState, task: &Task, tip: Vector3<f64>) -> Step {
+        let held = match (&self.held, &state.held) {
+            (None, Some(h)) => {
+                self.held = Some(h.clone());
+                h.clone()
+            }
+            (Some(h), _) => h.clone(),
+            (None, None) => return Step::Failed("nothing is held".to_string()),
+        };
+        // Where to put it, and how high the held block's bottom must come to.
+        let (spot, floor) = match task {
+            Task::PlaceIn(y) => match state.objects.iter().find(|o| &o.name == y) {
+                Some(o) if o.kind == ObjectKind::Bowl => ([o.pose.position[0], o.pose.position[1]], BOWL_BASE),
+                Some(_) => return Step::Failed(format!("the {y} is not a bowl")),
+                None => return Step::Failed(format!("there is no {y} on the table")),
+            },
+            Task::PlaceOn(y) => {
+                if *y == held {
+                    return Step::Failed(format!("cannot place the {y} on itself"));
+                }
+                match state.objects.iter().find(|o| &o.name == y) {
+                    Some(o) if o.kind == ObjectKind::Block => {
+                        ([o.pose.position[0], o.pose.position[1]], o.pose.position[2] + BLOCK_HALF)
+                    }
+                    Some(o) => ([o.pose.position[0], o.pose.position[1]], BOWL_BASE),
+                    None => return Step::Failed(format!("there is no {y} on the table")),
+                }
+            }
+            Task::PlaceAt(z) => {
+                if self.spot.is_none() {
+                    self.spot = free_spot(state, *z, &held);
+                }
+                match self.spot {
+                    Some(s) => (s, 0.0),
+                    None => return Step::Failed(format!("no free place at the {} side", z.name())),
+                }
+            }
+            Task::Pick(_) => return Step::Failed("not a place task".into()),
+        };
+        let held_now = state.held.as_deref() == Some(held.as_str());
+        let release_tip_z = *self.release_z.get_or_insert_with(|| {
+            let obj_bottom = position(state, &held).map_or(tip.z - 2.0 * BLOCK_HALF, |p| p.z - BLOCK_HALF);
+            floor + 0.008 + (tip.z - obj_bottom).max(0.0)
+        });
+        let target = Vector3::new(spot[0], spot[1], TRAVEL_Z);
+        loop {
+            match self.phase {
+                Phase::Rise => {
+                    if !held_now {
+                        return Step::Failed(format!("the {held} was dropped"));
+                    }
+                    if tip.z >= TRAVEL_Z - 0.02 || (tip.xy() - target.xy()).norm() < 0.005 {
+                        self.phase = Phase::Approach;
+                        continue;
+                    }
+                    return action(toward(&tip, &Vector3::new(tip.x, tip.y, TRAVEL_Z), self.max_step), true);
+                }
+                Phase::Approach => {
+                    if !held_now {
+                        return Step::Failed(format!("the {held} was dropped"));
+                    }
+                    if (tip.xy() - target.xy()).norm() < 0.003 {
+                        self.phase = Phase::Descend;
+                        continue;
+                    }
+                    let mut goal = target;
+                    goal.z = tip.z.max(release_tip_z);
+                    return action(toward(&tip, &goal, self.max_step), true);
+                }
+                Phase::Descend => {
+                    if !held_now {
+                        return Step::Failed(format!("the {held} was dropped"));
+                    }
+                    if tip.z <= release_tip_z + 0.002 {
+                        self.phase = Phase::Release(0);
+                        continue;
+                    }
+                    let goal = Vector3::new(spot[0], spot[1], release_tip_z);
+                    let step = if tip.z - release_tip_z < 0.03 { 0.01 } else { self.max_step };
+                    return action(toward(&tip, &goal, step), true);
+                }
+                Phase::Release(n) => {
+                    if n >= 3 {
+                        self.phase = Phase::Retreat;
+                        continue;
+                    }
+                    self.phase = Phase::Release(n + 1);
+                    return action([0.0; 3], false);
+                }
+                Phase::Retreat => {
+                    if tip.z >= release_tip_z + 0.06 {
+                        return Step::Done;
+                    }
+                    return action([0.0, 0.0, self.max_step], false);
+                }
+                Phase::Lift => self.phase = Phase::Rise,
+            }
+        }
+    }
+}
+
+/// Runs an expert on a world until it is done, fails, or runs out of ticks; then lets the
+/// world settle for a few ticks. Returns the number of ticks and the failure, if any.
+pub fn run(world: &mut World, expert: &mut Expert) -> (u32, Option<String>) {
+    let mut ticks = 0;
+    let mut suction = world.held().is_some();
+    loop {
+        let state = world.state(Header::new("expert"));
+        match expert.act(&state) {
+            Step::Act(a) => {
+                suction = a.suction;
+                world.step(&a);
+                ticks += 1;
+            }
+            Step::Done => break,
+            Step::Failed(why) => return (ticks, Some(why)),
+        }
+    }
+    for _ in 0..5 {
+        world.step(&Action {
+            suction,
+            ..Default::default()
+        });
+    }
+    (ticks, None)
+}
+
+/// Success counts of one expert over random episodes.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ExpertReport {
+    /// Expert name: `pick`, `place-in`, `place-on`, `place-at`.
+    pub expert: String,
+    /// Episodes run.
+    pub episodes: u32,
+    /// Episodes whose goal predicate held at the end.
+    pub successes: u32,
+    /// Success share.
+    pub success_rate: f64,
+    /// Mean ticks per run.
+    pub mean_ticks: f64,
+    /// First few failures, for diagnosis.
+    pub failures: Vec<String>,
+}
+
+/// A random scene for episode `seed`: 2 to 4 blocks and 1 or 2 bowls of distinct colours.
+pub fn random_scene(seed: u64) -> SceneSpec {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5a17_e5);
+    let mut colors: Vec<&str> = COLORS.iter().map(|c| c.0).collect();
+    colors.shuffle(&mut rng);
+    let blocks = rng.gen_range(2..=4);
+    let bowls = rng.gen_range(1..=2);
+    let mut objects: Vec<String> = colors[..blocks].iter().map(|c| format!("{c} block")).collect();
+    colors.shuffle(&mut rng);
+    objects.extend(colors[..bowls].iter().map(|c| format!("{c} bowl")));
+    SceneSpec {
+        objects,
+        seed,
+        poses: None,
+    }
+}
+
+/// Runs each expert over `episodes` random episodes (seeds `0..episodes`): pick a random
+/// block; then, from that held state, place it in a bowl, on another block, or at a zone.
+pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
+    let names = ["pick", "place-in", "place-on", "place-at"];
+    let mut reports: Vec<ExpertReport> = names
+        .iter()
+        .map(|n| ExpertReport {
+            expert: n.to_string(),
+            ..Default::default()
+        })
+        .collect();
+    let mut ticks = [0u64; 4];
+    for e in 0..episodes as u64 {
+        let scene = random_scene(e);
+        let mut rng = ChaCha8Rng::seed_from_u64(e);
+        let blocks: Vec<&String> = scene.objects.iter().filter(|o| o.ends_with("block")).collect();
+        let bowls: Vec<&String> = scene.objects.iter().filter(|o| o.ends_with("bowl")).collect();
+        let x = blocks[rng.gen_range(0..blocks.len())].clone();
+        let others: Vec<&&String> = blocks.iter().filter(|b| ***b != x).collect();
+        let places = [
+            Task::PlaceIn(bowls[rng.gen_range(0..bowls.len())].clone()),
+            Task::PlaceOn((*others[rng.gen_range(0..others.len())]).clone()),
+            Task::PlaceAt(ZONES[rng.gen_range(0..ZONES.len())]),
+        ];
+        let Ok(mut world) = World::new(SimConfig::without_camera(), &scene) else {
+            continue;
+        };
+        let mut record = |k: usize, task: &Task, world: &World, t: u32, why: Option<String>| {
+            let r = &mut reports[k];
+            r.episodes += 1;
+            ticks[k] += t as u64;
+            let ok = task.goal(&x).holds(&world.state(Header::new("eval")));
+            if ok {
+                r.successes += 1;
+            } else if r.failures.len() < 5 {
+                r.failures.push(format!("episode {e}: {}: {}", task.text(), why.unwrap_or_else(|| "goal predicate false".into())));
+            }
+            ok
+        };
+        let pick = Task::Pick(x.clone());
+        let (t, why) = run(&mut world, &mut Expert::new(pick.clone()));
+        if !record(0, &pick, &world, t, why) {
+            continue;
+        }
+        for (k, task) in places.iter().enumerate() {
+            // Each place starts from the same held state: re-run the pick on a fresh world.
+            let mut w = World::new(SimConfig::without_camera(), &scene).expect("scene laid out once already");
+            run(&mut w, &mut Expert::new(pick.clone()));
+            if w.held() != Some(x.as_str()) {
+                continue;
+            }
+            let (t, why) = run(&mut w, &mut Expert::new(task.clone()));
+            record(k + 1, task, &w, t, why);
+        }
+    }
+    for (k, r) in reports.iter_mut().enumerate() {
+        r.success_rate = if r.episodes > 0 { r.successes as f64 / r.episodes as f64 } else { 0.0 };
+        r.mean_ticks = if r.episodes > 0 { ticks[k] as f64 / r.episodes as f64 } else { 0.0 };
+    }
+    reports
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn skill_texts_parse_back() {
+        for t in [
+            Task::Pick("red block".into()),
+            Task::PlaceIn("green bowl".into()),
+            Task::PlaceOn("blue block".into()),
+            Task::PlaceAt(Zone::Left),
+            Task::PlaceAt(Zone::Middle),
+        ] {
+            assert_eq!(Task::parse(&t.text()), Some(t));
+        }
+        assert_eq!(Task::parse("make coffee"), None);
+    }
+}

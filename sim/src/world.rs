@@ -1,0 +1,647 @@
+//! The tabletop world: a plain struct around rapier's sets; [`World::step`] is the only way
+//! time moves.
+
+use ::nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::prelude::*;
+use sayzen_schemas::{
+    Action, GripperState, Header, JointState, ObjectKind, ObjectState, Observation, SceneSpec,
+    WorldState,
+};
+use sha2::{Digest, Sha256};
+
+use crate::arm::{self, Joints, DOF};
+use crate::camera::{Camera, CameraConfig, Frame};
+use crate::convert::{pose_to_glam, pose_to_msg, pose_to_na, vec_to_glam};
+use crate::scene::{self, ObjectSpec, BLOCK_HALF, BOWL_BASE, BOWL_HEIGHT, BOWL_RADIUS, BOWL_WALL};
+use crate::SimError;
+
+/// Collision groups: the fixed environment, the objects, the arm's links, the cup.
+const G_ENV: Group = Group::GROUP_1;
+const G_OBJ: Group = Group::GROUP_2;
+const G_ARM: Group = Group::GROUP_3;
+const G_CUP: Group = Group::GROUP_4;
+
+/// Where the arm's base stands: on the near edge of the table, facing +y.
+pub const BASE_IN_WORLD: [f64; 3] = [0.0, -0.42, 0.0];
+/// Cup pose the arm starts every episode in (world frame).
+pub const HOME: [f64; 3] = [0.0, -0.10, 0.25];
+/// Box the cup tip is clipped to (world frame): `[min, max]` per axis.
+pub const WORKSPACE: [[f64; 2]; 3] = [[-0.32, 0.32], [-0.30, 0.32], [0.002, 0.45]];
+
+/// Settings of the world.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimConfig {
+    /// Control ticks per second.
+    pub control_hz: f64,
+    /// Physics steps per control tick.
+    pub substeps: u32,
+    /// Largest end-effector step per tick: metres for x, y, z; radians for yaw.
+    pub max_step: [f64; 4],
+    /// Camera, or `None` for no images.
+    pub camera: Option<CameraConfig>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            control_hz: 10.0,
+            substeps: 24,
+            max_step: [0.05, 0.05, 0.05, 0.4],
+            camera: Some(CameraConfig::default()),
+        }
+    }
+}
+
+impl SimConfig {
+    /// The default configuration with no camera (fast; for experts and tests).
+    pub fn without_camera() -> Self {
+        SimConfig {
+            camera: None,
+            ..SimConfig::default()
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Object {
+    spec: ObjectSpec,
+    body: RigidBodyHandle,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Held {
+    object: usize,
+    tool_from_object: Isometry3<f64>,
+}
+
+/// Segments of the arm drawn and ray-cast as capsules: `(from frame, to frame, radius)`.
+const LINKS: [(usize, usize, f32); 7] = [
+    (0, 1, 0.055),
+    (1, 2, 0.05),
+    (2, 3, 0.04),
+    (3, 4, 0.035),
+    (4, 5, 0.035),
+    (5, 6, 0.032),
+    (6, 7, arm::CUP_RADIUS as f32),
+];
+
+/// The simulated tabletop.
+pub struct World {
+    cfg: SimConfig,
+    phys: PhysicsWorld,
+    world_from_base: Isometry3<f64>,
+    q: Joints,
+    qd: Joints,
+    links: Vec<RigidBodyHandle>,
+    objects: Vec<Object>,
+    suction: bool,
+    held: Option<Held>,
+    tick: u64,
+    scene: SceneSpec,
+    camera: Option<Camera>,
+}
+
+/// RGB packed into a collider's user data, for the camera.
+pub(crate) fn pack_rgb(rgb: [f32; 3]) -> u128 {
+    let c = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u128;
+    (c(rgb[0]) << 16) | (c(rgb[1]) << 8) | c(rgb[2])
+}
+
+const TABLE_RGB: [f32; 3] = [0.78, 0.64, 0.46];
+const ARM_RGB: [f32; 3] = [0.28, 0.29, 0.33];
+const CUP_RGB: [f32; 3] = [0.08, 0.08, 0.08];
+
+fn home_joints(world_from_base: &Isometry3<f64>) -> Joints {
+    let target = world_from_base.inverse()
+        * Isometry3::from_parts(
+            Translation3::new(HOME[0], HOME[1], HOME[2]),
+            arm::down_with_yaw(0.0),
+        );
+    arm::inverse(&target, &arm::home_seed(), 500)
+}
+
+impl World {
+    /// A world reset to `scene`.
+    pub fn new(cfg: SimConfig, scene: &SceneSpec) -> Result<World, SimError> {
+        let world_from_base = Isometry3::translation(BASE_IN_WORLD[0], BASE_IN_WORLD[1], BASE_IN_WORLD[2]);
+        let camera = cfg.camera.clone().map(Camera::new).transpose()?;
+        if !(cfg.control_hz.is_finite() && cfg.control_hz > 0.0 && cfg.substeps > 0) {
+            return Err(SimError::BadConfig("control rate and substeps must be positive".into()));
+        }
+        let mut world = World {
+            cfg,
+            phys: PhysicsWorld::new(),
+            world_from_base,
+            q: [0.0; DOF],
+            qd: [0.0; DOF],
+            links: Vec::new(),
+            objects: Vec::new(),
+            suction: false,
+            held: None,
+            tick: 0,
+            scene: SceneSpec::default(),
+            camera,
+        };
+        world.reset(scene)?;
+        Ok(world)
+    }
+
+    /// Starts a new episode: a fresh physics world with the scene's objects and the arm at
+    /// home. On error the world is left as it was.
+    pub fn reset(&mut self, scene: &SceneSpec) -> Result<(), SimError> {
+        let layout = scene::layout(scene)?;
+        let mut phys = PhysicsWorld::new();
+        phys.gravity = Vector::new(0.0, 0.0, -9.81);
+        phys.integration_parameters.dt = (1.0 / (self.cfg.control_hz * self.cfg.substeps as f64)) as f32;
+
+        let env = InteractionGroups::new(G_ENV, G_OBJ, InteractionTestMode::And);
+        let table = phys.insert_body(RigidBodyBuilder::fixed());
+        phys.insert_collider(
+            ColliderBuilder::cuboid(0.6, 0.5, 0.025)
+                .translation(Vector::new(0.0, -0.1, -0.025))
+                .friction(0.7)
+                .collision_groups(env)
+                .user_data(pack_rgb(TABLE_RGB)),
+            Some(table),
+        );
+
+        let q = home_joints(&self.world_from_base);
+        let frames = self.world_frames(&q);
+        let mut links = Vec::new();
+        for (i, &(a, b, r)) in LINKS.iter().enumerate() {
+            let cup = i == LINKS.len() - 1;
+            let pose = link_pose(&frames[a], &frames[b]);
+            let body = phys.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose_to_glam(&pose)));
+            let half = (frames[b].translation.vector - frames[a].translation.vector).norm() as f32 / 2.0;
+            let groups = if cup {
+                InteractionGroups::new(G_CUP, G_OBJ, InteractionTestMode::And)
+            } else {
+                InteractionGroups::new(G_ARM, Group::NONE, InteractionTestMode::And)
+            };
+            let shape = if cup {
+                ColliderBuilder::cylinder(half, r)
+            } else {
+                ColliderBuilder::capsule_y(half, r)
+            };
+            phys.insert_collider(
+                shape
+                    .collision_groups(groups)
+                    .user_data(pack_rgb(if cup { CUP_RGB } else { ARM_RGB })),
+                Some(body),
+            );
+            links.push(body);
+        }
+
+        let mut objects = Vec::new();
+        for (spec, [x, y, yaw]) in layout {
+            let color = pack_rgb(scene::rgb(&spec.color).unwrap_or([0.5; 3]));
+            let groups = InteractionGroups::new(G_OBJ, G_ENV | G_OBJ | G_CUP, InteractionTestMode::And);
+            let body = match spec.kind {
+                ObjectKind::Block => {
+                    let body = phys.insert_body(
+                        RigidBodyBuilder::dynamic()
+                            .translation(Vector::new(x as f32, y as f32, BLOCK_HALF as f32))
+                            .rotation(Vector::new(0.0, 0.0, yaw as f32))
+                            .angular_damping(0.5)
+                            .linear_damping(0.1)
+                            .ccd_enabled(true),
+                    );
+                    let h = BLOCK_HALF as f32;
+                    phys.insert_collider(
+                        ColliderBuilder::cuboid(h, h, h)
+                            .density(800.0)
+                            .friction(0.8)
+                            .collision_groups(groups)
+                            .user_data(color),
+                        Some(body),
+                    );
+                    body
+                }
+                ObjectKind::Bowl => {
+                    let body = phys.insert_body(
+                        RigidBodyBuilder::fixed().translation(Vector::new(x as f32, y as f32, 0.0)),
+                    );
+                    for c in bowl_colliders() {
+                        phys.insert_collider(c.collision_groups(groups).user_data(color), Some(body));
+                    }
+                    body
+                }
+            };
+            objects.push(Object { spec, body });
+        }
+
+        self.phys = phys;
+        self.q = q;
+        self.qd = [0.0; DOF];
+        self.links = links;
+        self.objects = objects;
+        self.suction = false;
+        self.held = None;
+        self.tick = 0;
+        self.scene = scene.clone();
+        // Let the objects settle on the table before the first tick.
+        for _ in 0..2 {
+            self.phys.step();
+        }
+        Ok(())
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// Control ticks since the reset.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulated seconds since the reset.
+    pub fn sim_time(&self) -> f64 {
+        self.tick as f64 / self.cfg.control_hz
+    }
+
+    /// The scene of the current episode.
+    pub fn scene(&self) -> &SceneSpec {
+        &self.scene
+    }
+
+    fn world_frames(&self, q: &Joints) -> Vec<Isometry3<f64>> {
+        arm::frames(q).iter().map(|f| self.world_from_base * f).collect()
+    }
+
+    /// Pose of the cup tip in the world frame.
+    pub fn world_from_tool(&self) -> Isometry3<f64> {
+        self.world_from_base * arm::forward(&self.q)
+    }
+
+    /// Yaw of the cup about the world vertical.
+    pub fn tool_yaw(&self) -> f64 {
+        arm::yaw_of(&self.world_from_tool().rotation)
+    }
+
+    /// Joint positions.
+    pub fn joints(&self) -> Joints {
+        self.q
+    }
+
+    /// Name of the object held, if any.
+    pub fn held(&self) -> Option<&str> {
+        self.held.map(|h| self.objects[h.object].spec.name.as_str())
+    }
+
+    /// Objects with their world poses, in scene order.
+    pub fn objects(&self) -> Vec<(ObjectSpec, Isometry3<f64>)> {
+        self.objects
+            .iter()
+            .map(|o| (o.spec.clone(), pose_to_na(self.phys.bodies[o.body].position())))
+            .collect()
+    }
+
+    /// Advances one control tick: clip the action, solve IK, move the joints within their
+    /// velocity limits over the physics substeps, and run the suction gripper.
+    pub fn step(&mut self, action: &Action) {
+        let clip = |v: f64, m: f64| if v.is_finite() { v.clamp(-m, m) } else { 0.0 };
+        let [mx, my, mz, myaw] = self.cfg.max_step;
+        let d = [clip(action.dx, mx), clip(action.dy, my), clip(action.dz, mz), clip(action.dyaw, myaw)];
+
+        // Release first, so a dropped object falls during this tick.
+        if !action.suction {
+            self.release();
+        }
+        self.suction = action.suction;
+
+        let tool = self.world_from_tool();
+        let mut p = tool.translation.vector + Vector3::new(d[0], d[1], d[2]);
+        for (axis, [lo, hi]) in WORKSPACE.iter().enumerate() {
+            p[axis] = p[axis].clamp(*lo, *hi);
+        }
+        let yaw = wrap_angle(arm::yaw_of(&tool.rotation) + d[3]);
+        let target = self.world_from_base.inverse()
+            * Isometry3::from_parts(Translation3::from(p), arm::down_with_yaw(yaw));
+        let goal = arm::inverse(&target, &self.q, 30);
+
+        let dt = self.phys.integration_parameters.dt as f64;
+        let q_start = self.q;
+        for _ in 0..self.cfg.substeps {
+            for i in 0..DOF {
+                let max = arm::MAX_VELOCITY[i] * dt;
+                self.q[i] += (goal[i] - self.q[i]).clamp(-max, max);
+            }
+            self.place_links();
+            self.phys.step();
+        }
+        let tick_dt = 1.0 / self.cfg.control_hz;
+        for i in 0..DOF {
+            self.qd[i] = (self.q[i] - q_start[i]) / tick_dt;
+        }
+        if self.suction && self.held.is_none() {
+            self.try_grasp();
+        }
+        self.tick += 1;
+    }
+
+    fn place_links(&mut self) {
+        let frames = self.world_frames(&self.q);
+        for (i, &(a, b, _)) in LINKS.iter().enumerate() {
+            let pose = link_pose(&frames[a], &frames[b]);
+            self.phys.bodies[self.links[i]].set_next_kinematic_position(pose_to_glam(&pose));
+        }
+        if let Some(h) = self.held {
+            let pose = frames[DOF + 1] * h.tool_from_object;
+            self.phys.bodies[self.objects[h.object].body].set_next_kinematic_position(pose_to_glam(&pose));
+        }
+    }
+
+    fn release(&mut self) {
+        if let Some(h) = self.held.take() {
+            let body = &mut self.phys.bodies[self.objects[h.object].body];
+            body.set_body_type(RigidBodyType::Dynamic, true);
+            body.set_linvel(Vector::ZERO, true);
+            body.set_angvel(Vector::ZERO, true);
+        }
+    }
+
+    /// The block whose top face the cup tip touches, if any.
+    fn touched_block(&self) -> Option<usize> {
+        let tool = self.world_from_tool();
+        let cup_axis = tool.rotation * Vector3::z();
+        if cup_axis.z > -(25f64.to_radians().cos()) {
+            return None; // the cup is not pointing down
+        }
+        let tip = tool.translation.vector;
+        self.objects.iter().position(|o| {
+            if o.spec.kind != ObjectKind::Block {
+                return false;
+            }
+            let world_from_block = pose_to_na(self.phys.bodies[o.body].position());
+            // The face of the block that points most nearly up is its top face.
+            let up_in_block = world_from_block.rotation.inverse() * Vector3::z();
+            let axis = up_in_block.iamax();
+            let sign = up_in_block[axis].signum();
+            if up_in_block[axis].abs() < 25f64.to_radians().cos() {
+                return false;
+            }
+            let tip_in_block = world_from_block.inverse_transform_point(&tip.into());
+            let height = sign * tip_in_block[axis] - BLOCK_HALF;
+            let inside = (0..3)
+                .filter(|&k| k != axis)
+                .all(|k| tip_in_block[k].abs() <= BLOCK_HALF * 0.85);
+            inside && (-0.006..=0.006).contains(&height)
+        })
+    }
+
+    fn try_grasp(&mut self) {
+        if let Some(i) = self.touched_block() {
+            let body = &mut self.phys.bodies[self.objects[i].body];
+            let world_from_object = pose_to_na(body.position());
+            body.set_body_type(RigidBodyType::KinematicPositionBased, true);
+            let tool_from_object = self.world_from_tool().inverse() * world_from_object;
+            self.held = Some(Held {
+                object: i,
+                tool_from_object,
+            });
+        }
+    }
+
+    /// sha256 of the full physical state: tick, joints, gripper, every body's pose and
+    /// velocity, as raw bits in a fixed order.
+    pub fn state_hash(&self) -> String {
+        let mut h = Sha256::new();
+        h.update(self.tick.to_le_bytes());
+        for v in self.q.iter().chain(self.qd.iter()) {
+            h.update(v.to_bits().to_le_bytes());
+        }
+        h.update([self.suction as u8, self.held.map_or(255, |h| h.object as u8)]);
+        let bodies = self.links.iter().chain(self.objects.iter().map(|o| &o.body));
+        for &b in bodies {
+            let body = &self.phys.bodies[b];
+            let p = body.position();
+            for v in [
+                p.translation.x, p.translation.y, p.translation.z,
+                p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w,
+                body.linvel().x, body.linvel().y, body.linvel().z,
+                body.angvel().x, body.angvel().y, body.angvel().z,
+            ] {
+                h.update(v.to_bits().to_le_bytes());
+            }
+        }
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// Privileged world state.
+    pub fn state(&self, header: Header) -> WorldState {
+        WorldState {
+            header,
+            tick: self.tick,
+            objects: self
+                .objects()
+                .into_iter()
+                .map(|(spec, pose)| ObjectState {
+                    name: spec.name,
+                    kind: spec.kind,
+                    color: spec.color,
+                    pose: pose_to_msg(&pose),
+                })
+                .collect(),
+            held: self.held().map(str::to_string),
+            ee_pose: pose_to_msg(&self.world_from_tool()),
+            episode: Some(self.scene.clone()),
+            state_hash: self.state_hash(),
+        }
+    }
+
+    /// Renders the camera, if the world has one.
+    pub fn render(&self) -> Option<Frame> {
+        self.camera.as_ref().map(|c| c.render(&self.phys))
+    }
+
+    /// The camera, if any.
+    pub fn camera(&self) -> Option<&Camera> {
+        self.camera.as_ref()
+    }
+
+    /// What the robot senses now, with the camera image if the world has a camera.
+    pub fn observe(&self, header: Header) -> Observation {
+        let tool = self.world_from_tool();
+        Observation {
+            header,
+            tick: self.tick,
+            sim_time: self.sim_time(),
+            joints: JointState {
+                names: arm::JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
+                position: self.q.to_vec(),
+                velocity: self.qd.to_vec(),
+            },
+            ee_pose: pose_to_msg(&tool),
+            ee_yaw: arm::yaw_of(&tool.rotation),
+            gripper: GripperState {
+                suction: self.suction,
+                holding: self.held().map(str::to_string),
+            },
+            camera: self.render().map(|f| f.to_message()),
+        }
+    }
+
+    /// World poses of the arm's links with their radius and length, for drawing.
+    pub fn link_poses(&self) -> Vec<(Isometry3<f64>, f64, f64)> {
+        let frames = self.world_frames(&self.q);
+        LINKS
+            .iter()
+            .map(|&(a, b, r)| {
+                let len = (frames[b].translation.vector - frames[a].translation.vector).norm();
+                (link_pose(&frames[a], &frames[b]), r as f64, len)
+            })
+            .collect()
+    }
+}
+
+/// Wraps an angle to `(-π, π]`.
+pub fn wrap_angle(a: f64) -> f64 {
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let mut a = a % two_pi;
+    if a > std::f64::consts::PI {
+        a -= two_pi;
+    } else if a <= -std::f64::consts::PI {
+        a += two_pi;
+    }
+    a
+}
+
+/// Pose of a capsule between two frame origins: centred, its local y axis along the segment.
+fn link_pose(from: &Isometry3<f64>, to: &Isometry3<f64>) -> Isometry3<f64> {
+    let a = from.translation.vector;
+    let b = to.translation.vector;
+    let dir = b - a;
+    let rot = UnitQuaternion::rotation_between(&Vector3::y(), &dir)
+        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    Isometry3::from_parts(Translation3::from((a + b) / 2.0), rot)
+}
+
+/// The colliders of a bowl in its own frame: a round base and eight wall segments.
+fn bowl_colliders() -> Vec<ColliderBuilder> {
+    let mut out = vec![ColliderBuilder::cylinder((BOWL_BASE / 2.0) as f32, BOWL_RADIUS as f32)
+        .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
+        .translation(Vector::new(0.0, 0.0, (BOWL_BASE / 2.0) as f32))
+        .friction(0.6)];
+    let mid = BOWL_RADIUS - BOWL_WALL / 2.0;
+    let half_len = mid * (std::f64::consts::PI / 8.0).tan() + BOWL_WALL / 2.0;
+    for k in 0..8 {
+        let theta = k as f64 * std::f64::consts::PI / 4.0;
+        out.push(
+            ColliderBuilder::cuboid((BOWL_WALL / 2.0) as f32, half_len as f32, (BOWL_HEIGHT / 2.0) as f32)
+                .rotation(Vector::new(0.0, 0.0, theta as f32))
+                .translation(vec_to_glam(&Vector3::new(mid * theta.cos(), mid * theta.sin(), BOWL_HEIGHT / 2.0)))
+                .friction(0.6),
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experts::{run, Expert, Task};
+    use crate::Predicate;
+
+    fn scene() -> SceneSpec {
+        SceneSpec {
+            objects: vec!["red block".into(), "blue block".into(), "green bowl".into()],
+            seed: 3,
+            poses: None,
+        }
+    }
+
+    fn wiggle(i: u64) -> Action {
+        let s = (i as f64 * 0.37).sin();
+        Action {
+            dx: 0.03 * s,
+            dy: -0.02 * (i as f64 * 0.11).cos(),
+            dz: if i % 20 < 10 { -0.02 } else { 0.02 },
+            dyaw: 0.1 * s,
+            suction: i % 30 > 12,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn same_spec_and_actions_give_identical_states() {
+        let run_once = || {
+            let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
+            let mut hashes = Vec::new();
+            for i in 0..60 {
+                w.step(&wiggle(i));
+                hashes.push(w.state_hash());
+            }
+            hashes
+        };
+        let a = run_once();
+        assert_eq!(a, run_once());
+        // And the hash does see motion.
+        assert_ne!(a[0], a[59]);
+        // A reset to the same spec on a used world gives the same start as a new world.
+        let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
+        for i in 0..10 {
+            w.step(&wiggle(i));
+        }
+        w.reset(&scene()).unwrap();
+        let fresh = World::new(SimConfig::without_camera(), &scene()).unwrap();
+        assert_eq!(w.state_hash(), fresh.state_hash());
+    }
+
+    #[test]
+    fn unreachable_and_absurd_actions_are_clipped_not_panics() {
+        let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
+        for v in [1e9, -1e9, f64::NAN, f64::INFINITY, 0.5] {
+            for _ in 0..5 {
+                w.step(&Action { dx: v, dy: -v, dz: v, dyaw: v, suction: true, ..Default::default() });
+            }
+        }
+        let p = w.world_from_tool().translation.vector;
+        for (axis, [lo, hi]) in WORKSPACE.iter().enumerate() {
+            assert!(p[axis] >= lo - 0.05 && p[axis] <= hi + 0.05, "axis {axis}: {}", p[axis]);
+        }
+        assert!(w.joints().iter().all(|q| q.is_finite()));
+    }
+
+    #[test]
+    fn bad_scenes_are_refused_and_change_nothing() {
+        let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
+        let before = w.state_hash();
+        for bad in [vec![], vec!["teal block".to_string()], vec!["red block".into(), "red block".into()]] {
+            assert!(w.reset(&SceneSpec { objects: bad, seed: 0, poses: None }).is_err());
+        }
+        assert_eq!(w.state_hash(), before);
+    }
+
+    #[test]
+    fn suction_holds_only_from_the_top_face_and_lets_go() {
+        let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
+        // Suction on in mid air holds nothing.
+        w.step(&Action { suction: true, ..Default::default() });
+        assert_eq!(w.held(), None);
+        let (ticks, failure) = run(&mut w, &mut Expert::new(Task::Pick("red block".into())));
+        assert_eq!(failure, None, "after {ticks} ticks");
+        assert_eq!(w.held(), Some("red block"));
+        let z_held = w.objects()[0].1.translation.vector.z;
+        assert!(z_held > 0.08, "held block at z {z_held}");
+        let (_, failure) = run(&mut w, &mut Expert::new(Task::PlaceIn("green bowl".into())));
+        assert_eq!(failure, None);
+        assert_eq!(w.held(), None);
+        assert!(Predicate::parse("in(red block, green bowl)").unwrap().holds(&w.state(Header::new("t"))));
+    }
+
+    #[test]
+    fn the_camera_sees_the_table_and_the_objects() {
+        let w = World::new(SimConfig::default(), &scene()).unwrap();
+        let f = w.render().unwrap();
+        assert_eq!((f.width, f.height, f.rgb.len(), f.depth.len()), (64, 64, 64 * 64 * 3, 64 * 64));
+        let hit = f.depth.iter().filter(|d| **d > 0.0).count();
+        assert!(hit > 64 * 64 / 2, "only {hit} pixels hit something");
+        assert!(f.depth.iter().all(|d| d.is_finite() && *d >= 0.0 && *d < 3.0));
+        // Some pixels are strongly blue (the blue block) and some green (the bowl).
+        let px = |i: usize| [f.rgb[3 * i] as i32, f.rgb[3 * i + 1] as i32, f.rgb[3 * i + 2] as i32];
+        assert!((0..4096).any(|i| { let [r, g, b] = px(i); b > r + 60 && b > g + 40 }));
+        assert!((0..4096).any(|i| { let [r, g, b] = px(i); g > r + 50 && g > b + 40 }));
+    }
+}

@@ -1,0 +1,1 @@
+//! Integration tests that cross processes or actors live in tests/tests/.
