@@ -1,1 +1,10 @@
-//! placeholder
+//! sayzen's actors: thin zenoh shells around the pure crates (receive, call, publish), and
+//! the commands of the `sayzen` binary that launch them.
+
+pub mod bus;
+pub mod cli;
+pub mod net;
+pub mod recorder_actor;
+pub mod sim_actor;
+pub mod skills_actor;
+pub mod stack;

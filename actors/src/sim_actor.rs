@@ -43,7 +43,13 @@ impl Default for SimActorConfig {
 }
 
 /// Runs the sim actor on `session` until `shutdown` turns true.
-pub async fn run(session: Session, keys: Keys, cfg: SimActorConfig, mut shutdown: watch::Receiver<bool>) -> Result<()> {
+pub async fn run(
+    session: Session,
+    keys: Keys,
+    cfg: SimActorConfig,
+    mut shutdown: watch::Receiver<bool>,
+    ready: Option<tokio::sync::oneshot::Sender<()>>,
+) -> Result<()> {
     let z = |e: zenoh::Error| anyhow!("{e}");
     let mut world = World::new(cfg.sim.clone(), &cfg.scene)?;
     let _token = session
@@ -68,6 +74,9 @@ pub async fn run(session: Session, keys: Keys, cfg: SimActorConfig, mut shutdown
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
 
     publish_episode(&session, &keys, &world, &mut episode_stamp).await;
+    if let Some(tx) = ready {
+        let _ = tx.send(());
+    }
     tracing::info!("sim ready: {} objects, {:.0} Hz", world.objects().len(), cfg.sim.control_hz);
     loop {
         tokio::select! {

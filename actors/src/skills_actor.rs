@@ -79,7 +79,13 @@ pub fn scripted_affordance(text: &str, state: &WorldState) -> f64 {
 type Running = Arc<Mutex<BTreeMap<String, watch::Sender<bool>>>>;
 
 /// Runs one skill actor until `shutdown` turns true.
-pub async fn run(session: Session, keys: Keys, skill: &'static str, mut shutdown: watch::Receiver<bool>) -> Result<()> {
+pub async fn run(
+    session: Session,
+    keys: Keys,
+    skill: &'static str,
+    mut shutdown: watch::Receiver<bool>,
+    ready: Option<tokio::sync::oneshot::Sender<()>>,
+) -> Result<()> {
     let z = |e: zenoh::Error| anyhow!("{e}");
     let (templates, args) = spec(skill).ok_or_else(|| anyhow!("unknown skill `{skill}` (known: {})", SKILLS.join(", ")))?;
     let describe_q = session.declare_queryable(keys.skill_describe(skill)).await.map_err(z)?;
@@ -95,6 +101,9 @@ pub async fn run(session: Session, keys: Keys, skill: &'static str, mut shutdown
         .map_err(z)?;
     let mut counters = Counters::new(&actor);
     let running: Running = Arc::default();
+    if let Some(tx) = ready {
+        let _ = tx.send(());
+    }
     loop {
         tokio::select! {
             _ = shutdown.changed() => break,

@@ -1,0 +1,437 @@
+//! The `sayzen` command line (DESIGN.md, "Command line contract").
+
+use std::collections::BTreeMap;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use sayzen_schemas::{
+    EpisodeSpec, GoalReply, Header, Keys, Outcome, SceneSpec, SkillGoal, SkillResult, WorldState,
+};
+use sayzen_sim::{scene, Predicate, SimConfig};
+use serde::Serialize;
+
+use crate::bus::{self, now_ns};
+use crate::net::{Role, ZenohArgs};
+use crate::recorder_actor::RecorderActorConfig;
+use crate::sim_actor::SimActorConfig;
+use crate::skills_actor::SKILLS;
+use crate::stack::{Stack, StackConfig};
+
+/// Exit status: the task failed or was refused.
+pub const EXIT_FAILED: u8 = 1;
+/// Exit status: bad usage or bad input.
+pub const EXIT_USAGE: u8 = 2;
+/// Exit status: an internal or infrastructure error.
+pub const EXIT_INTERNAL: u8 = 3;
+
+/// An error with the exit status it should end the process with.
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct Exit {
+    /// Exit status.
+    pub code: u8,
+    /// What to tell the user.
+    pub message: String,
+}
+
+fn usage(message: impl Into<String>) -> anyhow::Error {
+    Exit {
+        code: EXIT_USAGE,
+        message: message.into(),
+    }
+    .into()
+}
+
+/// sayzen: spoken-style instructions to robot motion, over zenoh.
+#[derive(Parser, Debug)]
+#[command(name = "sayzen", version, about)]
+pub struct Cli {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Fixed pick-and-place plan for "put the X block in the Y bowl", no language model:
+    /// sim, scripted skills and recorder in one process.
+    Demo {
+        /// The instruction: "put the <colour> block in the <colour> bowl".
+        instruction: String,
+        /// Seed of the scene layout.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Use the scripted experts as skills (the only skills so far).
+        #[arg(long)]
+        experts: bool,
+        /// Where to write the recording (default runs/<time>.mcap).
+        #[arg(long)]
+        record: Option<String>,
+        /// Simulation speed relative to real time.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run each scripted expert over random episodes and print success rates.
+    Experts {
+        /// Episodes per expert.
+        #[arg(long, default_value_t = 200)]
+        episodes: u32,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the channels, message counts, duration and gaps of a recording.
+    Inspect {
+        /// The MCAP file.
+        file: String,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the sim actor alone.
+    Sim {
+        /// Objects of the first episode (comma separated).
+        #[arg(long, default_value = "red block,blue block,green bowl")]
+        objects: String,
+        /// Seed of the first episode.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Simulation speed relative to real time.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+    },
+    /// Run skill actors alone (all, or one).
+    Skills {
+        /// One skill to host.
+        #[arg(long)]
+        skill: Option<String>,
+    },
+    /// Run the recorder alone.
+    Recorder {
+        /// The MCAP file to write.
+        #[arg(long)]
+        out: String,
+        /// Key expression to record (default sayzen/<robot>/**).
+        #[arg(long)]
+        topics: Option<String>,
+    },
+    /// List the actors alive on the bus.
+    Actors {
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Runs the command line; returns the process exit status.
+pub async fn main(cli: Cli) -> ExitCode {
+    match dispatch(cli).await {
+        Ok(code) => ExitCode::from(code),
+        Err(err) => {
+            let code = err.downcast_ref::<Exit>().map_or(EXIT_INTERNAL, |e| e.code);
+            eprintln!("error: {err:#}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+async fn dispatch(cli: Cli) -> Result<u8> {
+    let z = cli.zenoh;
+    match cli.command {
+        Command::Demo { instruction, seed, experts: _, record, speed, json } => {
+            demo(&z, &instruction, seed, record, speed, json).await
+        }
+        Command::Experts { episodes, json } => experts(episodes, json),
+        Command::Inspect { file, json } => inspect(&file, json),
+        Command::Sim { objects, seed, speed } => {
+            let scene = SceneSpec {
+                objects: objects.split(',').map(|s| s.trim().to_string()).collect(),
+                seed,
+                poses: None,
+            };
+            scene::layout(&scene).map_err(|e| usage(e.to_string()))?;
+            let sim = SimActorConfig { scene, speed, ..Default::default() };
+            serve(&z, Role::Host, StackConfig { sim: Some(sim), ..Default::default() }).await
+        }
+        Command::Skills { skill } => {
+            let skills = match skill {
+                None => SKILLS.to_vec(),
+                Some(s) => match SKILLS.iter().find(|k| **k == s) {
+                    Some(k) => vec![*k],
+                    None => return Err(usage(format!("unknown skill `{s}` (known: {})", SKILLS.join(", ")))),
+                },
+            };
+            serve(&z, Role::Member, StackConfig { skills, ..Default::default() }).await
+        }
+        Command::Recorder { out, topics } => {
+            let recorder = Some(RecorderActorConfig { path: out, topics, info: build_info("recorder") });
+            serve(&z, Role::Member, StackConfig { recorder, ..Default::default() }).await
+        }
+        Command::Actors { json } => actors(&z, json).await,
+    }
+}
+
+/// Facts about this build and command, stored as recording metadata.
+pub fn build_info(command: &str) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    m.insert("sayzen_version".into(), env!("CARGO_PKG_VERSION").into());
+    m.insert("command".into(), command.into());
+    m.insert("schema_version".into(), sayzen_schemas::SCHEMA_VERSION.to_string());
+    m
+}
+
+async fn serve(z: &ZenohArgs, role: Role, cfg: StackConfig) -> Result<u8> {
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    let session = z.open(role).await?;
+    let stack = Stack::start(&session, &keys, cfg).await?;
+    tracing::info!("running; Ctrl-C to stop");
+    let _ = tokio::signal::ctrl_c().await;
+    tracing::info!("stopping");
+    if let Some(status) = stack.stop().await? {
+        tracing::info!("recorded {} channels to {}", status.channels.len(), status.path);
+    }
+    let _ = session.close().await;
+    Ok(0)
+}
+
+/// `runs/<UTC date>-<time>.mcap`.
+pub fn default_recording_path() -> String {
+    let secs = now_ns() / 1_000_000_000;
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + if m <= 2 { 1 } else { 0 };
+    format!(
+        "runs/{y:04}{m:02}{d:02}-{:02}{:02}{:02}-{:03}.mcap",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60,
+        (now_ns() / 1_000_000) % 1000
+    )
+}
+
+/// Parses the demo's one sentence shape, "put the X block in the Y bowl".
+pub fn parse_demo(instruction: &str) -> Result<(String, String)> {
+    let words: Vec<String> = instruction
+        .to_lowercase()
+        .split_whitespace()
+        .map(|w| w.trim_matches(|c: char| !c.is_alphanumeric()).to_string())
+        .collect();
+    let w: Vec<&str> = words.iter().map(String::as_str).collect();
+    match w.as_slice() {
+        ["put", "the", x, "block", "in" | "into", "the", y, "bowl"] => {
+            let block = format!("{x} block");
+            let bowl = format!("{y} bowl");
+            for o in [&block, &bowl] {
+                scene::parse_object(o).map_err(|e| usage(e.to_string()))?;
+            }
+            Ok((block, bowl))
+        }
+        _ => Err(usage(format!(
+            "`sayzen demo` runs one fixed plan and understands only \"put the <colour> block in the <colour> bowl\" (got \"{instruction}\"); `sayzen run` takes free instructions"
+        ))),
+    }
+}
+
+/// The demo's scene: the named block and bowl, one more block and one more bowl.
+pub fn demo_scene(block: &str, bowl: &str, seed: u64) -> SceneSpec {
+    let colors: Vec<&str> = scene::COLORS.iter().map(|c| c.0).collect();
+    let pick = |skip: &str, k: u64| {
+        let free: Vec<&&str> = colors.iter().filter(|c| !skip.starts_with(**c)).collect();
+        format!("{}", free[(seed.wrapping_add(k) % free.len() as u64) as usize])
+    };
+    SceneSpec {
+        objects: vec![
+            block.to_string(),
+            format!("{} block", pick(block, 0)),
+            bowl.to_string(),
+            format!("{} bowl", pick(bowl, 3)),
+        ],
+        seed,
+        poses: None,
+    }
+}
+
+#[derive(Serialize)]
+struct StepReport {
+    text: String,
+    outcome: Outcome,
+    ticks: u64,
+    reason: String,
+}
+
+#[derive(Serialize)]
+struct DemoReport {
+    instruction: String,
+    scene: SceneSpec,
+    steps: Vec<StepReport>,
+    predicate: String,
+    success: bool,
+    recording: Option<String>,
+}
+
+async fn run_goal(session: &zenoh::Session, keys: &Keys, skill: &str, plan: &str, k: usize, text: &str) -> Result<SkillResult> {
+    let goal_id = format!("{plan}-{k}");
+    let results = session
+        .declare_subscriber(keys.skill_result(skill, &goal_id))
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let goal = SkillGoal { header: Header::new("demo"), goal_id: goal_id.clone(), plan_id: plan.into(), text: text.into() };
+    let reply: GoalReply = bus::request(session, &keys.skill_goal(skill), &goal, Duration::from_secs(5)).await?;
+    if !reply.accepted {
+        bail!("skill {skill} refused `{text}`: {}", reply.reason.unwrap_or_default());
+    }
+    let sample = tokio::time::timeout(Duration::from_secs(120), results.recv_async())
+        .await
+        .context("no result from the skill within 120 s")?
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(sayzen_schemas::decode(sample.key_expr().as_str(), &sample.payload().to_bytes())?)
+}
+
+async fn demo(z: &ZenohArgs, instruction: &str, seed: u64, record: Option<String>, speed: f64, json: bool) -> Result<u8> {
+    let (block, bowl) = parse_demo(instruction)?;
+    if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
+        return Err(usage("--speed must be in (0, 1000]"));
+    }
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    let scene = demo_scene(&block, &bowl, seed);
+    let path = record.unwrap_or_else(default_recording_path);
+    let session = z.open(Role::Host).await?;
+    let sim = SimActorConfig { sim: SimConfig::default(), scene: scene.clone(), speed, viz_every: 1 };
+    let mut cfg = StackConfig::full(sim, Some(path.clone()));
+    if let Some(r) = cfg.recorder.as_mut() {
+        r.info = build_info(&format!("demo {instruction:?} --seed {seed}"));
+    }
+    let stack = Stack::start(&session, &keys, cfg).await?;
+    let outcome = demo_steps(&session, &keys, &scene, &block, &bowl).await;
+    let status = stack.stop().await?;
+    let _ = session.close().await;
+    let (steps, success) = outcome?;
+    let predicate = format!("in({block}, {bowl})");
+    let report = DemoReport {
+        instruction: instruction.into(),
+        scene,
+        steps,
+        predicate: predicate.clone(),
+        success,
+        recording: status.as_ref().map(|s| s.path.clone()),
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        for s in &report.steps {
+            println!("{:<32} {:?} after {} ticks ({})", s.text, s.outcome, s.ticks, s.reason);
+        }
+        println!("{predicate}: {}", if success { "holds" } else { "does not hold" });
+        if let Some(s) = &status {
+            let msgs: u64 = s.channels.iter().map(|c| c.messages).sum();
+            println!("recorded {msgs} messages on {} channels to {}", s.channels.len(), s.path);
+        }
+    }
+    Ok(if success { 0 } else { EXIT_FAILED })
+}
+
+async fn demo_steps(session: &zenoh::Session, keys: &Keys, scene: &SceneSpec, block: &str, bowl: &str) -> Result<(Vec<StepReport>, bool)> {
+    let spec = EpisodeSpec { header: Header::new("demo"), scene: scene.clone() };
+    let _: WorldState = bus::request(session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
+    eprintln!("scene: {}", scene.objects.join(", "));
+    let plan = format!("demo{}", now_ns() % 1_000_000);
+    let mut steps = Vec::new();
+    for (k, (skill, text)) in [("pick", format!("pick up the {block}")), ("place", format!("place it in the {bowl}"))].into_iter().enumerate() {
+        eprintln!("step {}: {text}", k + 1);
+        let r = run_goal(session, keys, skill, &plan, k, &text).await?;
+        eprintln!("step {}: {:?} after {} ticks", k + 1, r.outcome, r.ticks);
+        let ok = r.outcome == Outcome::Succeeded;
+        steps.push(StepReport { text, outcome: r.outcome, ticks: r.ticks, reason: r.reason });
+        if !ok {
+            break;
+        }
+    }
+    // Let the block settle before judging.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let state: WorldState = bus::get(session, &keys.sim_state(), Duration::from_secs(5)).await?;
+    let pred = Predicate::In(block.to_string(), bowl.to_string());
+    Ok((steps, pred.holds(&state)))
+}
+
+fn experts(episodes: u32, json: bool) -> Result<u8> {
+    if episodes == 0 || episodes > 100_000 {
+        return Err(usage("--episodes must be between 1 and 100000"));
+    }
+    let reports = sayzen_sim::experts::evaluate(episodes);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "episodes": episodes, "experts": reports }))?);
+    } else {
+        println!("{:<10} {:>9} {:>9} {:>8} {:>10}", "expert", "episodes", "successes", "rate", "mean ticks");
+        for r in &reports {
+            println!("{:<10} {:>9} {:>9} {:>7.1}% {:>10.1}", r.expert, r.episodes, r.successes, 100.0 * r.success_rate, r.mean_ticks);
+            for f in &r.failures {
+                println!("    {f}");
+            }
+        }
+    }
+    Ok(0)
+}
+
+fn inspect(file: &str, json: bool) -> Result<u8> {
+    let bytes = std::fs::read(file).map_err(|e| usage(format!("cannot read {file}: {e}")))?;
+    let ins = sayzen_recorder::inspect(file, &bytes).map_err(|e| usage(e.to_string()))?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&ins)?);
+        return Ok(0);
+    }
+    println!("{}: {} bytes, {} messages over {:.2} s", ins.path, ins.size, ins.messages, ins.duration_s);
+    if ins.truncated {
+        println!("warning: the file is truncated (its writer did not finish): {}", ins.error.as_deref().unwrap_or("no footer"));
+    }
+    println!("{:<48} {:<26} {:>8} {:>12} {:>6}", "channel", "schema", "messages", "bytes", "gaps");
+    for c in &ins.channels {
+        println!("{:<48} {:<26} {:>8} {:>12} {:>6}", c.topic, c.schema, c.messages, c.bytes, c.gaps);
+    }
+    if ins.gaps > 0 {
+        println!("warning: {} messages missing by sequence number", ins.gaps);
+    }
+    Ok(0)
+}
+
+async fn actors(z: &ZenohArgs, json: bool) -> Result<u8> {
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    let session = z.open(Role::Client).await?;
+    let replies = session
+        .liveliness()
+        .get(keys.alive_all())
+        .timeout(Duration::from_secs(2))
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut alive = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            if let Some(rest) = keys.relative(sample.key_expr().as_str()) {
+                alive.push(rest.trim_start_matches("alive/").to_string());
+            }
+        }
+    }
+    alive.sort();
+    if json {
+        println!("{}", serde_json::to_string(&serde_json::json!({ "actors": alive }))?);
+    } else {
+        for a in &alive {
+            println!("{a}");
+        }
+    }
+    let _ = session.close().await;
+    Ok(0)
+}

@@ -1,0 +1,124 @@
+//! Several actors in one process on one zenoh session: what `sayzen demo` (and tests) run.
+
+use std::collections::BTreeMap;
+
+use anyhow::{anyhow, bail, Result};
+use sayzen_schemas::{Keys, RecorderStatus};
+use tokio::sync::{oneshot, watch};
+use tokio::task::JoinHandle;
+use zenoh::Session;
+
+use crate::recorder_actor::{self, RecorderActorConfig};
+use crate::sim_actor::{self, SimActorConfig};
+use crate::skills_actor::{self, SKILLS};
+
+/// Running actors and the switch that stops them.
+pub struct Stack {
+    shutdown: watch::Sender<bool>,
+    actors: Vec<(String, JoinHandle<Result<()>>)>,
+    recorder: Option<JoinHandle<Result<RecorderStatus>>>,
+}
+
+/// Which actors a stack runs.
+#[derive(Clone, Debug, Default)]
+pub struct StackConfig {
+    /// The sim, if any.
+    pub sim: Option<SimActorConfig>,
+    /// Skill actors to host (by name).
+    pub skills: Vec<&'static str>,
+    /// The recorder, if any.
+    pub recorder: Option<RecorderActorConfig>,
+}
+
+impl StackConfig {
+    /// Sim, every skill, and a recorder writing `path`.
+    pub fn full(sim: SimActorConfig, path: Option<String>) -> Self {
+        StackConfig {
+            sim: Some(sim),
+            skills: SKILLS.to_vec(),
+            recorder: path.map(|path| RecorderActorConfig {
+                path,
+                topics: None,
+                info: BTreeMap::new(),
+            }),
+        }
+    }
+}
+
+impl Stack {
+    /// Starts the actors on `session`; returns once the recorder (if any) is subscribed, so
+    /// that nothing published afterwards is missed.
+    pub async fn start(session: &Session, keys: &Keys, cfg: StackConfig) -> Result<Stack> {
+        let (shutdown, rx) = watch::channel(false);
+        let mut recorder = None;
+        if let Some(rc) = cfg.recorder {
+            let (ready_tx, ready_rx) = oneshot::channel();
+            recorder = Some(tokio::spawn(recorder_actor::run(
+                session.clone(),
+                keys.clone(),
+                rc,
+                rx.clone(),
+                Some(ready_tx),
+            )));
+            ready_rx.await.map_err(|_| anyhow!("the recorder stopped before it started"))?;
+        }
+        let mut actors = Vec::new();
+        let mut readies = Vec::new();
+        for skill in cfg.skills {
+            let (tx, ready) = oneshot::channel();
+            readies.push(ready);
+            actors.push((
+                format!("skills/{skill}"),
+                tokio::spawn(skills_actor::run(session.clone(), keys.clone(), skill, rx.clone(), Some(tx))),
+            ));
+        }
+        if let Some(sc) = cfg.sim {
+            let (tx, ready) = oneshot::channel();
+            readies.push(ready);
+            actors.push((
+                "sim".to_string(),
+                tokio::spawn(sim_actor::run(session.clone(), keys.clone(), sc, rx.clone(), Some(tx))),
+            ));
+        }
+        for (ready, (name, _)) in readies.into_iter().zip(&actors) {
+            if ready.await.is_err() {
+                bail!("{name} stopped before it was ready");
+            }
+        }
+        Ok(Stack {
+            shutdown,
+            actors,
+            recorder,
+        })
+    }
+
+    /// A receiver that turns true when the stack is stopped.
+    pub fn stopped(&self) -> watch::Receiver<bool> {
+        self.shutdown.subscribe()
+    }
+
+    /// Whether an actor has ended (with an error) before being stopped.
+    pub fn failed(&self) -> Option<String> {
+        self.actors
+            .iter()
+            .find(|(_, h)| h.is_finished())
+            .map(|(name, _)| name.clone())
+    }
+
+    /// Stops every actor, then the recorder (so it records the others' last messages), and
+    /// returns the recorder's final counters.
+    pub async fn stop(self) -> Result<Option<RecorderStatus>> {
+        let _ = self.shutdown.send(true);
+        for (name, h) in self.actors {
+            match h.await {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => tracing::error!("{name}: {e:#}"),
+                Err(e) => tracing::error!("{name} panicked: {e}"),
+            }
+        }
+        match self.recorder {
+            Some(h) => Ok(Some(h.await.map_err(|e| anyhow!("recorder: {e}"))??)),
+            None => Ok(None),
+        }
+    }
+}
