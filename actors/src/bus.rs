@@ -66,7 +66,10 @@ impl Counters {
 
 /// The payload bytes of a query (empty if it has none).
 pub fn query_bytes(query: &Query) -> Vec<u8> {
-    query.payload().map(|p| p.to_bytes().to_vec()).unwrap_or_default()
+    query
+        .payload()
+        .map(|p| p.to_bytes().to_vec())
+        .unwrap_or_default()
 }
 
 /// Decodes a query's payload as `T`, counting and answering with an error if it is not one.
@@ -117,6 +120,16 @@ pub async fn request<Q: Message, R: Message>(
     timeout: Duration,
 ) -> Result<R> {
     fetch(session, key, Some(encode(req)), timeout).await
+}
+
+/// Sends a query carrying raw bytes to `key` and decodes the first reply as `R`.
+pub async fn request_raw<R: Message>(
+    session: &Session,
+    key: &str,
+    payload: Vec<u8>,
+    timeout: Duration,
+) -> Result<R> {
+    fetch(session, key, Some(payload), timeout).await
 }
 
 /// Sends a query without a payload to `key` and decodes the first reply as `R`.

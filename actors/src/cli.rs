@@ -144,34 +144,80 @@ pub async fn main(cli: Cli) -> ExitCode {
 async fn dispatch(cli: Cli) -> Result<u8> {
     let z = cli.zenoh;
     match cli.command {
-        Command::Demo { instruction, seed, experts: _, record, speed, json } => {
-            demo(&z, &instruction, seed, record, speed, json).await
-        }
+        Command::Demo {
+            instruction,
+            seed,
+            experts: _,
+            record,
+            speed,
+            json,
+        } => demo(&z, &instruction, seed, record, speed, json).await,
         Command::Experts { episodes, json } => experts(episodes, json),
         Command::Inspect { file, json } => inspect(&file, json),
-        Command::Sim { objects, seed, speed } => {
+        Command::Sim {
+            objects,
+            seed,
+            speed,
+        } => {
             let scene = SceneSpec {
                 objects: objects.split(',').map(|s| s.trim().to_string()).collect(),
                 seed,
                 poses: None,
             };
             scene::layout(&scene).map_err(|e| usage(e.to_string()))?;
-            let sim = SimActorConfig { scene, speed, ..Default::default() };
-            serve(&z, Role::Host, StackConfig { sim: Some(sim), ..Default::default() }).await
+            let sim = SimActorConfig {
+                scene,
+                speed,
+                ..Default::default()
+            };
+            serve(
+                &z,
+                Role::Host,
+                StackConfig {
+                    sim: Some(sim),
+                    ..Default::default()
+                },
+            )
+            .await
         }
         Command::Skills { skill } => {
             let skills = match skill {
                 None => SKILLS.to_vec(),
                 Some(s) => match SKILLS.iter().find(|k| **k == s) {
                     Some(k) => vec![*k],
-                    None => return Err(usage(format!("unknown skill `{s}` (known: {})", SKILLS.join(", ")))),
+                    None => {
+                        return Err(usage(format!(
+                            "unknown skill `{s}` (known: {})",
+                            SKILLS.join(", ")
+                        )))
+                    }
                 },
             };
-            serve(&z, Role::Member, StackConfig { skills, ..Default::default() }).await
+            serve(
+                &z,
+                Role::Member,
+                StackConfig {
+                    skills,
+                    ..Default::default()
+                },
+            )
+            .await
         }
         Command::Recorder { out, topics } => {
-            let recorder = Some(RecorderActorConfig { path: out, topics, info: build_info("recorder") });
-            serve(&z, Role::Member, StackConfig { recorder, ..Default::default() }).await
+            let recorder = Some(RecorderActorConfig {
+                path: out,
+                topics,
+                info: build_info("recorder"),
+            });
+            serve(
+                &z,
+                Role::Member,
+                StackConfig {
+                    recorder,
+                    ..Default::default()
+                },
+            )
+            .await
         }
         Command::Actors { json } => actors(&z, json).await,
     }
@@ -182,7 +228,10 @@ pub fn build_info(command: &str) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     m.insert("sayzen_version".into(), env!("CARGO_PKG_VERSION").into());
     m.insert("command".into(), command.into());
-    m.insert("schema_version".into(), sayzen_schemas::SCHEMA_VERSION.to_string());
+    m.insert(
+        "schema_version".into(),
+        sayzen_schemas::SCHEMA_VERSION.to_string(),
+    );
     m
 }
 
@@ -194,7 +243,11 @@ async fn serve(z: &ZenohArgs, role: Role, cfg: StackConfig) -> Result<u8> {
     let _ = tokio::signal::ctrl_c().await;
     tracing::info!("stopping");
     if let Some(status) = stack.stop().await? {
-        tracing::info!("recorded {} channels to {}", status.channels.len(), status.path);
+        tracing::info!(
+            "recorded {} channels to {}",
+            status.channels.len(),
+            status.path
+        );
     }
     let _ = session.close().await;
     Ok(0)
@@ -251,7 +304,7 @@ pub fn demo_scene(block: &str, bowl: &str, seed: u64) -> SceneSpec {
     let colors: Vec<&str> = scene::COLORS.iter().map(|c| c.0).collect();
     let pick = |skip: &str, k: u64| {
         let free: Vec<&&str> = colors.iter().filter(|c| !skip.starts_with(**c)).collect();
-        format!("{}", free[(seed.wrapping_add(k) % free.len() as u64) as usize])
+        free[(seed.wrapping_add(k) % free.len() as u64) as usize].to_string()
     };
     SceneSpec {
         objects: vec![
@@ -283,25 +336,56 @@ struct DemoReport {
     recording: Option<String>,
 }
 
-async fn run_goal(session: &zenoh::Session, keys: &Keys, skill: &str, plan: &str, k: usize, text: &str) -> Result<SkillResult> {
+async fn run_goal(
+    session: &zenoh::Session,
+    keys: &Keys,
+    skill: &str,
+    plan: &str,
+    k: usize,
+    text: &str,
+) -> Result<SkillResult> {
     let goal_id = format!("{plan}-{k}");
     let results = session
         .declare_subscriber(keys.skill_result(skill, &goal_id))
         .await
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let goal = SkillGoal { header: Header::new("demo"), goal_id: goal_id.clone(), plan_id: plan.into(), text: text.into() };
-    let reply: GoalReply = bus::request(session, &keys.skill_goal(skill), &goal, Duration::from_secs(5)).await?;
+    let goal = SkillGoal {
+        header: Header::new("demo"),
+        goal_id: goal_id.clone(),
+        plan_id: plan.into(),
+        text: text.into(),
+    };
+    let reply: GoalReply = bus::request(
+        session,
+        &keys.skill_goal(skill),
+        &goal,
+        Duration::from_secs(5),
+    )
+    .await?;
     if !reply.accepted {
-        bail!("skill {skill} refused `{text}`: {}", reply.reason.unwrap_or_default());
+        bail!(
+            "skill {skill} refused `{text}`: {}",
+            reply.reason.unwrap_or_default()
+        );
     }
     let sample = tokio::time::timeout(Duration::from_secs(120), results.recv_async())
         .await
         .context("no result from the skill within 120 s")?
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(sayzen_schemas::decode(sample.key_expr().as_str(), &sample.payload().to_bytes())?)
+    Ok(sayzen_schemas::decode(
+        sample.key_expr().as_str(),
+        &sample.payload().to_bytes(),
+    )?)
 }
 
-async fn demo(z: &ZenohArgs, instruction: &str, seed: u64, record: Option<String>, speed: f64, json: bool) -> Result<u8> {
+async fn demo(
+    z: &ZenohArgs,
+    instruction: &str,
+    seed: u64,
+    record: Option<String>,
+    speed: f64,
+    json: bool,
+) -> Result<u8> {
     let (block, bowl) = parse_demo(instruction)?;
     if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
         return Err(usage("--speed must be in (0, 1000]"));
@@ -310,7 +394,12 @@ async fn demo(z: &ZenohArgs, instruction: &str, seed: u64, record: Option<String
     let scene = demo_scene(&block, &bowl, seed);
     let path = record.unwrap_or_else(default_recording_path);
     let session = z.open(Role::Host).await?;
-    let sim = SimActorConfig { sim: SimConfig::default(), scene: scene.clone(), speed, viz_every: 1 };
+    let sim = SimActorConfig {
+        sim: SimConfig::default(),
+        scene: scene.clone(),
+        speed,
+        viz_every: 1,
+    };
     let mut cfg = StackConfig::full(sim, Some(path.clone()));
     if let Some(r) = cfg.recorder.as_mut() {
         r.info = build_info(&format!("demo {instruction:?} --seed {seed}"));
@@ -333,29 +422,60 @@ async fn demo(z: &ZenohArgs, instruction: &str, seed: u64, record: Option<String
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         for s in &report.steps {
-            println!("{:<32} {:?} after {} ticks ({})", s.text, s.outcome, s.ticks, s.reason);
+            println!(
+                "{:<32} {:?} after {} ticks ({})",
+                s.text, s.outcome, s.ticks, s.reason
+            );
         }
-        println!("{predicate}: {}", if success { "holds" } else { "does not hold" });
+        println!(
+            "{predicate}: {}",
+            if success { "holds" } else { "does not hold" }
+        );
         if let Some(s) = &status {
             let msgs: u64 = s.channels.iter().map(|c| c.messages).sum();
-            println!("recorded {msgs} messages on {} channels to {}", s.channels.len(), s.path);
+            println!(
+                "recorded {msgs} messages on {} channels to {}",
+                s.channels.len(),
+                s.path
+            );
         }
     }
     Ok(if success { 0 } else { EXIT_FAILED })
 }
 
-async fn demo_steps(session: &zenoh::Session, keys: &Keys, scene: &SceneSpec, block: &str, bowl: &str) -> Result<(Vec<StepReport>, bool)> {
-    let spec = EpisodeSpec { header: Header::new("demo"), scene: scene.clone() };
-    let _: WorldState = bus::request(session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
+async fn demo_steps(
+    session: &zenoh::Session,
+    keys: &Keys,
+    scene: &SceneSpec,
+    block: &str,
+    bowl: &str,
+) -> Result<(Vec<StepReport>, bool)> {
+    let spec = EpisodeSpec {
+        header: Header::new("demo"),
+        scene: scene.clone(),
+    };
+    let _: WorldState =
+        bus::request(session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
     eprintln!("scene: {}", scene.objects.join(", "));
     let plan = format!("demo{}", now_ns() % 1_000_000);
     let mut steps = Vec::new();
-    for (k, (skill, text)) in [("pick", format!("pick up the {block}")), ("place", format!("place it in the {bowl}"))].into_iter().enumerate() {
+    for (k, (skill, text)) in [
+        ("pick", format!("pick up the {block}")),
+        ("place", format!("place it in the {bowl}")),
+    ]
+    .into_iter()
+    .enumerate()
+    {
         eprintln!("step {}: {text}", k + 1);
         let r = run_goal(session, keys, skill, &plan, k, &text).await?;
         eprintln!("step {}: {:?} after {} ticks", k + 1, r.outcome, r.ticks);
         let ok = r.outcome == Outcome::Succeeded;
-        steps.push(StepReport { text, outcome: r.outcome, ticks: r.ticks, reason: r.reason });
+        steps.push(StepReport {
+            text,
+            outcome: r.outcome,
+            ticks: r.ticks,
+            reason: r.reason,
+        });
         if !ok {
             break;
         }
@@ -373,11 +493,26 @@ fn experts(episodes: u32, json: bool) -> Result<u8> {
     }
     let reports = sayzen_sim::experts::evaluate(episodes);
     if json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "episodes": episodes, "experts": reports }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "episodes": episodes, "experts": reports })
+            )?
+        );
     } else {
-        println!("{:<10} {:>9} {:>9} {:>8} {:>10}", "expert", "episodes", "successes", "rate", "mean ticks");
+        println!(
+            "{:<10} {:>9} {:>9} {:>8} {:>10}",
+            "expert", "episodes", "successes", "rate", "mean ticks"
+        );
         for r in &reports {
-            println!("{:<10} {:>9} {:>9} {:>7.1}% {:>10.1}", r.expert, r.episodes, r.successes, 100.0 * r.success_rate, r.mean_ticks);
+            println!(
+                "{:<10} {:>9} {:>9} {:>7.1}% {:>10.1}",
+                r.expert,
+                r.episodes,
+                r.successes,
+                100.0 * r.success_rate,
+                r.mean_ticks
+            );
             for f in &r.failures {
                 println!("    {f}");
             }
@@ -393,13 +528,25 @@ fn inspect(file: &str, json: bool) -> Result<u8> {
         println!("{}", serde_json::to_string_pretty(&ins)?);
         return Ok(0);
     }
-    println!("{}: {} bytes, {} messages over {:.2} s", ins.path, ins.size, ins.messages, ins.duration_s);
+    println!(
+        "{}: {} bytes, {} messages over {:.2} s",
+        ins.path, ins.size, ins.messages, ins.duration_s
+    );
     if ins.truncated {
-        println!("warning: the file is truncated (its writer did not finish): {}", ins.error.as_deref().unwrap_or("no footer"));
+        println!(
+            "warning: the file is truncated (its writer did not finish): {}",
+            ins.error.as_deref().unwrap_or("no footer")
+        );
     }
-    println!("{:<48} {:<26} {:>8} {:>12} {:>6}", "channel", "schema", "messages", "bytes", "gaps");
+    println!(
+        "{:<48} {:<26} {:>8} {:>12} {:>6}",
+        "channel", "schema", "messages", "bytes", "gaps"
+    );
     for c in &ins.channels {
-        println!("{:<48} {:<26} {:>8} {:>12} {:>6}", c.topic, c.schema, c.messages, c.bytes, c.gaps);
+        println!(
+            "{:<48} {:<26} {:>8} {:>12} {:>6}",
+            c.topic, c.schema, c.messages, c.bytes, c.gaps
+        );
     }
     if ins.gaps > 0 {
         println!("warning: {} messages missing by sequence number", ins.gaps);
@@ -426,7 +573,10 @@ async fn actors(z: &ZenohArgs, json: bool) -> Result<u8> {
     }
     alive.sort();
     if json {
-        println!("{}", serde_json::to_string(&serde_json::json!({ "actors": alive }))?);
+        println!(
+            "{}",
+            serde_json::to_string(&serde_json::json!({ "actors": alive }))?
+        );
     } else {
         for a in &alive {
             println!("{a}");

@@ -83,7 +83,8 @@ impl ZenohArgs {
                 .with_context(|| format!("reading zenoh configuration {}", p.display()))?,
             None => zenoh::Config::default(),
         };
-        c.insert_json5("scouting/multicast/enabled", "false").map_err(z)?;
+        c.insert_json5("scouting/multicast/enabled", "false")
+            .map_err(z)?;
         let mode = self.mode.unwrap_or(match role {
             Role::Host | Role::Member => Mode::Peer,
             Role::Client => Mode::Client,
@@ -93,7 +94,8 @@ impl ZenohArgs {
             Mode::Client => "client",
             Mode::Router => "router",
         };
-        c.insert_json5("mode", &format!("\"{mode_name}\"")).map_err(z)?;
+        c.insert_json5("mode", &format!("\"{mode_name}\""))
+            .map_err(z)?;
         let from_file = self.config.is_some();
         let listen = if !self.listen.is_empty() {
             self.listen.clone()
@@ -107,7 +109,8 @@ impl ZenohArgs {
             }
         };
         if !listen.is_empty() {
-            c.insert_json5("listen/endpoints", &json_list(&listen)).map_err(z)?;
+            c.insert_json5("listen/endpoints", &json_list(&listen))
+                .map_err(z)?;
         }
         let connect = if !self.connect.is_empty() {
             self.connect.clone()
@@ -117,7 +120,8 @@ impl ZenohArgs {
             vec![DEFAULT_ENDPOINT.to_string()]
         };
         if !connect.is_empty() {
-            c.insert_json5("connect/endpoints", &json_list(&connect)).map_err(z)?;
+            c.insert_json5("connect/endpoints", &json_list(&connect))
+                .map_err(z)?;
         }
         Ok(c)
     }

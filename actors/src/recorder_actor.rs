@@ -12,6 +12,9 @@ use zenoh::Session;
 
 use crate::bus::{self, now_ns};
 
+/// Samples the recorder's subscriber holds while the writer is busy.
+const SUBSCRIBER_QUEUE: usize = 1 << 16;
+
 /// Where and what to record.
 #[derive(Clone, Debug)]
 pub struct RecorderActorConfig {
@@ -41,8 +44,16 @@ pub async fn run(
     };
     let mut rec = Recorder::create(&cfg.path, rec_cfg)?;
     let topics = cfg.topics.clone().unwrap_or_else(|| keys.all());
-    let sub = session.declare_subscriber(&topics).await.map_err(z)?;
-    let status_q = session.declare_queryable(keys.recorder_status()).await.map_err(z)?;
+    // A deep queue: a burst waits here rather than pushing back on the network.
+    let sub = session
+        .declare_subscriber(&topics)
+        .with(zenoh::handlers::FifoChannel::new(SUBSCRIBER_QUEUE))
+        .await
+        .map_err(z)?;
+    let status_q = session
+        .declare_queryable(keys.recorder_status())
+        .await
+        .map_err(z)?;
     let _token = session
         .liveliness()
         .declare_token(keys.alive("recorder", &session.zid().to_string()))
@@ -67,7 +78,11 @@ pub async fn run(
     }
     // Take what is still queued before closing.
     while let Ok(Some(sample)) = sub.try_recv() {
-        rec.record(sample.key_expr().as_str(), &sample.payload().to_bytes(), now_ns())?;
+        rec.record(
+            sample.key_expr().as_str(),
+            &sample.payload().to_bytes(),
+            now_ns(),
+        )?;
     }
     let status = rec.finish(now_ns())?;
     tracing::info!("recording closed: {}", cfg.path);

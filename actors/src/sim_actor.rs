@@ -5,10 +5,8 @@
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
-use sayzen_schemas::{
-    decode, encode, Action, EpisodeSpec, Header, Keys, SceneSpec, Stamper,
-};
-use sayzen_sim::{viz, SimConfig, World};
+use sayzen_schemas::{decode, encode, Action, EpisodeSpec, Header, Keys, SceneSpec, Stamper};
+use sayzen_sim::{viz, Frame, SimConfig, World};
 use tokio::sync::watch;
 use zenoh::Session;
 
@@ -58,10 +56,22 @@ pub async fn run(
         .await
         .map_err(z)?;
     let obs_pub = session.declare_publisher(keys.sim_obs()).await.map_err(z)?;
-    let cmd_sub = session.declare_subscriber(keys.sim_cmd()).await.map_err(z)?;
-    let state_q = session.declare_queryable(keys.sim_state()).await.map_err(z)?;
-    let reset_q = session.declare_queryable(keys.sim_reset()).await.map_err(z)?;
-    let status_q = session.declare_queryable(keys.actor_status("sim")).await.map_err(z)?;
+    let cmd_sub = session
+        .declare_subscriber(keys.sim_cmd())
+        .await
+        .map_err(z)?;
+    let state_q = session
+        .declare_queryable(keys.sim_state())
+        .await
+        .map_err(z)?;
+    let reset_q = session
+        .declare_queryable(keys.sim_reset())
+        .await
+        .map_err(z)?;
+    let status_q = session
+        .declare_queryable(keys.actor_status("sim"))
+        .await
+        .map_err(z)?;
 
     let mut counters = Counters::new("sim");
     let mut obs_stamp = Stamper::new("sim");
@@ -77,7 +87,11 @@ pub async fn run(
     if let Some(tx) = ready {
         let _ = tx.send(());
     }
-    tracing::info!("sim ready: {} objects, {:.0} Hz", world.objects().len(), cfg.sim.control_hz);
+    tracing::info!(
+        "sim ready: {} objects, {:.0} Hz",
+        world.objects().len(),
+        cfg.sim.control_hz
+    );
     loop {
         tokio::select! {
             _ = shutdown.changed() => break,
@@ -86,12 +100,12 @@ pub async fn run(
                 suction = action.suction;
                 world.step(&action);
                 let stamp = now_ns();
-                let obs = world.observe(obs_stamp.next(world.tick(), stamp));
+                let (obs, frame) = world.observe_with_frame(obs_stamp.next(world.tick(), stamp));
                 if let Err(e) = obs_pub.put(encode(&obs)).await {
                     tracing::warn!("publish sim/obs: {e}");
                 }
                 if cfg.viz_every > 0 && world.tick() % cfg.viz_every == 0 {
-                    publish_viz(&session, &keys, &world, stamp).await;
+                    publish_viz(&session, &keys, &world, frame, stamp).await;
                 }
             }
             Ok(sample) = cmd_sub.recv_async() => {
@@ -114,7 +128,7 @@ pub async fn run(
                         suction = false;
                         tracing::info!("reset: {:?} seed {}", spec.scene.objects, spec.scene.seed);
                         publish_episode(&session, &keys, &world, &mut episode_stamp).await;
-                        publish_viz(&session, &keys, &world, now_ns()).await;
+                        publish_viz(&session, &keys, &world, world.render(), now_ns()).await;
                         let state = world.state(state_stamp.next(world.tick(), now_ns()));
                         bus::reply(&query, &state).await;
                     }
@@ -140,10 +154,22 @@ async fn publish_episode(session: &Session, keys: &Keys, world: &World, stamp: &
     }
 }
 
-async fn publish_viz(session: &Session, keys: &Keys, world: &World, stamp: u64) {
+async fn publish_viz(
+    session: &Session,
+    keys: &Keys,
+    world: &World,
+    frame: Option<Frame>,
+    stamp: u64,
+) {
     let puts = [
-        (keys.viz_scene(), serde_json::to_vec(&viz::scene_update(world, stamp))),
-        (keys.viz_tf(), serde_json::to_vec(&viz::frame_transforms(world, stamp))),
+        (
+            keys.viz_scene(),
+            serde_json::to_vec(&viz::scene_update(world, stamp)),
+        ),
+        (
+            keys.viz_tf(),
+            serde_json::to_vec(&viz::frame_transforms(world, stamp)),
+        ),
     ];
     for (key, bytes) in puts {
         if let Ok(bytes) = bytes {
@@ -152,7 +178,7 @@ async fn publish_viz(session: &Session, keys: &Keys, world: &World, stamp: u64) 
             }
         }
     }
-    if let Some(frame) = world.render() {
+    if let Some(frame) = frame {
         if let Ok(bytes) = serde_json::to_vec(&viz::raw_image(&frame, stamp)) {
             if let Err(e) = session.put(keys.viz_camera(), bytes).await {
                 tracing::warn!("publish viz/camera: {e}");

@@ -52,20 +52,26 @@ fn skill_of(task: &Task) -> &'static str {
 /// Whether the expert could carry out `text` in `state`: 1 feasible, 0 not (the learned
 /// value functions replace this).
 pub fn scripted_affordance(text: &str, state: &WorldState) -> f64 {
-    let Some(task) = Task::parse(text) else { return 0.0 };
+    let Some(task) = Task::parse(text) else {
+        return 0.0;
+    };
     let find = |n: &str| state.objects.iter().find(|o| o.name == n);
     let ok = match (&task, &state.held) {
         (Task::Pick(x), None) => match find(x) {
             Some(o) if o.kind == ObjectKind::Block => !state.objects.iter().any(|b| {
                 b.name != o.name
                     && b.kind == ObjectKind::Block
-                    && (b.pose.position[0] - o.pose.position[0]).hypot(b.pose.position[1] - o.pose.position[1]) < 0.04
+                    && (b.pose.position[0] - o.pose.position[0])
+                        .hypot(b.pose.position[1] - o.pose.position[1])
+                        < 0.04
                     && b.pose.position[2] > o.pose.position[2] + 0.02
             }),
             _ => false,
         },
         (Task::PlaceIn(y), Some(_)) => find(y).is_some_and(|o| o.kind == ObjectKind::Bowl),
-        (Task::PlaceOn(y), Some(h)) => y != h && find(y).is_some_and(|o| o.kind == ObjectKind::Block),
+        (Task::PlaceOn(y), Some(h)) => {
+            y != h && find(y).is_some_and(|o| o.kind == ObjectKind::Block)
+        }
         (Task::PlaceAt(_), Some(_)) => true,
         _ => false,
     };
@@ -87,13 +93,29 @@ pub async fn run(
     ready: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> Result<()> {
     let z = |e: zenoh::Error| anyhow!("{e}");
-    let (templates, args) = spec(skill).ok_or_else(|| anyhow!("unknown skill `{skill}` (known: {})", SKILLS.join(", ")))?;
-    let describe_q = session.declare_queryable(keys.skill_describe(skill)).await.map_err(z)?;
-    let afford_q = session.declare_queryable(keys.skill_affordance(skill)).await.map_err(z)?;
-    let goal_q = session.declare_queryable(keys.skill_goal(skill)).await.map_err(z)?;
-    let cancel_q = session.declare_queryable(keys.skill_cancel(skill)).await.map_err(z)?;
+    let (templates, args) = spec(skill)
+        .ok_or_else(|| anyhow!("unknown skill `{skill}` (known: {})", SKILLS.join(", ")))?;
+    let describe_q = session
+        .declare_queryable(keys.skill_describe(skill))
+        .await
+        .map_err(z)?;
+    let afford_q = session
+        .declare_queryable(keys.skill_affordance(skill))
+        .await
+        .map_err(z)?;
+    let goal_q = session
+        .declare_queryable(keys.skill_goal(skill))
+        .await
+        .map_err(z)?;
+    let cancel_q = session
+        .declare_queryable(keys.skill_cancel(skill))
+        .await
+        .map_err(z)?;
     let actor = format!("skills/{skill}");
-    let status_q = session.declare_queryable(keys.actor_status(&format!("skills-{skill}"))).await.map_err(z)?;
+    let status_q = session
+        .declare_queryable(keys.actor_status(&format!("skills-{skill}")))
+        .await
+        .map_err(z)?;
     let _token = session
         .liveliness()
         .declare_token(keys.alive(&format!("skills-{skill}"), &session.zid().to_string()))
@@ -175,7 +197,10 @@ async fn run_goal(
     mut cancel: watch::Receiver<bool>,
 ) -> Result<()> {
     let z = |e: zenoh::Error| anyhow!("{e}");
-    let obs_sub = session.declare_subscriber(keys.sim_obs()).await.map_err(z)?;
+    let obs_sub = session
+        .declare_subscriber(keys.sim_obs())
+        .await
+        .map_err(z)?;
     let cmd_pub = session.declare_publisher(keys.sim_cmd()).await.map_err(z)?;
     let actor = format!("skills/{skill}");
     let mut cmd_stamp = Stamper::new(actor.clone());
@@ -218,6 +243,11 @@ async fn run_goal(
     result.header.stamp_ns = now_ns();
     result.header.goal = Some(goal.goal_id.clone());
     result.header.plan = Some(goal.plan_id.clone());
-    tracing::info!("{actor}: goal {} {:?} after {ticks} ticks: {}", goal.goal_id, outcome, result.reason);
+    tracing::info!(
+        "{actor}: goal {} {:?} after {ticks} ticks: {}",
+        goal.goal_id,
+        outcome,
+        result.reason
+    );
     bus::put(session, &keys.skill_result(skill, &goal.goal_id), &result).await
 }

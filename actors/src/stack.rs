@@ -60,7 +60,9 @@ impl Stack {
                 rx.clone(),
                 Some(ready_tx),
             )));
-            ready_rx.await.map_err(|_| anyhow!("the recorder stopped before it started"))?;
+            ready_rx
+                .await
+                .map_err(|_| anyhow!("the recorder stopped before it started"))?;
         }
         let mut actors = Vec::new();
         let mut readies = Vec::new();
@@ -69,7 +71,13 @@ impl Stack {
             readies.push(ready);
             actors.push((
                 format!("skills/{skill}"),
-                tokio::spawn(skills_actor::run(session.clone(), keys.clone(), skill, rx.clone(), Some(tx))),
+                tokio::spawn(skills_actor::run(
+                    session.clone(),
+                    keys.clone(),
+                    skill,
+                    rx.clone(),
+                    Some(tx),
+                )),
             ));
         }
         if let Some(sc) = cfg.sim {
@@ -77,7 +85,13 @@ impl Stack {
             readies.push(ready);
             actors.push((
                 "sim".to_string(),
-                tokio::spawn(sim_actor::run(session.clone(), keys.clone(), sc, rx.clone(), Some(tx))),
+                tokio::spawn(sim_actor::run(
+                    session.clone(),
+                    keys.clone(),
+                    sc,
+                    rx.clone(),
+                    Some(tx),
+                )),
             ));
         }
         for (ready, (name, _)) in readies.into_iter().zip(&actors) {

@@ -79,24 +79,26 @@ pub fn inspect(path: &str, bytes: &[u8]) -> Result<Inspection, RecorderError> {
                 break;
             }
         };
-        let entry = channels.entry(msg.channel.topic.clone()).or_insert_with(|| {
-            let (schema, schema_encoding) = msg
-                .channel
-                .schema
-                .as_ref()
-                .map(|s| (s.name.clone(), s.encoding.clone()))
-                .unwrap_or_default();
-            (
-                ChannelSummary {
-                    topic: msg.channel.topic.clone(),
-                    schema,
-                    schema_encoding,
-                    message_encoding: msg.channel.message_encoding.clone(),
-                    ..Default::default()
-                },
-                GapCounter::default(),
-            )
-        });
+        let entry = channels
+            .entry(msg.channel.topic.clone())
+            .or_insert_with(|| {
+                let (schema, schema_encoding) = msg
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map(|s| (s.name.clone(), s.encoding.clone()))
+                    .unwrap_or_default();
+                (
+                    ChannelSummary {
+                        topic: msg.channel.topic.clone(),
+                        schema,
+                        schema_encoding,
+                        message_encoding: msg.channel.message_encoding.clone(),
+                        ..Default::default()
+                    },
+                    GapCounter::default(),
+                )
+            });
         entry.0.messages += 1;
         entry.0.bytes += msg.data.len() as u64;
         if let Some(h) = probe(&msg.data) {

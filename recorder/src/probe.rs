@@ -34,7 +34,9 @@ pub fn probe(payload: &[u8]) -> Option<Probe> {
             }
         }
     }
-    serde_json::from_slice::<WithHeader>(payload).ok().map(|w| w.header)
+    serde_json::from_slice::<WithHeader>(payload)
+        .ok()
+        .map(|w| w.header)
 }
 
 /// Length of the JSON object at the start of `s` (through its closing brace), minding
@@ -77,8 +79,16 @@ mod tests {
 
     #[test]
     fn reads_the_header_fast_and_slow() {
-        let fast = br#"{"header":{"version":1,"seq":7,"tick":0,"stamp_ns":9,"source":"a}\"b"},"x":1}"#;
-        assert_eq!(probe(fast), Some(Probe { seq: 7, stamp_ns: 9, source: "a}\"b".into() }));
+        let fast =
+            br#"{"header":{"version":1,"seq":7,"tick":0,"stamp_ns":9,"source":"a}\"b"},"x":1}"#;
+        assert_eq!(
+            probe(fast),
+            Some(Probe {
+                seq: 7,
+                stamp_ns: 9,
+                source: "a}\"b".into()
+            })
+        );
         let slow = br#"{"x": 1, "header": {"seq": 3, "source": "s"}}"#;
         assert_eq!(probe(slow).map(|p| p.seq), Some(3));
         assert_eq!(probe(b"{\"timestamp\":{}}"), None);

@@ -26,24 +26,52 @@ fn records_channels_schemas_and_gaps() {
     let path = temp("gaps.mcap");
     let mut rec = Recorder::create(path.to_str().unwrap(), RecorderConfig::default()).unwrap();
     for (i, seq) in [0u64, 1, 2, 4, 5, 9].iter().enumerate() {
-        rec.record("sayzen/bot/sim/cmd", &action(*seq), 10 + i as u64).unwrap();
+        rec.record("sayzen/bot/sim/cmd", &action(*seq), 10 + i as u64)
+            .unwrap();
     }
-    rec.record("sayzen/bot/viz/log", br#"{"timestamp":{"sec":0,"nsec":0}}"#, 20).unwrap();
+    rec.record(
+        "sayzen/bot/viz/log",
+        br#"{"timestamp":{"sec":0,"nsec":0}}"#,
+        20,
+    )
+    .unwrap();
     rec.record("sayzen/bot/sim/obs", b"not json", 21).unwrap();
     let status = rec.status();
     assert_eq!(status.malformed, 1);
-    assert_eq!(status.channels.iter().find(|c| c.topic.ends_with("sim/cmd")).unwrap().gaps, 4);
+    assert_eq!(
+        status
+            .channels
+            .iter()
+            .find(|c| c.topic.ends_with("sim/cmd"))
+            .unwrap()
+            .gaps,
+        4
+    );
     rec.finish(30).unwrap();
 
     let bytes = std::fs::read(&path).unwrap();
     let ins = inspect("gaps", &bytes).unwrap();
     assert!(!ins.truncated, "{:?}", ins.error);
-    let cmd = ins.channels.iter().find(|c| c.topic == "sayzen/bot/sim/cmd").unwrap();
-    assert_eq!((cmd.messages, cmd.gaps, cmd.schema.as_str()), (6, 4, "sayzen.Action"));
+    let cmd = ins
+        .channels
+        .iter()
+        .find(|c| c.topic == "sayzen/bot/sim/cmd")
+        .unwrap();
+    assert_eq!(
+        (cmd.messages, cmd.gaps, cmd.schema.as_str()),
+        (6, 4, "sayzen.Action")
+    );
     assert_eq!(cmd.schema_encoding, "jsonschema");
-    let log = ins.channels.iter().find(|c| c.topic == "sayzen/bot/viz/log").unwrap();
+    let log = ins
+        .channels
+        .iter()
+        .find(|c| c.topic == "sayzen/bot/viz/log")
+        .unwrap();
     assert_eq!(log.schema, "foxglove.Log");
-    assert!(ins.channels.iter().any(|c| c.schema == "sayzen.RecorderStatus"));
+    assert!(ins
+        .channels
+        .iter()
+        .any(|c| c.schema == "sayzen.RecorderStatus"));
     assert!(ins.channels.iter().all(|c| !c.schema.is_empty()));
     assert_eq!(ins.metadata[STATS_METADATA]["total_gaps"], "4");
     assert!(inspect("x", b"not an mcap file").is_err());
@@ -58,7 +86,8 @@ fn a_file_cut_after_a_flush_keeps_every_flushed_message() {
     };
     let mut rec = Recorder::create(path.to_str().unwrap(), cfg).unwrap();
     for seq in 0..50u64 {
-        rec.record("sayzen/bot/sim/cmd", &action(seq), seq * 10).unwrap();
+        rec.record("sayzen/bot/sim/cmd", &action(seq), seq * 10)
+            .unwrap();
     }
     // 50 messages at 10 ns apart with a 100 ns interval: flushed through message 49's
     // predecessor boundary. Leak the writer without finishing, as a killed process would.

@@ -45,6 +45,8 @@ impl Default for RecorderConfig {
 struct Channel {
     id: u16,
     schema: String,
+    /// Payloads on this channel should carry a sayzen header.
+    expects_header: bool,
     messages: u64,
     bytes: u64,
     next_sequence: u32,
@@ -128,19 +130,25 @@ impl<W: Write + Seek> Recorder<W> {
             let schema_id = match self.schemas.get(schema) {
                 Some(id) => *id,
                 None => {
-                    let text = sayzen_schemas::schema_text(schema)
-                        .unwrap_or_else(|| r#"{"title":"sayzen.Unknown","type":"object"}"#.to_string());
-                    let id = self.writer.add_schema(schema, "jsonschema", text.as_bytes())?;
+                    let text = sayzen_schemas::schema_text(schema).unwrap_or_else(|| {
+                        r#"{"title":"sayzen.Unknown","type":"object"}"#.to_string()
+                    });
+                    let id = self
+                        .writer
+                        .add_schema(schema, "jsonschema", text.as_bytes())?;
                     self.schemas.insert(schema.to_string(), id);
                     id
                 }
             };
-            let id = self.writer.add_channel(schema_id, key, "json", &BTreeMap::new())?;
+            let id = self
+                .writer
+                .add_channel(schema_id, key, "json", &BTreeMap::new())?;
             self.channels.insert(
                 key.to_string(),
                 Channel {
                     id,
                     schema: schema.to_string(),
+                    expects_header: schema.starts_with("sayzen.") && schema != UNKNOWN_SCHEMA,
                     messages: 0,
                     bytes: 0,
                     next_sequence: 0,
@@ -149,19 +157,23 @@ impl<W: Write + Seek> Recorder<W> {
             );
         }
         // Inserted just above when missing.
-        self.channels.get_mut(key).ok_or(RecorderError::TooManyChannels)
+        self.channels
+            .get_mut(key)
+            .ok_or(RecorderError::TooManyChannels)
     }
 
     /// Records one message that arrived on `key` at `receive_ns`, then flushes if the flush
     /// interval has passed. A payload without a readable header is still recorded (and
     /// counted as malformed when its key expects a sayzen header).
-    pub fn record(&mut self, key: &str, payload: &[u8], receive_ns: u64) -> Result<(), RecorderError> {
+    pub fn record(
+        &mut self,
+        key: &str,
+        payload: &[u8],
+        receive_ns: u64,
+    ) -> Result<(), RecorderError> {
         let header = probe(payload);
-        let expects_header = self.schema_name(key).starts_with("sayzen.") && self.schema_name(key) != UNKNOWN_SCHEMA;
-        if header.is_none() && expects_header {
-            self.malformed += 1;
-        }
         let ch = self.channel(key)?;
+        let malformed = header.is_none() && ch.expects_header;
         let publish_time = match &header {
             Some(h) => {
                 ch.gaps.observe(&h.source, h.seq);
@@ -183,6 +195,9 @@ impl<W: Write + Seek> Recorder<W> {
         ch.messages += 1;
         ch.bytes += payload.len() as u64;
         self.writer.write_to_known_channel(&msg, payload)?;
+        if malformed {
+            self.malformed += 1;
+        }
         self.unflushed += 1;
         self.poll(receive_ns)
     }
@@ -261,7 +276,12 @@ impl<W: Write + Seek> Recorder<W> {
         meta.insert("malformed".into(), status.malformed.to_string());
         meta.insert(
             "total_gaps".into(),
-            status.channels.iter().map(|c| c.gaps).sum::<u64>().to_string(),
+            status
+                .channels
+                .iter()
+                .map(|c| c.gaps)
+                .sum::<u64>()
+                .to_string(),
         );
         self.writer.write_metadata(&Metadata {
             name: STATS_METADATA.to_string(),

@@ -205,11 +205,17 @@ mod tests {
     fn keys_live_under_the_robot() {
         let k = Keys::new("bot").unwrap();
         assert_eq!(k.sim_obs(), "sayzen/bot/sim/obs");
-        assert_eq!(k.skill_result("pick", "g1"), "sayzen/bot/skills/pick/result/g1");
+        assert_eq!(
+            k.skill_result("pick", "g1"),
+            "sayzen/bot/skills/pick/result/g1"
+        );
         assert_eq!(k.alive("sim", "0"), "sayzen/bot/alive/sim/0");
         assert_eq!(k.relative("sayzen/bot/viz/tf"), Some("viz/tf"));
         assert_eq!(k.relative("sayzen/other/viz/tf"), None);
-        assert_eq!(schema_of("skills/pick/result/g1"), Some("sayzen.SkillResult"));
+        assert_eq!(
+            schema_of("skills/pick/result/g1"),
+            Some("sayzen.SkillResult")
+        );
         assert_eq!(schema_of("viz/camera"), Some("foxglove.RawImage"));
         assert_eq!(schema_of("sim/state"), None);
     }

@@ -29,8 +29,14 @@ fn finite() -> impl Strategy<Value = f64> {
 }
 
 fn pose() -> impl Strategy<Value = Pose> {
-    (prop::array::uniform3(finite()), prop::array::uniform4(finite()))
-        .prop_map(|(position, orientation)| Pose { position, orientation })
+    (
+        prop::array::uniform3(finite()),
+        prop::array::uniform4(finite()),
+    )
+        .prop_map(|(position, orientation)| Pose {
+            position,
+            orientation,
+        })
 }
 
 fn text() -> impl Strategy<Value = String> {
@@ -131,10 +137,16 @@ proptest! {
 
 #[test]
 fn wrong_version_is_a_typed_error_naming_the_key() {
-    let mut msg = Action { header: Header::new("t"), ..Default::default() };
+    let mut msg = Action {
+        header: Header::new("t"),
+        ..Default::default()
+    };
     msg.header.version = 99;
     let err = decode::<Action>("sayzen/bot/sim/cmd", &encode(&msg)).unwrap_err();
-    assert!(matches!(err, DecodeError::Version { found: 99, .. }), "{err:?}");
+    assert!(
+        matches!(err, DecodeError::Version { found: 99, .. }),
+        "{err:?}"
+    );
     assert!(err.to_string().contains("sayzen/bot/sim/cmd"));
 }
 
@@ -142,14 +154,20 @@ fn wrong_version_is_a_typed_error_naming_the_key() {
 fn wrong_version_with_another_shape_still_says_version() {
     let bytes = br#"{"header":{"version":7},"shape":"changed"}"#;
     let err = decode::<Action>("k", bytes).unwrap_err();
-    assert!(matches!(err, DecodeError::Version { found: 7, .. }), "{err:?}");
+    assert!(
+        matches!(err, DecodeError::Version { found: 7, .. }),
+        "{err:?}"
+    );
 }
 
 #[test]
 fn malformed_payload_names_key_and_schema() {
     let err = decode::<Observation>("sayzen/bot/sim/obs", b"{\"header\": 3").unwrap_err();
     let text = err.to_string();
-    assert!(text.contains("sayzen/bot/sim/obs") && text.contains("sayzen.Observation"), "{text}");
+    assert!(
+        text.contains("sayzen/bot/sim/obs") && text.contains("sayzen.Observation"),
+        "{text}"
+    );
     let err = decode::<Action>("k", &[0xff, 0xfe]).unwrap_err();
     assert!(matches!(err, DecodeError::Malformed { .. }));
 }
@@ -160,7 +178,12 @@ fn every_schema_is_json_with_a_title() {
         let v: serde_json::Value = serde_json::from_str(&text).unwrap();
         assert!(v.get("title").is_some(), "{name} has no title");
     }
-    for name in ["foxglove.SceneUpdate", "foxglove.FrameTransforms", "foxglove.RawImage", "foxglove.Log"] {
+    for name in [
+        "foxglove.SceneUpdate",
+        "foxglove.FrameTransforms",
+        "foxglove.RawImage",
+        "foxglove.Log",
+    ] {
         let v: serde_json::Value = serde_json::from_str(&schema_text(name).unwrap()).unwrap();
         assert_eq!(v["title"], name);
     }

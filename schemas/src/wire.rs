@@ -36,7 +36,9 @@ pub enum DecodeError {
         reason: String,
     },
     /// The payload is well formed but carries another schema version.
-    #[error("{schema} payload on `{key}` has schema version {found}, this build speaks {expected}")]
+    #[error(
+        "{schema} payload on `{key}` has schema version {found}, this build speaks {expected}"
+    )]
     Version {
         /// Key expression the payload arrived on.
         key: String,

@@ -169,10 +169,7 @@ mod tests {
 
     #[test]
     fn ik_reaches_a_downward_pose() {
-        let target = Isometry3::from_parts(
-            Translation3::new(0.05, 0.45, 0.10),
-            down_with_yaw(0.3),
-        );
+        let target = Isometry3::from_parts(Translation3::new(0.05, 0.45, 0.10), down_with_yaw(0.3));
         let q = inverse(&target, &home_seed(), 200);
         let got = forward(&q);
         assert!((got.translation.vector - target.translation.vector).norm() < 1e-4);

@@ -2,8 +2,8 @@
 //! pixel against the colliders. Colour is the collider's colour with Lambert shading;
 //! depth is metres along the optical axis (0 where the ray hits nothing).
 
-use base64::Engine;
 use ::nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
+use base64::Engine;
 use rapier3d::prelude::*;
 use sayzen_schemas::CameraImage;
 
@@ -89,19 +89,24 @@ impl Camera {
             )));
         }
         if !(cfg.fov_y_deg > 1.0 && cfg.fov_y_deg < 170.0) {
-            return Err(SimError::BadConfig("camera field of view must be in (1°, 170°)".into()));
+            return Err(SimError::BadConfig(
+                "camera field of view must be in (1°, 170°)".into(),
+            ));
         }
         let eye = Vector3::from(cfg.eye);
         let forward = (Vector3::from(cfg.target) - eye).normalize();
         let right = forward.cross(&Vector3::z());
-        if !(right.norm() > 1e-6) {
-            return Err(SimError::BadConfig("camera must not look straight up or down".into()));
+        if right.norm().is_nan() || right.norm() <= 1e-6 {
+            return Err(SimError::BadConfig(
+                "camera must not look straight up or down".into(),
+            ));
         }
         let right = right.normalize();
         let down = forward.cross(&right);
         // Optical frame: x right, y down, z forward.
         let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[right, down, forward]));
-        let world_from_camera = Isometry3::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&rot));
+        let world_from_camera =
+            Isometry3::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&rot));
         let f = (cfg.height as f64 / 2.0) / (cfg.fov_y_deg.to_radians() / 2.0).tan();
         let mut rays = Vec::with_capacity((cfg.width * cfg.height) as usize);
         for v in 0..cfg.height {

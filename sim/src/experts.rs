@@ -43,7 +43,10 @@ impl Task {
         if t == "place it in the middle" {
             return Some(Task::PlaceAt(Zone::Middle));
         }
-        if let Some(z) = t.strip_prefix("place it at the ").and_then(|r| r.strip_suffix(" side")) {
+        if let Some(z) = t
+            .strip_prefix("place it at the ")
+            .and_then(|r| r.strip_suffix(" side"))
+        {
             return Zone::parse(z.trim()).map(Task::PlaceAt);
         }
         if let Some(y) = t.strip_prefix("place it in the ") {
@@ -116,7 +119,11 @@ pub struct Expert {
 
 fn toward(from: &Vector3<f64>, to: &Vector3<f64>, max: f64) -> [f64; 3] {
     let d = to - from;
-    [d.x.clamp(-max, max), d.y.clamp(-max, max), d.z.clamp(-max, max)]
+    [
+        d.x.clamp(-max, max),
+        d.y.clamp(-max, max),
+        d.z.clamp(-max, max),
+    ]
 }
 
 fn action(d: [f64; 3], suction: bool) -> Step {
@@ -159,7 +166,8 @@ pub fn free_spot(state: &WorldState, zone: Zone, held: &str) -> Option<[f64; 2]>
     });
     cands.into_iter().find(|p| {
         state.objects.iter().filter(|o| o.name != held).all(|o| {
-            let d = ((o.pose.position[0] - p[0]).powi(2) + (o.pose.position[1] - p[1]).powi(2)).sqrt();
+            let d =
+                ((o.pose.position[0] - p[0]).powi(2) + (o.pose.position[1] - p[1]).powi(2)).sqrt();
             match o.kind {
                 ObjectKind::Block => d > 0.065,
                 ObjectKind::Bowl => d > BOWL_RADIUS + 0.04,
@@ -246,7 +254,10 @@ impl Expert {
                         self.phase = Phase::Approach;
                         continue;
                     }
-                    return action(toward(&tip, &Vector3::new(tip.x, tip.y, top + 0.08), self.max_step), false);
+                    return action(
+                        toward(&tip, &Vector3::new(tip.x, tip.y, top + 0.08), self.max_step),
+                        false,
+                    );
                 }
                 Phase::Approach => {
                     if (tip.xy() - p.xy()).norm() < 0.004 && (tip.z - above.z).abs() < 0.03 {
@@ -271,14 +282,21 @@ impl Expert {
                         return action([0.0, 0.0, 0.03], false);
                     }
                     let goal = Vector3::new(p.x, p.y, top - 0.002);
-                    let step = if tip.z - top < 0.03 { 0.01 } else { self.max_step };
+                    let step = if tip.z - top < 0.03 {
+                        0.01
+                    } else {
+                        self.max_step
+                    };
                     return action(toward(&tip, &goal, step), true);
                 }
                 Phase::Lift => {
                     if tip.z >= TRAVEL_Z - 0.02 {
                         return Step::Done;
                     }
-                    return action(toward(&tip, &Vector3::new(tip.x, tip.y, TRAVEL_Z), self.max_step), true);
+                    return action(
+                        toward(&tip, &Vector3::new(tip.x, tip.y, TRAVEL_Z), self.max_step),
+                        true,
+                    );
                 }
                 Phase::Release(_) | Phase::Retreat => {
                     self.phase = Phase::Rise;
@@ -299,7 +317,9 @@ impl Expert {
         // Where to put it, and how high the held block's bottom must come to.
         let (spot, floor) = match task {
             Task::PlaceIn(y) => match state.objects.iter().find(|o| &o.name == y) {
-                Some(o) if o.kind == ObjectKind::Bowl => ([o.pose.position[0], o.pose.position[1]], BOWL_BASE),
+                Some(o) if o.kind == ObjectKind::Bowl => {
+                    ([o.pose.position[0], o.pose.position[1]], BOWL_BASE)
+                }
                 Some(_) => return Step::Failed(format!("the {y} is not a bowl")),
                 None => return Step::Failed(format!("there is no {y} on the table")),
             },
@@ -308,9 +328,10 @@ impl Expert {
                     return Step::Failed(format!("cannot place the {y} on itself"));
                 }
                 match state.objects.iter().find(|o| &o.name == y) {
-                    Some(o) if o.kind == ObjectKind::Block => {
-                        ([o.pose.position[0], o.pose.position[1]], o.pose.position[2] + BLOCK_HALF)
-                    }
+                    Some(o) if o.kind == ObjectKind::Block => (
+                        [o.pose.position[0], o.pose.position[1]],
+                        o.pose.position[2] + BLOCK_HALF,
+                    ),
                     Some(o) => ([o.pose.position[0], o.pose.position[1]], BOWL_BASE),
                     None => return Step::Failed(format!("there is no {y} on the table")),
                 }
@@ -328,7 +349,8 @@ impl Expert {
         };
         let held_now = state.held.as_deref() == Some(held.as_str());
         let release_tip_z = *self.release_z.get_or_insert_with(|| {
-            let obj_bottom = position(state, &held).map_or(tip.z - 2.0 * BLOCK_HALF, |p| p.z - BLOCK_HALF);
+            let obj_bottom =
+                position(state, &held).map_or(tip.z - 2.0 * BLOCK_HALF, |p| p.z - BLOCK_HALF);
             floor + 0.008 + (tip.z - obj_bottom).max(0.0)
         });
         let target = Vector3::new(spot[0], spot[1], TRAVEL_Z);
@@ -342,7 +364,10 @@ impl Expert {
                         self.phase = Phase::Approach;
                         continue;
                     }
-                    return action(toward(&tip, &Vector3::new(tip.x, tip.y, TRAVEL_Z), self.max_step), true);
+                    return action(
+                        toward(&tip, &Vector3::new(tip.x, tip.y, TRAVEL_Z), self.max_step),
+                        true,
+                    );
                 }
                 Phase::Approach => {
                     if !held_now {
@@ -365,7 +390,11 @@ impl Expert {
                         continue;
                     }
                     let goal = Vector3::new(spot[0], spot[1], release_tip_z);
-                    let step = if tip.z - release_tip_z < 0.03 { 0.01 } else { self.max_step };
+                    let step = if tip.z - release_tip_z < 0.03 {
+                        0.01
+                    } else {
+                        self.max_step
+                    };
                     return action(toward(&tip, &goal, step), true);
                 }
                 Phase::Release(n) => {
@@ -433,12 +462,15 @@ pub struct ExpertReport {
 
 /// A random scene for episode `seed`: 2 to 4 blocks and 1 or 2 bowls of distinct colours.
 pub fn random_scene(seed: u64) -> SceneSpec {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5a17_e5);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x005a_17e5);
     let mut colors: Vec<&str> = COLORS.iter().map(|c| c.0).collect();
     colors.shuffle(&mut rng);
     let blocks = rng.gen_range(2..=4);
     let bowls = rng.gen_range(1..=2);
-    let mut objects: Vec<String> = colors[..blocks].iter().map(|c| format!("{c} block")).collect();
+    let mut objects: Vec<String> = colors[..blocks]
+        .iter()
+        .map(|c| format!("{c} block"))
+        .collect();
     colors.shuffle(&mut rng);
     objects.extend(colors[..bowls].iter().map(|c| format!("{c} bowl")));
     SceneSpec {
@@ -463,8 +495,16 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
     for e in 0..episodes as u64 {
         let scene = random_scene(e);
         let mut rng = ChaCha8Rng::seed_from_u64(e);
-        let blocks: Vec<&String> = scene.objects.iter().filter(|o| o.ends_with("block")).collect();
-        let bowls: Vec<&String> = scene.objects.iter().filter(|o| o.ends_with("bowl")).collect();
+        let blocks: Vec<&String> = scene
+            .objects
+            .iter()
+            .filter(|o| o.ends_with("block"))
+            .collect();
+        let bowls: Vec<&String> = scene
+            .objects
+            .iter()
+            .filter(|o| o.ends_with("bowl"))
+            .collect();
         let x = blocks[rng.gen_range(0..blocks.len())].clone();
         let others: Vec<&&String> = blocks.iter().filter(|b| ***b != x).collect();
         let places = [
@@ -483,7 +523,11 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
             if ok {
                 r.successes += 1;
             } else if r.failures.len() < 5 {
-                r.failures.push(format!("episode {e}: {}: {}", task.text(), why.unwrap_or_else(|| "goal predicate false".into())));
+                r.failures.push(format!(
+                    "episode {e}: {}: {}",
+                    task.text(),
+                    why.unwrap_or_else(|| "goal predicate false".into())
+                ));
             }
             ok
         };
@@ -494,7 +538,10 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
         }
         for (k, task) in places.iter().enumerate() {
             // Each place starts from the same held state: re-run the pick on a fresh world.
-            let mut w = World::new(SimConfig::without_camera(), &scene).expect("scene laid out once already");
+            // Deterministic, so it reaches the held state the first pick reached.
+            let Ok(mut w) = World::new(SimConfig::without_camera(), &scene) else {
+                continue;
+            };
             run(&mut w, &mut Expert::new(pick.clone()));
             if w.held() != Some(x.as_str()) {
                 continue;
@@ -504,8 +551,16 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
         }
     }
     for (k, r) in reports.iter_mut().enumerate() {
-        r.success_rate = if r.episodes > 0 { r.successes as f64 / r.episodes as f64 } else { 0.0 };
-        r.mean_ticks = if r.episodes > 0 { ticks[k] as f64 / r.episodes as f64 } else { 0.0 };
+        r.success_rate = if r.episodes > 0 {
+            r.successes as f64 / r.episodes as f64
+        } else {
+            0.0
+        };
+        r.mean_ticks = if r.episodes > 0 {
+            ticks[k] as f64 / r.episodes as f64
+        } else {
+            0.0
+        };
     }
     reports
 }

@@ -28,7 +28,13 @@ pub enum Zone {
 }
 
 /// All zones, in a fixed order.
-pub const ZONES: [Zone; 5] = [Zone::Left, Zone::Right, Zone::Top, Zone::Bottom, Zone::Middle];
+pub const ZONES: [Zone; 5] = [
+    Zone::Left,
+    Zone::Right,
+    Zone::Top,
+    Zone::Bottom,
+    Zone::Middle,
+];
 
 /// Distance from the centre line a zone starts at.
 pub const ZONE_EDGE: f64 = 0.08;
@@ -152,7 +158,9 @@ impl Predicate {
                 _ => false,
             },
             Predicate::On(a, b) => match (find(a), find(b)) {
-                (Some(a), Some(b)) if a.name != b.name && b.kind == ObjectKind::Block && !held(&a.name) => {
+                (Some(a), Some(b))
+                    if a.name != b.name && b.kind == ObjectKind::Block && !held(&a.name) =>
+                {
                     let [ax, ay, az] = a.pose.position;
                     let [bx, by, bz] = b.pose.position;
                     let r = ((ax - bx).powi(2) + (ay - by).powi(2)).sqrt();
@@ -179,10 +187,23 @@ mod tests {
 
     #[test]
     fn predicates_parse_and_print() {
-        for t in ["in(blue block, green bowl)", "on(red block, blue block)", "held(red block)", "at(red block, left)"] {
+        for t in [
+            "in(blue block, green bowl)",
+            "on(red block, blue block)",
+            "held(red block)",
+            "at(red block, left)",
+        ] {
             assert_eq!(Predicate::parse(t).unwrap().to_string(), t);
         }
-        for bad in ["in(a)", "held(a, b)", "at(a, nowhere)", "near(a, b)", "in(a, b", "", "in(, b)"] {
+        for bad in [
+            "in(a)",
+            "held(a, b)",
+            "at(a, nowhere)",
+            "near(a, b)",
+            "in(a, b",
+            "",
+            "in(, b)",
+        ] {
             assert!(Predicate::parse(bad).is_err(), "{bad:?}");
         }
     }

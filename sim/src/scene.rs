@@ -79,7 +79,14 @@ pub fn parse_object(name: &str) -> Result<ObjectSpec, SimError> {
         }
     };
     Ok(ObjectSpec {
-        name: format!("{color} {}", if kind == ObjectKind::Block { "block" } else { "bowl" }),
+        name: format!(
+            "{color} {}",
+            if kind == ObjectKind::Block {
+                "block"
+            } else {
+                "bowl"
+            }
+        ),
         color: color.to_string(),
         kind,
     })
@@ -198,9 +205,18 @@ mod tests {
     #[test]
     fn layouts_are_seeded_and_do_not_overlap() {
         let scene = SceneSpec {
-            objects: ["red block", "blue block", "yellow block", "green block", "pink block", "gray block", "green bowl", "red bowl"]
-                .map(String::from)
-                .to_vec(),
+            objects: [
+                "red block",
+                "blue block",
+                "yellow block",
+                "green block",
+                "pink block",
+                "gray block",
+                "green bowl",
+                "red bowl",
+            ]
+            .map(String::from)
+            .to_vec(),
             seed: 7,
             poses: None,
         };
@@ -209,7 +225,12 @@ mod tests {
         for (i, (s, p)) in a.iter().enumerate() {
             for (t, q) in &a[..i] {
                 let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
-                assert!(d >= footprint(s.kind) + footprint(t.kind), "{} / {}", s.name, t.name);
+                assert!(
+                    d >= footprint(s.kind) + footprint(t.kind),
+                    "{} / {}",
+                    s.name,
+                    t.name
+                );
             }
         }
     }

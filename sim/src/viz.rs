@@ -82,7 +82,8 @@ pub fn scene_update(world: &World, stamp_ns: u64) -> SceneUpdate {
                 for k in 0..8 {
                     let theta = k as f64 * std::f64::consts::PI / 4.0;
                     let local = Isometry3::from_parts(
-                        Vector3::new(mid * theta.cos(), mid * theta.sin(), BOWL_HEIGHT / 2.0).into(),
+                        Vector3::new(mid * theta.cos(), mid * theta.sin(), BOWL_HEIGHT / 2.0)
+                            .into(),
                         UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta),
                     );
                     e.cubes.push(CubePrimitive {
@@ -98,7 +99,8 @@ pub fn scene_update(world: &World, stamp_ns: u64) -> SceneUpdate {
     let mut arm = entity(stamp, "arm");
     for (pose, r, len) in world.link_poses() {
         // Our links run along their local y; Foxglove's cylinders along z.
-        let y_from_z = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2);
+        let y_from_z =
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -std::f64::consts::FRAC_PI_2);
         arm.cylinders.push(CylinderPrimitive {
             pose: fpose(&(pose * Isometry3::from_parts(Vector3::zeros().into(), y_from_z))),
             size: v(2.0 * r, 2.0 * r, len),

@@ -123,10 +123,13 @@ fn home_joints(world_from_base: &Isometry3<f64>) -> Joints {
 impl World {
     /// A world reset to `scene`.
     pub fn new(cfg: SimConfig, scene: &SceneSpec) -> Result<World, SimError> {
-        let world_from_base = Isometry3::translation(BASE_IN_WORLD[0], BASE_IN_WORLD[1], BASE_IN_WORLD[2]);
+        let world_from_base =
+            Isometry3::translation(BASE_IN_WORLD[0], BASE_IN_WORLD[1], BASE_IN_WORLD[2]);
         let camera = cfg.camera.clone().map(Camera::new).transpose()?;
         if !(cfg.control_hz.is_finite() && cfg.control_hz > 0.0 && cfg.substeps > 0) {
-            return Err(SimError::BadConfig("control rate and substeps must be positive".into()));
+            return Err(SimError::BadConfig(
+                "control rate and substeps must be positive".into(),
+            ));
         }
         let mut world = World {
             cfg,
@@ -152,7 +155,8 @@ impl World {
         let layout = scene::layout(scene)?;
         let mut phys = PhysicsWorld::new();
         phys.gravity = Vector::new(0.0, 0.0, -9.81);
-        phys.integration_parameters.dt = (1.0 / (self.cfg.control_hz * self.cfg.substeps as f64)) as f32;
+        phys.integration_parameters.dt =
+            (1.0 / (self.cfg.control_hz * self.cfg.substeps as f64)) as f32;
 
         let env = InteractionGroups::new(G_ENV, G_OBJ, InteractionTestMode::And);
         let table = phys.insert_body(RigidBodyBuilder::fixed());
@@ -171,8 +175,11 @@ impl World {
         for (i, &(a, b, r)) in LINKS.iter().enumerate() {
             let cup = i == LINKS.len() - 1;
             let pose = link_pose(&frames[a], &frames[b]);
-            let body = phys.insert_body(RigidBodyBuilder::kinematic_position_based().pose(pose_to_glam(&pose)));
-            let half = (frames[b].translation.vector - frames[a].translation.vector).norm() as f32 / 2.0;
+            let body = phys.insert_body(
+                RigidBodyBuilder::kinematic_position_based().pose(pose_to_glam(&pose)),
+            );
+            let half =
+                (frames[b].translation.vector - frames[a].translation.vector).norm() as f32 / 2.0;
             let groups = if cup {
                 InteractionGroups::new(G_CUP, G_OBJ, InteractionTestMode::And)
             } else {
@@ -184,9 +191,11 @@ impl World {
                 ColliderBuilder::capsule_y(half, r)
             };
             phys.insert_collider(
-                shape
-                    .collision_groups(groups)
-                    .user_data(pack_rgb(if cup { CUP_RGB } else { ARM_RGB })),
+                shape.collision_groups(groups).user_data(pack_rgb(if cup {
+                    CUP_RGB
+                } else {
+                    ARM_RGB
+                })),
                 Some(body),
             );
             links.push(body);
@@ -195,7 +204,8 @@ impl World {
         let mut objects = Vec::new();
         for (spec, [x, y, yaw]) in layout {
             let color = pack_rgb(scene::rgb(&spec.color).unwrap_or([0.5; 3]));
-            let groups = InteractionGroups::new(G_OBJ, G_ENV | G_OBJ | G_CUP, InteractionTestMode::And);
+            let groups =
+                InteractionGroups::new(G_OBJ, G_ENV | G_OBJ | G_CUP, InteractionTestMode::And);
             let body = match spec.kind {
                 ObjectKind::Block => {
                     let body = phys.insert_body(
@@ -222,7 +232,10 @@ impl World {
                         RigidBodyBuilder::fixed().translation(Vector::new(x as f32, y as f32, 0.0)),
                     );
                     for c in bowl_colliders() {
-                        phys.insert_collider(c.collision_groups(groups).user_data(color), Some(body));
+                        phys.insert_collider(
+                            c.collision_groups(groups).user_data(color),
+                            Some(body),
+                        );
                     }
                     body
                 }
@@ -267,7 +280,10 @@ impl World {
     }
 
     fn world_frames(&self, q: &Joints) -> Vec<Isometry3<f64>> {
-        arm::frames(q).iter().map(|f| self.world_from_base * f).collect()
+        arm::frames(q)
+            .iter()
+            .map(|f| self.world_from_base * f)
+            .collect()
     }
 
     /// Pose of the cup tip in the world frame.
@@ -294,7 +310,12 @@ impl World {
     pub fn objects(&self) -> Vec<(ObjectSpec, Isometry3<f64>)> {
         self.objects
             .iter()
-            .map(|o| (o.spec.clone(), pose_to_na(self.phys.bodies[o.body].position())))
+            .map(|o| {
+                (
+                    o.spec.clone(),
+                    pose_to_na(self.phys.bodies[o.body].position()),
+                )
+            })
             .collect()
     }
 
@@ -303,7 +324,12 @@ impl World {
     pub fn step(&mut self, action: &Action) {
         let clip = |v: f64, m: f64| if v.is_finite() { v.clamp(-m, m) } else { 0.0 };
         let [mx, my, mz, myaw] = self.cfg.max_step;
-        let d = [clip(action.dx, mx), clip(action.dy, my), clip(action.dz, mz), clip(action.dyaw, myaw)];
+        let d = [
+            clip(action.dx, mx),
+            clip(action.dy, my),
+            clip(action.dz, mz),
+            clip(action.dyaw, myaw),
+        ];
 
         // Release first, so a dropped object falls during this tick.
         if !action.suction {
@@ -324,16 +350,16 @@ impl World {
         let dt = self.phys.integration_parameters.dt as f64;
         let q_start = self.q;
         for _ in 0..self.cfg.substeps {
-            for i in 0..DOF {
-                let max = arm::MAX_VELOCITY[i] * dt;
-                self.q[i] += (goal[i] - self.q[i]).clamp(-max, max);
+            for ((q, g), v) in self.q.iter_mut().zip(goal.iter()).zip(arm::MAX_VELOCITY) {
+                let max = v * dt;
+                *q += (g - *q).clamp(-max, max);
             }
             self.place_links();
             self.phys.step();
         }
         let tick_dt = 1.0 / self.cfg.control_hz;
-        for i in 0..DOF {
-            self.qd[i] = (self.q[i] - q_start[i]) / tick_dt;
+        for ((qd, q), q0) in self.qd.iter_mut().zip(self.q.iter()).zip(q_start.iter()) {
+            *qd = (q - q0) / tick_dt;
         }
         if self.suction && self.held.is_none() {
             self.try_grasp();
@@ -349,7 +375,8 @@ impl World {
         }
         if let Some(h) = self.held {
             let pose = frames[DOF + 1] * h.tool_from_object;
-            self.phys.bodies[self.objects[h.object].body].set_next_kinematic_position(pose_to_glam(&pose));
+            self.phys.bodies[self.objects[h.object].body]
+                .set_next_kinematic_position(pose_to_glam(&pose));
         }
     }
 
@@ -412,16 +439,31 @@ impl World {
         for v in self.q.iter().chain(self.qd.iter()) {
             h.update(v.to_bits().to_le_bytes());
         }
-        h.update([self.suction as u8, self.held.map_or(255, |h| h.object as u8)]);
-        let bodies = self.links.iter().chain(self.objects.iter().map(|o| &o.body));
+        h.update([
+            self.suction as u8,
+            self.held.map_or(255, |h| h.object as u8),
+        ]);
+        let bodies = self
+            .links
+            .iter()
+            .chain(self.objects.iter().map(|o| &o.body));
         for &b in bodies {
             let body = &self.phys.bodies[b];
             let p = body.position();
             for v in [
-                p.translation.x, p.translation.y, p.translation.z,
-                p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w,
-                body.linvel().x, body.linvel().y, body.linvel().z,
-                body.angvel().x, body.angvel().y, body.angvel().z,
+                p.translation.x,
+                p.translation.y,
+                p.translation.z,
+                p.rotation.x,
+                p.rotation.y,
+                p.rotation.z,
+                p.rotation.w,
+                body.linvel().x,
+                body.linvel().y,
+                body.linvel().z,
+                body.angvel().x,
+                body.angvel().y,
+                body.angvel().z,
             ] {
                 h.update(v.to_bits().to_le_bytes());
             }
@@ -463,8 +505,15 @@ impl World {
 
     /// What the robot senses now, with the camera image if the world has a camera.
     pub fn observe(&self, header: Header) -> Observation {
+        self.observe_with_frame(header).0
+    }
+
+    /// [`World::observe`], also handing back the rendered frame so a caller that
+    /// draws it elsewhere (the Foxglove camera view) does not ray-cast twice.
+    pub fn observe_with_frame(&self, header: Header) -> (Observation, Option<Frame>) {
+        let frame = self.render();
         let tool = self.world_from_tool();
-        Observation {
+        let obs = Observation {
             header,
             tick: self.tick,
             sim_time: self.sim_time(),
@@ -479,8 +528,9 @@ impl World {
                 suction: self.suction,
                 holding: self.held().map(str::to_string),
             },
-            camera: self.render().map(|f| f.to_message()),
-        }
+            camera: frame.as_ref().map(Frame::to_message),
+        };
+        (obs, frame)
     }
 
     /// World poses of the arm's links with their radius and length, for drawing.
@@ -513,26 +563,37 @@ fn link_pose(from: &Isometry3<f64>, to: &Isometry3<f64>) -> Isometry3<f64> {
     let a = from.translation.vector;
     let b = to.translation.vector;
     let dir = b - a;
-    let rot = UnitQuaternion::rotation_between(&Vector3::y(), &dir)
-        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    let rot = UnitQuaternion::rotation_between(&Vector3::y(), &dir).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
     Isometry3::from_parts(Translation3::from((a + b) / 2.0), rot)
 }
 
 /// The colliders of a bowl in its own frame: a round base and eight wall segments.
 fn bowl_colliders() -> Vec<ColliderBuilder> {
-    let mut out = vec![ColliderBuilder::cylinder((BOWL_BASE / 2.0) as f32, BOWL_RADIUS as f32)
-        .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
-        .translation(Vector::new(0.0, 0.0, (BOWL_BASE / 2.0) as f32))
-        .friction(0.6)];
+    let mut out = vec![
+        ColliderBuilder::cylinder((BOWL_BASE / 2.0) as f32, BOWL_RADIUS as f32)
+            .rotation(Vector::new(std::f32::consts::FRAC_PI_2, 0.0, 0.0))
+            .translation(Vector::new(0.0, 0.0, (BOWL_BASE / 2.0) as f32))
+            .friction(0.6),
+    ];
     let mid = BOWL_RADIUS - BOWL_WALL / 2.0;
     let half_len = mid * (std::f64::consts::PI / 8.0).tan() + BOWL_WALL / 2.0;
     for k in 0..8 {
         let theta = k as f64 * std::f64::consts::PI / 4.0;
         out.push(
-            ColliderBuilder::cuboid((BOWL_WALL / 2.0) as f32, half_len as f32, (BOWL_HEIGHT / 2.0) as f32)
-                .rotation(Vector::new(0.0, 0.0, theta as f32))
-                .translation(vec_to_glam(&Vector3::new(mid * theta.cos(), mid * theta.sin(), BOWL_HEIGHT / 2.0)))
-                .friction(0.6),
+            ColliderBuilder::cuboid(
+                (BOWL_WALL / 2.0) as f32,
+                half_len as f32,
+                (BOWL_HEIGHT / 2.0) as f32,
+            )
+            .rotation(Vector::new(0.0, 0.0, theta as f32))
+            .translation(vec_to_glam(&Vector3::new(
+                mid * theta.cos(),
+                mid * theta.sin(),
+                BOWL_HEIGHT / 2.0,
+            )))
+            .friction(0.6),
         );
     }
     out
@@ -594,12 +655,23 @@ mod tests {
         let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
         for v in [1e9, -1e9, f64::NAN, f64::INFINITY, 0.5] {
             for _ in 0..5 {
-                w.step(&Action { dx: v, dy: -v, dz: v, dyaw: v, suction: true, ..Default::default() });
+                w.step(&Action {
+                    dx: v,
+                    dy: -v,
+                    dz: v,
+                    dyaw: v,
+                    suction: true,
+                    ..Default::default()
+                });
             }
         }
         let p = w.world_from_tool().translation.vector;
         for (axis, [lo, hi]) in WORKSPACE.iter().enumerate() {
-            assert!(p[axis] >= lo - 0.05 && p[axis] <= hi + 0.05, "axis {axis}: {}", p[axis]);
+            assert!(
+                p[axis] >= lo - 0.05 && p[axis] <= hi + 0.05,
+                "axis {axis}: {}",
+                p[axis]
+            );
         }
         assert!(w.joints().iter().all(|q| q.is_finite()));
     }
@@ -608,8 +680,18 @@ mod tests {
     fn bad_scenes_are_refused_and_change_nothing() {
         let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
         let before = w.state_hash();
-        for bad in [vec![], vec!["teal block".to_string()], vec!["red block".into(), "red block".into()]] {
-            assert!(w.reset(&SceneSpec { objects: bad, seed: 0, poses: None }).is_err());
+        for bad in [
+            vec![],
+            vec!["teal block".to_string()],
+            vec!["red block".into(), "red block".into()],
+        ] {
+            assert!(w
+                .reset(&SceneSpec {
+                    objects: bad,
+                    seed: 0,
+                    poses: None
+                })
+                .is_err());
         }
         assert_eq!(w.state_hash(), before);
     }
@@ -618,7 +700,10 @@ mod tests {
     fn suction_holds_only_from_the_top_face_and_lets_go() {
         let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
         // Suction on in mid air holds nothing.
-        w.step(&Action { suction: true, ..Default::default() });
+        w.step(&Action {
+            suction: true,
+            ..Default::default()
+        });
         assert_eq!(w.held(), None);
         let (ticks, failure) = run(&mut w, &mut Expert::new(Task::Pick("red block".into())));
         assert_eq!(failure, None, "after {ticks} ticks");
@@ -628,20 +713,40 @@ mod tests {
         let (_, failure) = run(&mut w, &mut Expert::new(Task::PlaceIn("green bowl".into())));
         assert_eq!(failure, None);
         assert_eq!(w.held(), None);
-        assert!(Predicate::parse("in(red block, green bowl)").unwrap().holds(&w.state(Header::new("t"))));
+        assert!(Predicate::parse("in(red block, green bowl)")
+            .unwrap()
+            .holds(&w.state(Header::new("t"))));
     }
 
     #[test]
     fn the_camera_sees_the_table_and_the_objects() {
         let w = World::new(SimConfig::default(), &scene()).unwrap();
         let f = w.render().unwrap();
-        assert_eq!((f.width, f.height, f.rgb.len(), f.depth.len()), (64, 64, 64 * 64 * 3, 64 * 64));
+        assert_eq!(
+            (f.width, f.height, f.rgb.len(), f.depth.len()),
+            (64, 64, 64 * 64 * 3, 64 * 64)
+        );
         let hit = f.depth.iter().filter(|d| **d > 0.0).count();
         assert!(hit > 64 * 64 / 2, "only {hit} pixels hit something");
-        assert!(f.depth.iter().all(|d| d.is_finite() && *d >= 0.0 && *d < 3.0));
+        assert!(f
+            .depth
+            .iter()
+            .all(|d| d.is_finite() && *d >= 0.0 && *d < 3.0));
         // Some pixels are strongly blue (the blue block) and some green (the bowl).
-        let px = |i: usize| [f.rgb[3 * i] as i32, f.rgb[3 * i + 1] as i32, f.rgb[3 * i + 2] as i32];
-        assert!((0..4096).any(|i| { let [r, g, b] = px(i); b > r + 60 && b > g + 40 }));
-        assert!((0..4096).any(|i| { let [r, g, b] = px(i); g > r + 50 && g > b + 40 }));
+        let px = |i: usize| {
+            [
+                f.rgb[3 * i] as i32,
+                f.rgb[3 * i + 1] as i32,
+                f.rgb[3 * i + 2] as i32,
+            ]
+        };
+        assert!((0..4096).any(|i| {
+            let [r, g, b] = px(i);
+            b > r + 60 && b > g + 40
+        }));
+        assert!((0..4096).any(|i| {
+            let [r, g, b] = px(i);
+            g > r + 50 && g > b + 40
+        }));
     }
 }
