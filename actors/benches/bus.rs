@@ -84,7 +84,7 @@ async fn round_trips(quick: bool) {
 
     // The skill side, sayzen path: decode the observation, answer with an action.
     let obs_sub = b.declare_subscriber(keys.sim_obs()).await.unwrap();
-    let cmd_pub = b.declare_publisher(keys.sim_cmd()).await.unwrap();
+    let cmd_pub = sayzen::bus::publisher(&b, keys.sim_cmd()).await.unwrap();
     let skill = tokio::spawn(async move {
         let mut seq = 0;
         while let Ok(sample) = obs_sub.recv_async().await {
@@ -101,7 +101,9 @@ async fn round_trips(quick: bool) {
     });
     // The skill side, bare path: answer the same bytes back without looking.
     let ping_sub = b.declare_subscriber("bench/ping").await.unwrap();
-    let pong_pub = b.declare_publisher("bench/pong").await.unwrap();
+    let pong_pub = sayzen::bus::publisher(&b, "bench/pong".into())
+        .await
+        .unwrap();
     let back = act_bytes.clone();
     let echo = tokio::spawn(async move {
         while let Ok(_sample) = ping_sub.recv_async().await {
@@ -111,9 +113,11 @@ async fn round_trips(quick: bool) {
         }
     });
 
-    let obs_pub = a.declare_publisher(keys.sim_obs()).await.unwrap();
+    let obs_pub = sayzen::bus::publisher(&a, keys.sim_obs()).await.unwrap();
     let cmd_sub = a.declare_subscriber(keys.sim_cmd()).await.unwrap();
-    let ping_pub = a.declare_publisher("bench/ping").await.unwrap();
+    let ping_pub = sayzen::bus::publisher(&a, "bench/ping".into())
+        .await
+        .unwrap();
     let pong_sub = a.declare_subscriber("bench/pong").await.unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;
 
@@ -194,7 +198,7 @@ async fn soak(seconds: u64) {
     let mut pubs = Vec::new();
     for k in 0..CHANNELS {
         let key = format!("{}/bench/ch{k}", keys.prefix());
-        pubs.push(publisher.declare_publisher(key).await.unwrap());
+        pubs.push(sayzen::bus::publisher(&publisher, key).await.unwrap());
     }
     let mut stampers: Vec<Stamper> = (0..CHANNELS)
         .map(|k| Stamper::new(format!("bench{k}")))

@@ -6,6 +6,8 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, bail, Result};
 use sayzen_schemas::{decode, encode, ActorStatus, DecodeError, ErrorReply, Header, Message};
+use zenoh::pubsub::Publisher;
+use zenoh::qos::CongestionControl;
 use zenoh::query::Query;
 use zenoh::Session;
 
@@ -164,10 +166,28 @@ async fn fetch<R: Message>(
     }
 }
 
-/// Publishes one message on `key`.
+/// Publishes one message on `key`, reliably (see [`publisher`]).
 pub async fn put<T: Message>(session: &Session, key: &str, msg: &T) -> Result<()> {
+    put_bytes(session, key, encode(msg)).await
+}
+
+/// Publishes raw bytes on `key`, reliably (see [`publisher`]).
+pub async fn put_bytes(session: &Session, key: &str, bytes: Vec<u8>) -> Result<()> {
     session
-        .put(key, encode(msg))
+        .put(key, bytes)
+        .congestion_control(CongestionControl::Block)
         .await
         .map_err(|e| anyhow!("publish {key}: {e}"))
+}
+
+/// Declares a publisher on `key` that blocks rather than drops when the network is
+/// congested. zenoh's default drops a sample whose queue is full; sayzen's traffic is
+/// small and every message must reach the recorder, so a slow link slows the sender
+/// instead of losing data.
+pub async fn publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(|e| anyhow!("declare publisher {key}: {e}"))
 }

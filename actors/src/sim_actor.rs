@@ -55,7 +55,7 @@ pub async fn run(
         .declare_token(keys.alive("sim", &session.zid().to_string()))
         .await
         .map_err(z)?;
-    let obs_pub = session.declare_publisher(keys.sim_obs()).await.map_err(z)?;
+    let obs_pub = bus::publisher(&session, keys.sim_obs()).await?;
     let cmd_sub = session
         .declare_subscriber(keys.sim_cmd())
         .await
@@ -173,14 +173,14 @@ async fn publish_viz(
     ];
     for (key, bytes) in puts {
         if let Ok(bytes) = bytes {
-            if let Err(e) = session.put(&key, bytes).await {
+            if let Err(e) = bus::put_bytes(session, &key, bytes).await {
                 tracing::warn!("publish {key}: {e}");
             }
         }
     }
     if let Some(frame) = frame {
         if let Ok(bytes) = serde_json::to_vec(&viz::raw_image(&frame, stamp)) {
-            if let Err(e) = session.put(keys.viz_camera(), bytes).await {
+            if let Err(e) = bus::put_bytes(session, &keys.viz_camera(), bytes).await {
                 tracing::warn!("publish viz/camera: {e}");
             }
         }

@@ -201,7 +201,7 @@ async fn run_goal(
         .declare_subscriber(keys.sim_obs())
         .await
         .map_err(z)?;
-    let cmd_pub = session.declare_publisher(keys.sim_cmd()).await.map_err(z)?;
+    let cmd_pub = bus::publisher(session, keys.sim_cmd()).await?;
     let actor = format!("skills/{skill}");
     let mut cmd_stamp = Stamper::new(actor.clone());
     let mut fb_stamp = Stamper::new(actor.clone());

@@ -1,15 +1,15 @@
 //! Recorder throughput beside a bare `mcap::Writer` loop, in one process.
 //!
 //! Both loops write the same payloads (a sayzen header, then data taken from a pool of
-//! seeded random bytes so zstd cannot just repeat the previous message) to 10 channels of
-//! a file on disk, with zstd chunks of the recorder's default size. The recorder also
-//! parses each header, counts gaps and flushes on its one-second timer.
+//! seeded random bytes so zstd cannot just repeat the previous message) to 10 channels,
+//! with zstd chunks of the recorder's default size, into a sink that discards the bytes
+//! (so the page cache does not add its noise). The recorder also parses each header,
+//! counts gaps, keeps per-channel stats and flushes on its one-second timer.
 //!
 //! `cargo bench -p sayzen-recorder --bench recorder [-- --quick]`
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::BufWriter;
+use std::io::{Seek, SeekFrom, Write};
 use std::time::Instant;
 
 use mcap::records::MessageHeader;
@@ -108,8 +108,38 @@ impl Run {
     }
 }
 
-fn bare(path: &str, size: usize, n: u64, pool: &[u8]) -> Run {
-    let file = BufWriter::with_capacity(1 << 20, File::create(path).unwrap());
+/// A sink that keeps no bytes, only its length: both loops write here, so the table
+/// compares CPU work (encoding, zstd, bookkeeping) without the page cache's noise.
+#[derive(Default)]
+struct Null {
+    pos: u64,
+    len: u64,
+}
+
+impl Write for Null {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.pos += buf.len() as u64;
+        self.len = self.len.max(self.pos);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Seek for Null {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        self.pos = match to {
+            SeekFrom::Start(p) => p,
+            SeekFrom::End(d) => self.len.saturating_add_signed(d),
+            SeekFrom::Current(d) => self.pos.saturating_add_signed(d),
+        };
+        Ok(self.pos)
+    }
+}
+
+fn bare(size: usize, n: u64, pool: &[u8]) -> Run {
+    let file = Null::default();
     let defaults = RecorderConfig::default();
     let opts = WriteOptions::new()
         .compression(Some(Compression::Zstd))
@@ -157,8 +187,8 @@ fn bare(path: &str, size: usize, n: u64, pool: &[u8]) -> Run {
     }
 }
 
-fn recorder(path: &str, size: usize, n: u64, pool: &[u8]) -> Run {
-    let mut rec = Recorder::create(path, RecorderConfig::default()).unwrap();
+fn recorder(size: usize, n: u64, pool: &[u8]) -> Run {
+    let mut rec = Recorder::new(Null::default(), "null", RecorderConfig::default()).unwrap();
     let keys: Vec<String> = (0..CHANNELS)
         .map(|k| format!("sayzen/bot/bench/ch{k}"))
         .collect();
@@ -184,39 +214,43 @@ fn recorder(path: &str, size: usize, n: u64, pool: &[u8]) -> Run {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
-    let dir = std::env::temp_dir().join(format!("sayzen-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
     let pool = pool(32 << 20);
-    let rounds = if quick { 1 } else { 3 };
+    let rounds = if quick { 1 } else { 7 };
+    println!("{rounds} paired rounds, order alternating; median rates; ratio = median of the per-round ratios (min–max)");
     println!("| payload | messages | bare mcap::Writer msg/s | bare MB/s | sayzen Recorder msg/s | Recorder MB/s | ratio |");
     println!("|---|---|---|---|---|---|---|");
-    for (size, n) in [(100usize, 1_000_000u64), (16 * 1024, 40_000)] {
+    for (size, n) in [(100usize, 500_000u64), (16 * 1024, 20_000)] {
         let n = if quick { n / 10 } else { n };
-        let path = |what: &str| {
-            dir.join(format!("{what}-{size}.mcap"))
-                .display()
-                .to_string()
-        };
-        // Alternate the two, keep each one's best round.
-        let (mut b, mut r) = (Vec::new(), Vec::new());
-        for _ in 0..rounds {
-            b.push(bare(&path("bare"), size, n, &pool));
-            r.push(recorder(&path("rec"), size, n, &pool));
+        // Pairs of runs, the order swapped every round.
+        let (mut b, mut r, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+        for round in 0..rounds {
+            let (x, y) = if round % 2 == 0 {
+                let x = bare(size, n, &pool);
+                (x, recorder(size, n, &pool))
+            } else {
+                let y = recorder(size, n, &pool);
+                (bare(size, n, &pool), y)
+            };
+            ratios.push(y.rate() / x.rate());
+            b.push(x);
+            r.push(y);
         }
-        let best = |v: Vec<Run>| {
-            v.into_iter()
-                .max_by(|x, y| x.rate().total_cmp(&y.rate()))
-                .unwrap()
+        ratios.sort_by(f64::total_cmp);
+        let median = |v: &mut Vec<Run>| {
+            v.sort_by(|x, y| x.rate().total_cmp(&y.rate()));
+            v.swap_remove(v.len() / 2)
         };
-        let (b, r) = (best(b), best(r));
+        let (b, r) = (median(&mut b), median(&mut r));
         println!(
-            "| {size} B | {n} | {:.0} | {:.1} | {:.0} | {:.1} | {:.2} |",
+            "| {} B | {n} | {:.0} | {:.1} | {:.0} | {:.1} | {:.2} ({:.2}–{:.2}) |",
+            b.bytes / b.messages,
             b.rate(),
             b.mb_per_s(),
             r.rate(),
             r.mb_per_s(),
-            r.rate() / b.rate()
+            ratios[ratios.len() / 2],
+            ratios[0],
+            ratios[ratios.len() - 1]
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -54,6 +54,9 @@ fn script() -> Vec<Action> {
     actions
 }
 
+/// Fresh worlds per timed round (world building is not timed).
+const REPEATS: usize = 20;
+
 #[derive(Clone, Copy)]
 enum Row {
     Physics,
@@ -71,23 +74,27 @@ fn measure(row: Row, camera: Option<CameraConfig>, actions: &[Action], rounds: u
     let mut best = 0.0f64;
     let mut sink = 0usize;
     for _ in 0..rounds {
-        let mut world = World::new(cfg.clone(), &scene()).expect("scene");
-        let start = Instant::now();
-        for a in actions {
-            match row {
-                Row::Physics => world.step(a),
-                Row::Observe => {
-                    world.step(a);
-                    sink += world.observe(Header::new("sim")).tick as usize;
+        let mut elapsed = 0.0;
+        for _ in 0..REPEATS {
+            let mut world = World::new(cfg.clone(), &scene()).expect("scene");
+            let start = Instant::now();
+            for a in actions {
+                match row {
+                    Row::Physics => world.step(a),
+                    Row::Observe => {
+                        world.step(a);
+                        sink += world.observe(Header::new("sim")).tick as usize;
+                    }
+                    Row::ObserveEncode => {
+                        world.step(a);
+                        sink += encode(&world.observe(Header::new("sim"))).len();
+                    }
+                    Row::RenderOnly => sink += world.render().map_or(0, |f| f.rgb.len()),
                 }
-                Row::ObserveEncode => {
-                    world.step(a);
-                    sink += encode(&world.observe(Header::new("sim"))).len();
-                }
-                Row::RenderOnly => sink += world.render().map_or(0, |f| f.rgb.len()),
             }
+            elapsed += start.elapsed().as_secs_f64();
         }
-        best = best.max(actions.len() as f64 / start.elapsed().as_secs_f64());
+        best = best.max((REPEATS * actions.len()) as f64 / elapsed);
     }
     std::hint::black_box(sink);
     best
@@ -106,7 +113,7 @@ fn main() {
         })
     };
     println!(
-        "{} ticks of pick + place, {} physics steps per tick, control {hz} Hz; best of {rounds}",
+        "{} ticks of pick + place ({REPEATS} fresh worlds per round), {} physics steps per tick, control {hz} Hz; best of {rounds} rounds",
         actions.len(),
         SimConfig::default().substeps
     );

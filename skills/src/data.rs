@@ -1,0 +1,266 @@
+//! Demonstrations for the learned skills: the scripted experts in random scenes, each
+//! tick's observation and action, with a paraphrase of the skill text.
+//!
+//! Held out of every training scene: purple blocks and orange bowls (purple appears only
+//! as a bowl, orange only as a block), so the generalisation tests see colour words the
+//! policy never saw in that role.
+
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sayzen_schemas::{Action, Header, Observation, SceneSpec};
+use sayzen_sim::experts::{Expert, Step, Task};
+use sayzen_sim::predicates::ZONES;
+use sayzen_sim::scene::COLORS;
+use sayzen_sim::{SimConfig, World};
+use serde::Deserialize;
+
+/// The frozen phrasings (`skills/data/paraphrases.json`).
+pub const PARAPHRASES: &str = include_str!("../data/paraphrases.json");
+
+/// Which colours a scene may use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Colours {
+    /// Training colours: no purple block, no orange bowl.
+    Training,
+    /// Held out: every scene has a purple block or an orange bowl, and the task uses it.
+    HeldOut,
+}
+
+/// The skill a sample teaches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Skill {
+    /// `pick up the X`.
+    Pick,
+    /// `place it in / on / at …`.
+    Place,
+}
+
+impl Skill {
+    /// The skill's name on the bus.
+    pub fn name(self) -> &'static str {
+        match self {
+            Skill::Pick => "pick",
+            Skill::Place => "place",
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct Phrasings {
+    pick: Vec<String>,
+    place_in: Vec<String>,
+    place_on: Vec<String>,
+    place_at: Vec<String>,
+    place_middle: Vec<String>,
+}
+
+/// Paraphrases of skill texts.
+pub struct Paraphraser {
+    p: Phrasings,
+}
+
+impl Paraphraser {
+    /// The frozen phrasings.
+    pub fn new() -> Paraphraser {
+        Paraphraser {
+            // A file compiled into the binary and checked by a test.
+            p: serde_json::from_str(PARAPHRASES).unwrap_or(Phrasings {
+                pick: vec!["pick up the {x}".into()],
+                place_in: vec!["place it in the {x}".into()],
+                place_on: vec!["place it on the {x}".into()],
+                place_at: vec!["place it at the {zone} side".into()],
+                place_middle: vec!["place it in the middle".into()],
+            }),
+        }
+    }
+
+    /// Every phrasing of `task` (the canonical skill text first).
+    pub fn all(&self, task: &Task) -> Vec<String> {
+        let fill = |ts: &[String], x: &str| -> Vec<String> {
+            let mut out = Vec::new();
+            for t in ts {
+                out.push(t.replace("{x}", x));
+                if x.ends_with(" block") {
+                    out.push(t.replace("{x}", &x.replace(" block", " cube")));
+                }
+            }
+            out
+        };
+        match task {
+            Task::Pick(x) => fill(&self.p.pick, x),
+            Task::PlaceIn(y) => fill(&self.p.place_in, y),
+            Task::PlaceOn(y) => fill(&self.p.place_on, y),
+            Task::PlaceAt(sayzen_sim::Zone::Middle) => self.p.place_middle.clone(),
+            Task::PlaceAt(z) => self
+                .p
+                .place_at
+                .iter()
+                .map(|t| t.replace("{zone}", z.name()))
+                .collect(),
+        }
+    }
+
+    /// One phrasing of `task`, drawn by `rng`; the canonical text half of the time.
+    pub fn draw(&self, task: &Task, rng: &mut impl Rng) -> String {
+        let all = self.all(task);
+        if rng.gen_bool(0.5) || all.len() == 1 {
+            task.text()
+        } else {
+            all[rng.gen_range(1..all.len())].clone()
+        }
+    }
+}
+
+impl Default for Paraphraser {
+    fn default() -> Self {
+        Paraphraser::new()
+    }
+}
+
+/// A scene for episode `seed` under `colours`: 2 to 4 blocks, 1 or 2 bowls, distinct
+/// colours per kind.
+pub fn scene(seed: u64, colours: Colours) -> SceneSpec {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0da7_a5e7);
+    let all: Vec<&str> = COLORS.iter().map(|c| c.0).collect();
+    let mut block_colours: Vec<&str> = all.iter().copied().filter(|c| *c != "purple").collect();
+    let mut bowl_colours: Vec<&str> = all.iter().copied().filter(|c| *c != "orange").collect();
+    block_colours.shuffle(&mut rng);
+    bowl_colours.shuffle(&mut rng);
+    let blocks = rng.gen_range(2..=4);
+    let bowls = rng.gen_range(1..=2);
+    let mut objects: Vec<String> = block_colours[..blocks]
+        .iter()
+        .map(|c| format!("{c} block"))
+        .collect();
+    objects.extend(bowl_colours[..bowls].iter().map(|c| format!("{c} bowl")));
+    if colours == Colours::HeldOut {
+        // Swap one block for purple, or one bowl for orange (each half the time).
+        if rng.gen_bool(0.5) {
+            objects[0] = "purple block".into();
+        } else {
+            objects[blocks] = "orange bowl".into();
+        }
+    }
+    SceneSpec {
+        objects,
+        seed,
+        poses: None,
+    }
+}
+
+/// One tick of a demonstration.
+#[derive(Clone, Debug)]
+pub struct Sample {
+    /// What the policy sees.
+    pub obs: Observation,
+    /// The phrasing of the skill text the episode was given.
+    pub text: String,
+    /// What the expert did.
+    pub action: Action,
+    /// The expert judged the task done at this observation (the action is a no-op).
+    pub terminate: bool,
+}
+
+/// A demonstration: one skill run by its expert.
+#[derive(Clone, Debug)]
+pub struct Episode {
+    /// The skill.
+    pub skill: Skill,
+    /// The task in the skill's own words.
+    pub task: Task,
+    /// Its samples in order.
+    pub samples: Vec<Sample>,
+    /// The task's predicate held at the end.
+    pub success: bool,
+}
+
+/// Draws the task of episode `seed`: a pick of a random block or, for places, the block
+/// to hold and where to put it (preferring the held-out colour when `colours` asks).
+pub fn task_of(scene: &SceneSpec, skill: Skill, rng: &mut impl Rng) -> (String, Task) {
+    let blocks: Vec<&String> = scene.objects.iter().filter(|o| o.ends_with("block")).collect();
+    let bowls: Vec<&String> = scene.objects.iter().filter(|o| o.ends_with("bowl")).collect();
+    let held_out = |o: &&&String| o.starts_with("purple") || o.starts_with("orange");
+    let x = blocks
+        .iter()
+        .find(held_out)
+        .copied()
+        .unwrap_or(blocks[rng.gen_range(0..blocks.len())])
+        .clone();
+    match skill {
+        Skill::Pick => (x.clone(), Task::Pick(x)),
+        Skill::Place => {
+            let others: Vec<&&String> = blocks.iter().filter(|b| ***b != x).collect();
+            let task = match bowls.iter().find(held_out) {
+                Some(b) => Task::PlaceIn((*b).clone()),
+                None => match rng.gen_range(0..4) {
+                    0 | 1 => Task::PlaceIn(bowls[rng.gen_range(0..bowls.len())].clone()),
+                    2 => Task::PlaceOn((*others[rng.gen_range(0..others.len())]).clone()),
+                    _ => Task::PlaceAt(ZONES[rng.gen_range(0..ZONES.len())]),
+                },
+            };
+            (x, task)
+        }
+    }
+}
+
+/// Records the expert doing `skill` in episode `seed`. For places, the pick that comes
+/// first runs unrecorded. `max_ticks` bounds each run.
+pub fn demonstrate(
+    cfg: &SimConfig,
+    seed: u64,
+    skill: Skill,
+    colours: Colours,
+    phrases: &Paraphraser,
+    max_ticks: u32,
+) -> Option<Episode> {
+    let scene = scene(seed, colours);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    let (x, task) = task_of(&scene, skill, &mut rng);
+    let mut world = World::new(cfg.clone(), &scene).ok()?;
+    if skill == Skill::Place {
+        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
+        if world.held() != Some(x.as_str()) {
+            return None;
+        }
+    }
+    let text = phrases.draw(&task, &mut rng);
+    let mut expert = Expert::new(task.clone());
+    let mut samples = Vec::new();
+    let mut suction = world.held().is_some();
+    for _ in 0..max_ticks {
+        let obs = world.observe(Header::new("data"));
+        match expert.act(&world.state(Header::new("data"))) {
+            Step::Act(a) => {
+                suction = a.suction;
+                world.step(&a);
+                samples.push(Sample {
+                    obs,
+                    text: text.clone(),
+                    action: a,
+                    terminate: false,
+                });
+            }
+            Step::Done => {
+                samples.push(Sample {
+                    obs,
+                    text: text.clone(),
+                    action: Action {
+                        suction,
+                        ..Default::default()
+                    },
+                    terminate: true,
+                });
+                break;
+            }
+            Step::Failed(_) => return None,
+        }
+    }
+    let success = task.goal(&x).holds(&world.state(Header::new("data")));
+    Some(Episode {
+        skill,
+        task,
+        samples,
+        success,
+    })
+}
