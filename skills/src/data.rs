@@ -178,8 +178,16 @@ pub struct Episode {
 /// Draws the task of episode `seed`: a pick of a random block or, for places, the block
 /// to hold and where to put it (preferring the held-out colour when `colours` asks).
 pub fn task_of(scene: &SceneSpec, skill: Skill, rng: &mut impl Rng) -> (String, Task) {
-    let blocks: Vec<&String> = scene.objects.iter().filter(|o| o.ends_with("block")).collect();
-    let bowls: Vec<&String> = scene.objects.iter().filter(|o| o.ends_with("bowl")).collect();
+    let blocks: Vec<&String> = scene
+        .objects
+        .iter()
+        .filter(|o| o.ends_with("block"))
+        .collect();
+    let bowls: Vec<&String> = scene
+        .objects
+        .iter()
+        .filter(|o| o.ends_with("bowl"))
+        .collect();
     let held_out = |o: &&&String| o.starts_with("purple") || o.starts_with("orange");
     let x = blocks
         .iter()
@@ -205,7 +213,9 @@ pub fn task_of(scene: &SceneSpec, skill: Skill, rng: &mut impl Rng) -> (String, 
 }
 
 /// Records the expert doing `skill` in episode `seed`. For places, the pick that comes
-/// first runs unrecorded. `max_ticks` bounds each run.
+/// first runs unrecorded. `max_ticks` bounds each run. With `noise` > 0, each executed
+/// step is perturbed by up to that fraction of the largest step (the recorded label
+/// stays the expert's own action).
 pub fn demonstrate(
     cfg: &SimConfig,
     seed: u64,
@@ -213,6 +223,7 @@ pub fn demonstrate(
     colours: Colours,
     phrases: &Paraphraser,
     max_ticks: u32,
+    noise: f64,
 ) -> Option<Episode> {
     let scene = scene(seed, colours);
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
@@ -233,7 +244,19 @@ pub fn demonstrate(
         match expert.act(&world.state(Header::new("data"))) {
             Step::Act(a) => {
                 suction = a.suction;
-                world.step(&a);
+                // DART-style: the label is the expert's action; what runs may be
+                // perturbed, so the data visits states off the expert's own path.
+                let mut run = a.clone();
+                if noise > 0.0 {
+                    let mut jitter = |v: &mut f64, max: f64| {
+                        *v += noise * max * (rng.gen::<f64>() * 2.0 - 1.0);
+                    };
+                    jitter(&mut run.dx, 0.05);
+                    jitter(&mut run.dy, 0.05);
+                    jitter(&mut run.dz, 0.05);
+                    jitter(&mut run.dyaw, 0.4);
+                }
+                world.step(&run);
                 samples.push(Sample {
                     obs,
                     text: text.clone(),

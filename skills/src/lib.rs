@@ -1,8 +1,16 @@
-//! sayzen's skills: the instruction encoder, the model cache, and (next) the
-//! language-conditioned policies and their value functions.
+//! sayzen's skills: the instruction encoder, the model cache, demonstrations from the
+//! scripted experts, and the language-conditioned policy networks with their training.
 
+pub mod data;
 pub mod encoder;
+pub mod features;
 pub mod models;
+pub mod params;
+pub mod pipeline;
+pub mod plot;
+pub mod policy;
+pub mod runner;
+pub mod train;
 
 #[cfg(test)]
 mod tests;

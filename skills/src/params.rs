@@ -1,0 +1,108 @@
+//! Parameters of a network: created from a seed (so the same seed gives the same
+//! weights; candle's own CPU initialisers draw from an unseeded generator) or loaded from
+//! a safetensors file, in one fixed order.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+use candle_core::{DType, Device, Result, Tensor, Var};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// How a new parameter starts.
+#[derive(Clone, Copy, Debug)]
+pub enum Init {
+    /// Uniform in ±1/√fan_in (PyTorch's default for linear and conv layers).
+    FanIn(usize),
+    /// All zeros (FiLM projections, so they start as the identity).
+    Zeros,
+}
+
+/// The parameters of one network.
+pub struct Params {
+    vars: BTreeMap<String, Var>,
+    loaded: Option<HashMap<String, Tensor>>,
+    rng: ChaCha8Rng,
+    device: Device,
+}
+
+impl Params {
+    /// Fresh parameters drawn from `seed`.
+    pub fn seeded(seed: u64) -> Params {
+        Params {
+            vars: BTreeMap::new(),
+            loaded: None,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            device: Device::Cpu,
+        }
+    }
+
+    /// Parameters read from a safetensors file.
+    pub fn load(path: &Path) -> Result<Params> {
+        let loaded = candle_core::safetensors::load(path, &Device::Cpu)?;
+        Ok(Params {
+            vars: BTreeMap::new(),
+            loaded: Some(loaded),
+            rng: ChaCha8Rng::seed_from_u64(0),
+            device: Device::Cpu,
+        })
+    }
+
+    /// The device tensors live on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// The parameter `name` of `shape`: loaded, or drawn by `init`.
+    pub fn get(&mut self, name: &str, shape: &[usize], init: Init) -> Result<Tensor> {
+        let t = match &self.loaded {
+            Some(map) => {
+                let t = map.get(name).ok_or_else(|| {
+                    candle_core::Error::Msg(format!("no tensor {name:?} in the weights file"))
+                })?;
+                if t.dims() != shape {
+                    return Err(candle_core::Error::Msg(format!(
+                        "tensor {name:?} is {:?} in the weights file, the network wants {shape:?}",
+                        t.dims()
+                    )));
+                }
+                t.to_dtype(DType::F32)?
+            }
+            None => {
+                let n: usize = shape.iter().product();
+                let values: Vec<f32> = match init {
+                    Init::Zeros => vec![0.0; n],
+                    Init::FanIn(fan_in) => {
+                        let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
+                        (0..n).map(|_| self.rng.gen_range(-bound..bound)).collect()
+                    }
+                };
+                Tensor::from_vec(values, shape, &self.device)?
+            }
+        };
+        let var = Var::from_tensor(&t)?;
+        let out = var.as_tensor().clone();
+        self.vars.insert(name.to_string(), var);
+        Ok(out)
+    }
+
+    /// Every parameter, in name order (for the optimiser).
+    pub fn vars(&self) -> Vec<Var> {
+        self.vars.values().cloned().collect()
+    }
+
+    /// Number of scalar parameters.
+    pub fn count(&self) -> usize {
+        self.vars.values().map(|v| v.elem_count()).sum()
+    }
+
+    /// Writes every parameter to a safetensors file.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let map: HashMap<String, Tensor> = self
+            .vars
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_tensor().clone()))
+            .collect();
+        candle_core::safetensors::save(&map, path)
+    }
+}

@@ -1,0 +1,354 @@
+//! `sayzen train`, as a pure function: demonstrations, training, closed-loop evaluation,
+//! and the files a trained skill is made of.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::Result;
+use sayzen_sim::SimConfig;
+use serde::Serialize;
+
+use crate::data::{demonstrate, Colours, Paraphraser, Skill};
+use crate::encoder::Encoder;
+use crate::plot::{self, Series};
+use crate::policy::{PolicyConfig, Variant};
+use crate::runner::{rollout, PolicyFile, Rollout, SkillPolicy};
+use crate::train::{fresh, train, Dataset, LossPoint, TrainConfig};
+
+/// What to train.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainSpec {
+    /// The skill.
+    #[serde(skip)]
+    pub skill: Skill,
+    /// The conditioning variant.
+    pub variant: Variant,
+    /// Seed of everything: scenes, noise, weights, batches.
+    pub seed: u64,
+    /// Demonstration episodes.
+    pub episodes: u64,
+    /// Share of demonstrations run with perturbed actions.
+    pub noisy_share: f64,
+    /// Size of those perturbations, as a share of the largest step.
+    pub noise: f64,
+    /// Optimiser settings.
+    pub train: TrainConfig,
+    /// Closed-loop evaluation episodes with training colours.
+    pub eval_training: u64,
+    /// Closed-loop evaluation episodes with held-out colours.
+    pub eval_held_out: u64,
+    /// Tick budget of one skill run.
+    pub max_ticks: u32,
+}
+
+impl TrainSpec {
+    /// The default recipe for `skill` and `variant`.
+    pub fn new(skill: Skill, variant: Variant, seed: u64) -> TrainSpec {
+        TrainSpec {
+            skill,
+            variant,
+            seed,
+            episodes: 1500,
+            noisy_share: 0.5,
+            noise: 0.3,
+            train: TrainConfig {
+                seed,
+                ..TrainConfig::default()
+            },
+            eval_training: 200,
+            eval_held_out: 100,
+            max_ticks: 60,
+        }
+    }
+}
+
+/// Closed-loop success of a set of episodes.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Success {
+    /// Episodes run.
+    pub episodes: u64,
+    /// Successes.
+    pub successes: u64,
+    /// Share.
+    pub rate: f64,
+    /// Episodes that ended by the terminate head.
+    pub terminated: u64,
+    /// First few failures.
+    pub failures: Vec<Rollout>,
+}
+
+/// What `sayzen train` writes as `<skill>-<variant>.report.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    /// Skill.
+    pub skill: String,
+    /// Recipe.
+    pub spec: TrainSpec,
+    /// Network.
+    pub config: PolicyConfig,
+    /// Parameters.
+    pub parameters: usize,
+    /// Demonstration samples.
+    pub samples: usize,
+    /// Distinct instruction phrasings seen in training.
+    pub phrasings: usize,
+    /// Seconds spent generating data, training and evaluating.
+    pub seconds: [f64; 3],
+    /// The loss every 10 steps (mean over those steps).
+    pub loss: Vec<LossPoint>,
+    /// Training colours.
+    pub training: Success,
+    /// Held-out colours (purple blocks, orange bowls).
+    pub held_out: Success,
+}
+
+/// Progress: a stage name, done, total.
+pub type Progress<'a> = &'a mut dyn FnMut(&str, u64, u64);
+
+/// Generates demonstrations of `spec` (two threads; the result does not depend on
+/// their timing).
+pub fn demonstrations(spec: &TrainSpec, progress: Progress) -> Vec<crate::data::Episode> {
+    let phrases = Paraphraser::new();
+    let cfg = SimConfig::default();
+    let seeds: Vec<u64> = (0..spec.episodes)
+        .map(|e| spec.seed.wrapping_mul(1_000_003).wrapping_add(e))
+        .collect();
+    let noisy = |seed: u64| {
+        // Which episodes are perturbed: a fixed share by seed.
+        (seed.wrapping_mul(0x9e37_79b9) % 1000) as f64 / 1000.0 < spec.noisy_share
+    };
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let halves: Vec<Vec<crate::data::Episode>> = std::thread::scope(|s| {
+        let handles: Vec<_> = seeds
+            .chunks(seeds.len().div_ceil(2).max(1))
+            .map(|chunk| {
+                let (phrases, cfg, done) = (&phrases, &cfg, &done);
+                s.spawn(move || {
+                    chunk
+                        .iter()
+                        .filter_map(|&seed| {
+                            let noise = if noisy(seed) { spec.noise } else { 0.0 };
+                            let ep = demonstrate(
+                                cfg,
+                                seed,
+                                spec.skill,
+                                Colours::Training,
+                                phrases,
+                                spec.max_ticks,
+                                noise,
+                            );
+                            done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            ep
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        let mut out = Vec::new();
+        loop {
+            let n = done.load(std::sync::atomic::Ordering::Relaxed);
+            progress("demonstrations", n, spec.episodes);
+            if handles.iter().all(|h| h.is_finished()) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+        for h in handles {
+            out.push(h.join().unwrap_or_default());
+        }
+        out
+    });
+    halves.into_iter().flatten().collect()
+}
+
+/// Success of `policy` over closed-loop runs of the episodes `seeds`.
+pub fn evaluate(
+    policy: &SkillPolicy,
+    encoder: &Encoder,
+    skill: Skill,
+    colours: Colours,
+    seeds: std::ops::Range<u64>,
+    max_ticks: u32,
+    progress: Progress,
+) -> Result<Success> {
+    let episodes = seeds.end.saturating_sub(seeds.start);
+    let first_seed = seeds.start;
+    let mut s = Success::default();
+    let mut embed = |t: &str| {
+        encoder
+            .embed(t)
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))
+    };
+    let stage = match colours {
+        Colours::Training => "evaluation (training colours)",
+        Colours::HeldOut => "evaluation (held-out colours)",
+    };
+    for k in 0..episodes {
+        progress(stage, k, episodes);
+        let Some(r) = rollout(
+            policy,
+            &mut embed,
+            first_seed + k,
+            skill,
+            colours,
+            max_ticks,
+        )?
+        else {
+            continue;
+        };
+        s.episodes += 1;
+        s.terminated += r.terminated as u64;
+        if r.success {
+            s.successes += 1;
+        } else if s.failures.len() < 8 {
+            s.failures.push(r);
+        }
+    }
+    progress(stage, episodes, episodes);
+    s.rate = if s.episodes > 0 {
+        s.successes as f64 / s.episodes as f64
+    } else {
+        0.0
+    };
+    Ok(s)
+}
+
+/// Seeds of evaluation episodes start here, far from the demonstrations' seeds.
+pub const EVAL_SEED: u64 = 1 << 40;
+
+/// Paths of a trained skill's files in `dir`.
+pub fn paths(dir: &Path, skill: Skill, variant: Variant) -> [PathBuf; 4] {
+    let stem = format!("{}-{}", skill.name(), variant.name());
+    [
+        dir.join(format!("{stem}.safetensors")),
+        dir.join(format!("{stem}.json")),
+        dir.join(format!("{stem}.report.json")),
+        dir.join(format!("{stem}.loss.png")),
+    ]
+}
+
+/// Runs the whole recipe and writes the weights, their config, the report and the loss
+/// curve into `dir`.
+pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) -> Result<Report> {
+    let msg = |e: std::io::Error| candle_core::Error::Msg(e.to_string());
+    std::fs::create_dir_all(dir).map_err(msg)?;
+    let t0 = Instant::now();
+    let episodes = demonstrations(spec, progress);
+    let mut data = Dataset::from_episodes(&episodes, 64);
+    drop(episodes);
+    data.embeddings = data
+        .texts
+        .iter()
+        .map(|t| encoder.embed(t))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+    let t_data = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let cfg = PolicyConfig::new(spec.variant);
+    let (policy, params) = fresh(&cfg, spec.seed)?;
+    let steps = spec.train.steps as u64;
+    let curve = train(&policy, params.vars(), &data, &spec.train, |p| {
+        if p.step % 10 == 0 {
+            progress("training", p.step as u64, steps);
+        }
+    })?;
+    progress("training", steps, steps);
+    let t_train = t1.elapsed().as_secs_f64();
+    let [weights, config, report_path, png] = paths(dir, spec.skill, spec.variant);
+    params.save(&weights)?;
+    let file = PolicyFile {
+        skill: spec.skill.name().to_string(),
+        config: cfg.clone(),
+    };
+    std::fs::write(
+        &config,
+        serde_json::to_string_pretty(&file).unwrap_or_default(),
+    )
+    .map_err(msg)?;
+
+    let t2 = Instant::now();
+    let skill_policy = SkillPolicy::new(policy);
+    let training = evaluate(
+        &skill_policy,
+        encoder,
+        spec.skill,
+        Colours::Training,
+        EVAL_SEED..EVAL_SEED + spec.eval_training,
+        spec.max_ticks,
+        progress,
+    )?;
+    let held_out = evaluate(
+        &skill_policy,
+        encoder,
+        spec.skill,
+        Colours::HeldOut,
+        EVAL_SEED..EVAL_SEED + spec.eval_held_out,
+        spec.max_ticks,
+        progress,
+    )?;
+    let t_eval = t2.elapsed().as_secs_f64();
+
+    let loss: Vec<LossPoint> = curve
+        .chunks(10)
+        .map(|c| {
+            let n = c.len() as f32;
+            LossPoint {
+                step: c[0].step,
+                total: c.iter().map(|p| p.total).sum::<f32>() / n,
+                action: c.iter().map(|p| p.action).sum::<f32>() / n,
+                suction: c.iter().map(|p| p.suction).sum::<f32>() / n,
+                terminate: c.iter().map(|p| p.terminate).sum::<f32>() / n,
+            }
+        })
+        .collect();
+    let pts = |f: fn(&LossPoint) -> f32| -> Vec<(f64, f64)> {
+        loss.iter().map(|p| (p.step as f64, f(p) as f64)).collect()
+    };
+    plot::write_png(
+        &png,
+        &[
+            Series {
+                label: "total",
+                points: pts(|p| p.total),
+                rgb: [20, 20, 20],
+            },
+            Series {
+                label: "action",
+                points: pts(|p| p.action),
+                rgb: [200, 40, 40],
+            },
+            Series {
+                label: "suction",
+                points: pts(|p| p.suction),
+                rgb: [40, 120, 200],
+            },
+            Series {
+                label: "terminate",
+                points: pts(|p| p.terminate),
+                rgb: [40, 160, 60],
+            },
+        ],
+        None,
+        false,
+    )
+    .map_err(msg)?;
+    let report = Report {
+        skill: spec.skill.name().to_string(),
+        spec: spec.clone(),
+        config: cfg,
+        parameters: params.count(),
+        samples: data.len(),
+        phrasings: data.texts.len(),
+        seconds: [t_data, t_train, t_eval],
+        loss,
+        training,
+        held_out,
+    };
+    std::fs::write(
+        &report_path,
+        serde_json::to_string_pretty(&report).unwrap_or_default(),
+    )
+    .map_err(msg)?;
+    Ok(report)
+}

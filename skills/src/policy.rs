@@ -1,0 +1,410 @@
+//! The skill policy: a small CNN over the RGB-D image plus proprioception, conditioned on
+//! the instruction, with an RT-1-style discretised action head.
+//!
+//! ```text
+//! image 4×64×64 ─ conv5×5/2 ─ FiLM ─ ReLU ─ conv3×3/2 ─ FiLM ─ ReLU ─ conv3×3/1 ─ FiLM ─ ReLU
+//!   ─ spatial softmax (x, y per channel) ┐
+//! proprioception (7) ────────────────────┴ linear ─ FiLM ─ ReLU ─ linear ─ ReLU ─ head
+//! head: dx, dy, dz, dyaw × 256 bins; suction (off, on); terminate (no, yes)
+//! ```
+//!
+//! FiLM (Perez et al. 2018): per channel, `γ(c) · x + β(c)` with `γ = 1 + W_γ c`,
+//! `β = W_β c`, both projections zero at start, so an untrained layer is the identity.
+//! Variants behind [`Variant`]: `film` (conditioning `c` = the 384-d instruction
+//! embedding); `xattn` (no FiLM: the embedding is the query of a 4-head attention over
+//! the 16×16 visual tokens, whose attended features and expected positions join the
+//! head's input); `onehot` (FiLM on a one-hot skill id instead of language: the
+//! no-language baseline).
+//!
+//! Actions are discretised (256 bins per dimension, cross-entropy against a Gaussian-
+//! smoothed target, σ = 1.5 bins): the expert's actions are multi-modal near the end of
+//! a motion (saturated steps, then small corrections) and a classification head keeps
+//! the modes apart where a regression head would average them.
+
+use candle_core::{DType, Module, Result, Tensor, D};
+use candle_nn::{Conv2d, Conv2dConfig, Linear};
+use serde::{Deserialize, Serialize};
+
+use crate::features::{BINS, CHANNELS, PROPRIO};
+use crate::params::{Init, Params};
+
+/// How the policy is conditioned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Variant {
+    /// FiLM layers on the instruction embedding.
+    Film,
+    /// Cross-attention: the instruction embedding queries the visual tokens.
+    Xattn,
+    /// FiLM on a one-hot skill id: no language.
+    Onehot,
+}
+
+impl Variant {
+    /// Parses `film`, `xattn`, `onehot`.
+    pub fn parse(s: &str) -> Option<Variant> {
+        match s {
+            "film" => Some(Variant::Film),
+            "xattn" => Some(Variant::Xattn),
+            "onehot" => Some(Variant::Onehot),
+            _ => None,
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Film => "film",
+            Variant::Xattn => "xattn",
+            Variant::Onehot => "onehot",
+        }
+    }
+}
+
+/// Number of one-hot skill ids of the `onehot` variant.
+pub const SKILL_IDS: usize = 4;
+
+/// Shape of a policy network.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicyConfig {
+    /// Conditioning.
+    pub variant: Variant,
+    /// Image side in pixels (square).
+    pub side: usize,
+    /// Channels of the three conv blocks.
+    pub channels: [usize; 3],
+    /// Width of the hidden layers.
+    pub hidden: usize,
+    /// Width of the conditioning vector (384 for language, [`SKILL_IDS`] for one-hot).
+    pub cond_dim: usize,
+}
+
+impl PolicyConfig {
+    /// The default network of `variant` for 64×64 images.
+    pub fn new(variant: Variant) -> PolicyConfig {
+        PolicyConfig {
+            variant,
+            side: 64,
+            channels: [16, 32, 32],
+            hidden: 256,
+            cond_dim: match variant {
+                Variant::Onehot => SKILL_IDS,
+                _ => crate::encoder::DIM,
+            },
+        }
+    }
+
+    /// Width of the head's output: 4 × bins, then suction (2), then terminate (2).
+    pub fn outputs(&self) -> usize {
+        4 * BINS + 4
+    }
+}
+
+/// `γ(c) · x + β(c)` per channel.
+struct Film {
+    gamma: Linear,
+    beta: Linear,
+}
+
+impl Film {
+    fn new(p: &mut Params, name: &str, cond: usize, channels: usize) -> Result<Film> {
+        let lin = |p: &mut Params, part: &str| -> Result<Linear> {
+            let w = p.get(
+                &format!("{name}.{part}.weight"),
+                &[channels, cond],
+                Init::Zeros,
+            )?;
+            let b = p.get(&format!("{name}.{part}.bias"), &[channels], Init::Zeros)?;
+            Ok(Linear::new(w, Some(b)))
+        };
+        Ok(Film {
+            gamma: lin(p, "gamma")?,
+            beta: lin(p, "beta")?,
+        })
+    }
+
+    /// `x` is (B, C, H, W) or (B, C); `cond` is (B, D).
+    fn forward(&self, x: &Tensor, cond: &Tensor) -> Result<Tensor> {
+        let mut g = (self.gamma.forward(cond)? + 1.0)?;
+        let mut b = self.beta.forward(cond)?;
+        if x.rank() == 4 {
+            g = g.unsqueeze(2)?.unsqueeze(3)?;
+            b = b.unsqueeze(2)?.unsqueeze(3)?;
+        }
+        x.broadcast_mul(&g)?.broadcast_add(&b)
+    }
+}
+
+fn linear(p: &mut Params, name: &str, inp: usize, out: usize) -> Result<Linear> {
+    let w = p.get(&format!("{name}.weight"), &[out, inp], Init::FanIn(inp))?;
+    let b = p.get(&format!("{name}.bias"), &[out], Init::FanIn(inp))?;
+    Ok(Linear::new(w, Some(b)))
+}
+
+fn conv(
+    p: &mut Params,
+    name: &str,
+    inp: usize,
+    out: usize,
+    k: usize,
+    stride: usize,
+) -> Result<Conv2d> {
+    let fan_in = inp * k * k;
+    let w = p.get(
+        &format!("{name}.weight"),
+        &[out, inp, k, k],
+        Init::FanIn(fan_in),
+    )?;
+    let b = p.get(&format!("{name}.bias"), &[out], Init::FanIn(fan_in))?;
+    let cfg = Conv2dConfig {
+        padding: k / 2,
+        stride,
+        ..Default::default()
+    };
+    Ok(Conv2d::new(w, Some(b), cfg))
+}
+
+/// Softmax over each channel's pixels, then the expected (x, y) in [-1, 1]: (B, C, H, W)
+/// to (B, 2C). Also returns the attention-free per-pixel grid for reuse.
+fn spatial_softmax(x: &Tensor, grid: &Tensor) -> Result<Tensor> {
+    let (b, c, h, w) = x.dims4()?;
+    let probs = candle_nn::ops::softmax_last_dim(&x.reshape((b, c, h * w))?)?;
+    // grid: (H·W, 2) → (B, C, 2)
+    probs.broadcast_matmul(grid)?.reshape((b, 2 * c))
+}
+
+/// The 4-head cross-attention of the `xattn` variant.
+struct CrossAttention {
+    query: Linear,
+    key: Linear,
+    heads: usize,
+    dim: usize,
+}
+
+impl CrossAttention {
+    /// `tokens` (B, N, C), `cond` (B, D), `grid` (N, 2) → (B, heads·(C + 2)).
+    fn forward(&self, tokens: &Tensor, cond: &Tensor, grid: &Tensor) -> Result<Tensor> {
+        let (b, n, _) = tokens.dims3()?;
+        let q = self
+            .query
+            .forward(cond)?
+            .reshape((b, self.heads, self.dim))?; // (B, h, d)
+        let k = self
+            .key
+            .forward(tokens)?
+            .reshape((b, n, self.heads, self.dim))?
+            .transpose(1, 2)?
+            .contiguous()?; // (B, h, N, d)
+        let scores = k
+            .matmul(&q.unsqueeze(3)?)?
+            .squeeze(3)?
+            .affine(1.0 / (self.dim as f64).sqrt(), 0.0)?
+            .contiguous()?; // (B, h, N)
+        let att = candle_nn::ops::softmax_last_dim(&scores)?;
+        let values = att.matmul(tokens)?; // (B, h, C)
+        let pos = att.broadcast_matmul(grid)?; // (B, h, 2)
+        Tensor::cat(&[values, pos], 2)?.flatten_from(1)
+    }
+}
+
+/// A policy network.
+pub struct Policy {
+    cfg: PolicyConfig,
+    convs: Vec<Conv2d>,
+    films: Vec<Film>,
+    xattn: Option<CrossAttention>,
+    fc1: Linear,
+    film_fc: Option<Film>,
+    fc2: Linear,
+    head: Linear,
+    grid: Tensor,
+}
+
+/// What the head says, decoded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    /// Bins of dx, dy, dz, dyaw.
+    pub bins: [usize; 4],
+    /// Probability that suction should be on.
+    pub suction: f32,
+    /// Probability that the skill is done.
+    pub terminate: f32,
+}
+
+impl Policy {
+    /// Builds the network of `cfg`, its parameters drawn from or read by `p`.
+    pub fn new(cfg: &PolicyConfig, p: &mut Params) -> Result<Policy> {
+        let [c1, c2, c3] = cfg.channels;
+        let convs = vec![
+            conv(p, "conv1", CHANNELS, c1, 5, 2)?,
+            conv(p, "conv2", c1, c2, 3, 2)?,
+            conv(p, "conv3", c2, c3, 3, 1)?,
+        ];
+        let filmed = cfg.variant != Variant::Xattn;
+        let mut films = Vec::new();
+        if filmed {
+            for (i, c) in cfg.channels.iter().enumerate() {
+                films.push(Film::new(p, &format!("film{}", i + 1), cfg.cond_dim, *c)?);
+            }
+        }
+        let side = cfg.side / 4;
+        let mut features = 2 * c3 + PROPRIO;
+        let xattn = if filmed {
+            None
+        } else {
+            let (heads, dim) = (4, 16);
+            features += heads * (c3 + 2);
+            Some(CrossAttention {
+                query: linear(p, "xattn.query", cfg.cond_dim, heads * dim)?,
+                key: linear(p, "xattn.key", c3, heads * dim)?,
+                heads,
+                dim,
+            })
+        };
+        let fc1 = linear(p, "fc1", features, cfg.hidden)?;
+        let film_fc = if filmed {
+            Some(Film::new(p, "film_fc", cfg.cond_dim, cfg.hidden)?)
+        } else {
+            None
+        };
+        let fc2 = linear(p, "fc2", cfg.hidden, cfg.hidden)?;
+        let head = linear(p, "head", cfg.hidden, cfg.outputs())?;
+        // Pixel centres in [-1, 1]: x to the right, y down the image.
+        let mut g = Vec::with_capacity(side * side * 2);
+        for row in 0..side {
+            for col in 0..side {
+                g.push((col as f32 + 0.5) / side as f32 * 2.0 - 1.0);
+                g.push((row as f32 + 0.5) / side as f32 * 2.0 - 1.0);
+            }
+        }
+        let grid = Tensor::from_vec(g, (side * side, 2), p.device())?;
+        Ok(Policy {
+            cfg: cfg.clone(),
+            convs,
+            films,
+            xattn,
+            fc1,
+            film_fc,
+            fc2,
+            head,
+            grid,
+        })
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &PolicyConfig {
+        &self.cfg
+    }
+
+    /// Logits (B, outputs) for images (B, 4, side, side), proprioception (B, 7) and
+    /// conditioning (B, cond_dim).
+    pub fn forward(&self, image: &Tensor, proprio: &Tensor, cond: &Tensor) -> Result<Tensor> {
+        let mut x = image.clone();
+        for (i, conv) in self.convs.iter().enumerate() {
+            x = conv.forward(&x)?;
+            if let Some(f) = self.films.get(i) {
+                x = f.forward(&x, cond)?;
+            }
+            x = x.relu()?;
+        }
+        let mut feats = vec![spatial_softmax(&x, &self.grid)?, proprio.clone()];
+        if let Some(xa) = &self.xattn {
+            let (b, c, h, w) = x.dims4()?;
+            let tokens = x.reshape((b, c, h * w))?.transpose(1, 2)?.contiguous()?;
+            feats.push(xa.forward(&tokens, cond, &self.grid)?);
+        }
+        let mut h = self.fc1.forward(&Tensor::cat(&feats, 1)?)?;
+        if let Some(f) = &self.film_fc {
+            h = f.forward(&h, cond)?;
+        }
+        let h = self.fc2.forward(&h.relu()?)?.relu()?;
+        self.head.forward(&h)
+    }
+
+    /// Decodes logits (B, outputs) into one decision per row.
+    pub fn decode(logits: &Tensor) -> Result<Vec<Decision>> {
+        let b = logits.dim(0)?;
+        let deltas = logits.narrow(1, 0, 4 * BINS)?.reshape((b, 4, BINS))?;
+        let bins = deltas.argmax(D::Minus1)?.to_vec2::<u32>()?;
+        let probs = |start: usize| -> Result<Vec<f32>> {
+            let p = candle_nn::ops::softmax_last_dim(&logits.narrow(1, start, 2)?.contiguous()?)?;
+            p.narrow(1, 1, 1)?.squeeze(1)?.to_vec1::<f32>()
+        };
+        let suction = probs(4 * BINS)?;
+        let terminate = probs(4 * BINS + 2)?;
+        Ok((0..b)
+            .map(|i| Decision {
+                bins: [
+                    bins[i][0] as usize,
+                    bins[i][1] as usize,
+                    bins[i][2] as usize,
+                    bins[i][3] as usize,
+                ],
+                suction: suction[i],
+                terminate: terminate[i],
+            })
+            .collect())
+    }
+}
+
+/// Training targets of a batch.
+pub struct Targets {
+    /// Smoothed bin distributions (B, 4, BINS).
+    pub bins: Tensor,
+    /// Suction on (1) or off (0), (B,).
+    pub suction: Tensor,
+    /// Done (1) or not (0), (B,).
+    pub terminate: Tensor,
+}
+
+/// Smoothing of the bin targets, in bins.
+pub const LABEL_SIGMA: f64 = 1.5;
+
+/// A Gaussian bump around `bin`, normalised, written into `out` (BINS values).
+pub fn smooth_label(bin: usize, out: &mut [f32]) {
+    let mut sum = 0.0;
+    for (j, o) in out.iter_mut().enumerate() {
+        let d = j as f64 - bin as f64;
+        let v = if d.abs() > 4.0 * LABEL_SIGMA {
+            0.0
+        } else {
+            (-0.5 * (d / LABEL_SIGMA).powi(2)).exp()
+        };
+        *o = v as f32;
+        sum += v;
+    }
+    for o in out.iter_mut() {
+        *o /= sum as f32;
+    }
+}
+
+/// The loss parts of a batch.
+pub struct Loss {
+    /// Sum of the parts, to minimise.
+    pub total: Tensor,
+    /// Cross-entropy of the four action dimensions (mean).
+    pub action: f32,
+    /// Cross-entropy of suction.
+    pub suction: f32,
+    /// Cross-entropy of terminate.
+    pub terminate: f32,
+}
+
+/// Cross-entropy of the head's logits against `t`.
+pub fn loss(logits: &Tensor, t: &Targets) -> Result<Loss> {
+    let b = logits.dim(0)?;
+    let deltas = logits.narrow(1, 0, 4 * BINS)?.reshape((b, 4, BINS))?;
+    let logp = candle_nn::ops::log_softmax(&deltas, D::Minus1)?;
+    let action = (logp * &t.bins)?.sum(D::Minus1)?.mean_all()?.neg()?;
+    let suction = candle_nn::loss::cross_entropy(&logits.narrow(1, 4 * BINS, 2)?, &t.suction)?;
+    let terminate =
+        candle_nn::loss::cross_entropy(&logits.narrow(1, 4 * BINS + 2, 2)?, &t.terminate)?;
+    let total = ((&action * 4.0)? + &suction + (&terminate * 2.0)?)?;
+    let scalar = |t: &Tensor| -> Result<f32> { t.to_dtype(DType::F32)?.to_scalar::<f32>() };
+    Ok(Loss {
+        action: scalar(&action)?,
+        suction: scalar(&suction)?,
+        terminate: scalar(&terminate)?,
+        total,
+    })
+}

@@ -1,0 +1,165 @@
+//! A trained policy at work: one observation in, one action out; and closed-loop
+//! evaluation of a skill in the sim.
+
+use std::path::Path;
+
+use candle_core::{Device, Result, Tensor};
+use sayzen_schemas::{Action, Header, Observation};
+use sayzen_sim::experts::{Expert, Task};
+use sayzen_sim::{SimConfig, World};
+use serde::{Deserialize, Serialize};
+
+use crate::data::{self, Colours, Paraphraser, Skill};
+use crate::features::{self, from_bin, MAX_STEP, PROPRIO};
+use crate::params::Params;
+use crate::policy::{Policy, PolicyConfig, Variant, SKILL_IDS};
+use crate::train::skill_id;
+
+/// A policy ready to act.
+pub struct SkillPolicy {
+    policy: Policy,
+    /// Probability above which the terminate head ends the skill.
+    pub terminate_threshold: f32,
+}
+
+/// The JSON file written beside the weights.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PolicyFile {
+    /// Skill name.
+    pub skill: String,
+    /// Network shape.
+    pub config: PolicyConfig,
+}
+
+impl SkillPolicy {
+    /// A policy from a network.
+    pub fn new(policy: Policy) -> SkillPolicy {
+        SkillPolicy {
+            policy,
+            terminate_threshold: 0.5,
+        }
+    }
+
+    /// Loads `<stem>.safetensors` with its `<stem>.json`.
+    pub fn load(weights: &Path) -> Result<SkillPolicy> {
+        let cfg_path = weights.with_extension("json");
+        let text = std::fs::read_to_string(&cfg_path)
+            .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
+        let file: PolicyFile = serde_json::from_str(&text)
+            .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
+        let mut p = Params::load(weights)
+            .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", weights.display())))?;
+        Ok(SkillPolicy::new(Policy::new(&file.config, &mut p)?))
+    }
+
+    /// The network's configuration.
+    pub fn config(&self) -> &PolicyConfig {
+        self.policy.config()
+    }
+
+    /// The conditioning vector for `task` given the embedding of its text.
+    pub fn condition(&self, task: &Task, embedding: &[f32]) -> Vec<f32> {
+        match self.policy.config().variant {
+            Variant::Onehot => (0..SKILL_IDS)
+                .map(|j| if j == skill_id(task) { 1.0 } else { 0.0 })
+                .collect(),
+            _ => embedding.to_vec(),
+        }
+    }
+
+    /// The action for `obs`, and whether the skill says it is done.
+    pub fn act(&self, obs: &Observation, cond: &[f32]) -> Result<(Action, f32)> {
+        let side = self.policy.config().side as u32;
+        let frame = features::frame(obs, (side, side))
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+        let dev = Device::Cpu;
+        let mut image = Vec::new();
+        frame.push_image(&mut image);
+        let s = side as usize;
+        let image = Tensor::from_vec(image, (1, features::CHANNELS, s, s), &dev)?;
+        let proprio = Tensor::from_vec(frame.proprio.to_vec(), (1, PROPRIO), &dev)?;
+        let cond = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev)?;
+        let logits = self.policy.forward(&image, &proprio, &cond)?;
+        let d = Policy::decode(&logits)?.remove(0);
+        let action = Action {
+            header: Header::new("policy"),
+            dx: from_bin(d.bins[0], MAX_STEP[0]),
+            dy: from_bin(d.bins[1], MAX_STEP[1]),
+            dz: from_bin(d.bins[2], MAX_STEP[2]),
+            dyaw: from_bin(d.bins[3], MAX_STEP[3]),
+            suction: d.suction > 0.5,
+        };
+        Ok((action, d.terminate))
+    }
+}
+
+/// Result of one closed-loop episode.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Rollout {
+    /// Episode seed.
+    pub seed: u64,
+    /// The instruction given.
+    pub text: String,
+    /// The goal predicate held at the end.
+    pub success: bool,
+    /// The policy said it was done (rather than running out of ticks).
+    pub terminated: bool,
+    /// Ticks run.
+    pub ticks: u32,
+}
+
+/// Runs `policy` on episode `seed` of `skill`: the same scenes and tasks as the
+/// demonstrations (places start from the expert's pick), with a paraphrase of the task.
+pub fn rollout(
+    policy: &SkillPolicy,
+    embed: &mut dyn FnMut(&str) -> Result<Vec<f32>>,
+    seed: u64,
+    skill: Skill,
+    colours: Colours,
+    max_ticks: u32,
+) -> Result<Option<Rollout>> {
+    let scene = data::scene(seed, colours);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
+        seed.wrapping_mul(0x9e37_79b9_7f4a_7c15),
+    );
+    let (x, task) = data::task_of(&scene, skill, &mut rng);
+    let Ok(mut world) = World::new(SimConfig::default(), &scene) else {
+        return Ok(None);
+    };
+    if skill == Skill::Place {
+        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
+        if world.held() != Some(x.as_str()) {
+            return Ok(None);
+        }
+    }
+    let text = Paraphraser::new().draw(&task, &mut rng);
+    let cond = policy.condition(&task, &embed(&text)?);
+    let mut ticks = 0;
+    let mut terminated = false;
+    let mut suction = world.held().is_some();
+    while ticks < max_ticks {
+        let obs = world.observe(Header::new("eval"));
+        let (a, done) = policy.act(&obs, &cond)?;
+        if done > policy.terminate_threshold {
+            terminated = true;
+            break;
+        }
+        suction = a.suction;
+        world.step(&a);
+        ticks += 1;
+    }
+    for _ in 0..5 {
+        world.step(&Action {
+            suction,
+            ..Default::default()
+        });
+    }
+    let success = task.goal(&x).holds(&world.state(Header::new("eval")));
+    Ok(Some(Rollout {
+        seed,
+        text,
+        success,
+        terminated,
+        ticks,
+    }))
+}

@@ -1,0 +1,238 @@
+//! Datasets of demonstrations and the training loop of the policies.
+
+use candle_core::{Device, Result, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sayzen_sim::experts::Task;
+
+use crate::data::Episode;
+use crate::features::{self, Frame, BINS, CHANNELS, PROPRIO};
+use crate::policy::{self, Loss, Policy, PolicyConfig, Targets, Variant, SKILL_IDS};
+
+/// The one-hot id of a task for the `onehot` variant: the kind of motion, not its object.
+pub fn skill_id(task: &Task) -> usize {
+    match task {
+        Task::Pick(_) => 0,
+        Task::PlaceIn(_) => 1,
+        Task::PlaceOn(_) => 2,
+        Task::PlaceAt(_) => 3,
+    }
+}
+
+/// Demonstration samples, compact, with their conditioning.
+#[derive(Default)]
+pub struct Dataset {
+    /// Observations.
+    pub frames: Vec<Frame>,
+    /// Index into `texts` of each sample's instruction.
+    pub text: Vec<usize>,
+    /// The distinct instruction texts.
+    pub texts: Vec<String>,
+    /// Their embeddings (filled by the caller, same order as `texts`).
+    pub embeddings: Vec<Vec<f32>>,
+    /// One-hot skill id of each sample.
+    pub skill: Vec<usize>,
+    /// Expert action bins.
+    pub bins: Vec<[usize; 4]>,
+    /// Expert suction.
+    pub suction: Vec<bool>,
+    /// The expert was done at this sample.
+    pub terminate: Vec<bool>,
+}
+
+impl Dataset {
+    /// Samples of `episodes` whose camera image is `side`×`side`; episodes whose expert
+    /// failed are left out.
+    pub fn from_episodes(episodes: &[Episode], side: u32) -> Dataset {
+        let mut d = Dataset::default();
+        let mut index = std::collections::HashMap::new();
+        for ep in episodes.iter().filter(|e| e.success) {
+            for s in &ep.samples {
+                let Ok(frame) = features::frame(&s.obs, (side, side)) else {
+                    continue;
+                };
+                let t = *index.entry(s.text.clone()).or_insert_with(|| {
+                    d.texts.push(s.text.clone());
+                    d.texts.len() - 1
+                });
+                d.frames.push(frame);
+                d.text.push(t);
+                d.skill.push(skill_id(&ep.task));
+                d.bins.push(features::action_bins(&s.action));
+                d.suction.push(s.action.suction);
+                d.terminate.push(s.terminate);
+            }
+        }
+        d
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// No samples.
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Network inputs and targets of the samples `idx`.
+    pub fn batch(&self, idx: &[usize], variant: Variant, dev: &Device) -> Result<Batch> {
+        let b = idx.len();
+        let side = self.frames[idx[0]].side;
+        let mut image = Vec::with_capacity(b * CHANNELS * self.frames[idx[0]].pixels());
+        let mut proprio = Vec::with_capacity(b * PROPRIO);
+        let cond_dim = match variant {
+            Variant::Onehot => SKILL_IDS,
+            _ => crate::encoder::DIM,
+        };
+        let mut cond = Vec::with_capacity(b * cond_dim);
+        let mut bins = vec![0f32; b * 4 * BINS];
+        let mut suction = Vec::with_capacity(b);
+        let mut terminate = Vec::with_capacity(b);
+        for (k, &i) in idx.iter().enumerate() {
+            let f = &self.frames[i];
+            f.push_image(&mut image);
+            proprio.extend_from_slice(&f.proprio);
+            match variant {
+                Variant::Onehot => {
+                    cond.extend((0..SKILL_IDS).map(|j| if j == self.skill[i] { 1.0 } else { 0.0 }))
+                }
+                _ => cond.extend_from_slice(&self.embeddings[self.text[i]]),
+            }
+            for (dim, &bin) in self.bins[i].iter().enumerate() {
+                let at = (k * 4 + dim) * BINS;
+                policy::smooth_label(bin, &mut bins[at..at + BINS]);
+            }
+            suction.push(self.suction[i] as u32);
+            terminate.push(self.terminate[i] as u32);
+        }
+        let (h, w) = (side.1 as usize, side.0 as usize);
+        Ok(Batch {
+            image: Tensor::from_vec(image, (b, CHANNELS, h, w), dev)?,
+            proprio: Tensor::from_vec(proprio, (b, PROPRIO), dev)?,
+            cond: Tensor::from_vec(cond, (b, cond_dim), dev)?,
+            targets: Targets {
+                bins: Tensor::from_vec(bins, (b, 4, BINS), dev)?,
+                suction: Tensor::from_vec(suction, b, dev)?,
+                terminate: Tensor::from_vec(terminate, b, dev)?,
+            },
+        })
+    }
+}
+
+/// Inputs and targets of one batch.
+pub struct Batch {
+    /// (B, 4, H, W).
+    pub image: Tensor,
+    /// (B, 7).
+    pub proprio: Tensor,
+    /// (B, cond_dim).
+    pub cond: Tensor,
+    /// What the expert did.
+    pub targets: Targets,
+}
+
+/// Settings of a training run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainConfig {
+    /// Optimiser steps.
+    pub steps: usize,
+    /// Samples per step.
+    pub batch: usize,
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// AdamW weight decay.
+    pub weight_decay: f64,
+    /// Seed of the weights and of batch sampling.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            steps: 3000,
+            batch: 64,
+            lr: 1e-3,
+            weight_decay: 1e-4,
+            seed: 0,
+        }
+    }
+}
+
+/// One logged point of a loss curve.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct LossPoint {
+    /// Optimiser step.
+    pub step: usize,
+    /// Total loss.
+    pub total: f32,
+    /// Action cross-entropy.
+    pub action: f32,
+    /// Suction cross-entropy.
+    pub suction: f32,
+    /// Terminate cross-entropy.
+    pub terminate: f32,
+}
+
+/// Trains `policy` (whose parameters are `vars`) on `data`; calls `progress` after every
+/// step. Returns the loss of every step.
+pub fn train(
+    policy: &Policy,
+    vars: Vec<candle_core::Var>,
+    data: &Dataset,
+    cfg: &TrainConfig,
+    mut progress: impl FnMut(&LossPoint),
+) -> Result<Vec<LossPoint>> {
+    if data.is_empty() {
+        return Err(candle_core::Error::Msg("no training samples".into()));
+    }
+    let dev = Device::Cpu;
+    let mut opt = AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr: cfg.lr,
+            weight_decay: cfg.weight_decay,
+            ..Default::default()
+        },
+    )?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0ba7_c4e5);
+    let mut curve = Vec::with_capacity(cfg.steps);
+    for step in 0..cfg.steps {
+        // Cosine decay to a tenth of the rate.
+        let frac = step as f64 / cfg.steps.max(1) as f64;
+        opt.set_learning_rate(
+            cfg.lr * (0.1 + 0.9 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos())),
+        );
+        let idx: Vec<usize> = (0..cfg.batch.min(data.len()))
+            .map(|_| rng.gen_range(0..data.len()))
+            .collect();
+        let b = data.batch(&idx, policy.config().variant, &dev)?;
+        let logits = policy.forward(&b.image, &b.proprio, &b.cond)?;
+        let Loss {
+            total,
+            action,
+            suction,
+            terminate,
+        } = policy::loss(&logits, &b.targets)?;
+        opt.backward_step(&total)?;
+        let point = LossPoint {
+            step,
+            total: total.to_scalar::<f32>()?,
+            action,
+            suction,
+            terminate,
+        };
+        progress(&point);
+        curve.push(point);
+    }
+    Ok(curve)
+}
+
+/// A fresh policy of `cfg` with weights drawn from `seed`, and its parameters.
+pub fn fresh(cfg: &PolicyConfig, seed: u64) -> Result<(Policy, crate::params::Params)> {
+    let mut p = crate::params::Params::seeded(seed);
+    let policy = Policy::new(cfg, &mut p)?;
+    Ok((policy, p))
+}

@@ -1,0 +1,86 @@
+//! A few training steps on real demonstrations: the loss falls, and the same seed gives
+//! the same weights.
+
+use sayzen_sim::SimConfig;
+use sayzen_skills::data::{demonstrate, Colours, Paraphraser, Skill};
+use sayzen_skills::encoder::Encoder;
+use sayzen_skills::models;
+use sayzen_skills::policy::{PolicyConfig, Variant};
+use sayzen_skills::train::{fresh, train, Dataset, TrainConfig};
+
+fn dataset(episodes: u64) -> Dataset {
+    let phrases = Paraphraser::new();
+    let eps: Vec<_> = (0..episodes)
+        .filter_map(|seed| {
+            demonstrate(
+                &SimConfig::default(),
+                seed,
+                Skill::Pick,
+                Colours::Training,
+                &phrases,
+                200,
+                0.0,
+            )
+        })
+        .collect();
+    assert!(eps.iter().filter(|e| e.success).count() as u64 >= episodes * 9 / 10);
+    let mut data = Dataset::from_episodes(&eps, 64);
+    let enc = Encoder::load(&models::resolve(models::MINILM.name).unwrap()).unwrap();
+    data.embeddings = data.texts.iter().map(|t| enc.embed(t).unwrap()).collect();
+    data
+}
+
+#[test]
+fn a_few_steps_lower_the_loss_and_are_reproducible() {
+    let data = dataset(12);
+    assert!(data.len() > 50, "{} samples", data.len());
+    assert!(data.terminate.iter().any(|t| *t));
+    let cfg = PolicyConfig::new(Variant::Film);
+    let tc = TrainConfig {
+        steps: 40,
+        batch: 16,
+        lr: 2e-3,
+        ..Default::default()
+    };
+    let (policy, params) = fresh(&cfg, 7).unwrap();
+    let curve = train(&policy, params.vars(), &data, &tc, |_| {}).unwrap();
+    let mean = |s: &[sayzen_skills::train::LossPoint]| {
+        s.iter().map(|p| p.total).sum::<f32>() / s.len() as f32
+    };
+    let (first, last) = (mean(&curve[..5]), mean(&curve[curve.len() - 5..]));
+    assert!(last < 0.8 * first, "loss {first} -> {last}");
+
+    // The same seed, the same steps: the same weights, bit for bit.
+    let run = || {
+        let (policy, params) = fresh(&cfg, 3).unwrap();
+        let short = TrainConfig {
+            steps: 3,
+            ..tc.clone()
+        };
+        train(&policy, params.vars(), &data, &short, |_| {}).unwrap();
+        params
+            .vars()
+            .iter()
+            .flat_map(|v| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            .map(f32::to_bits)
+            .collect::<Vec<u32>>()
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
+fn every_variant_builds_and_runs() {
+    let data = dataset(2);
+    for v in [Variant::Film, Variant::Xattn, Variant::Onehot] {
+        let cfg = PolicyConfig::new(v);
+        let (policy, params) = fresh(&cfg, 1).unwrap();
+        assert!(params.count() > 10_000);
+        let idx: Vec<usize> = (0..4).collect();
+        let b = data.batch(&idx, v, &candle_core::Device::Cpu).unwrap();
+        let logits = policy.forward(&b.image, &b.proprio, &b.cond).unwrap();
+        assert_eq!(logits.dims(), &[4, cfg.outputs()]);
+        let d = sayzen_skills::policy::Policy::decode(&logits).unwrap();
+        assert_eq!(d.len(), 4);
+        assert!(d.iter().all(|x| (0.0..=1.0).contains(&x.suction)));
+    }
+}
