@@ -17,7 +17,7 @@ use crate::net::{Role, ZenohArgs};
 use crate::recorder_actor::RecorderActorConfig;
 use crate::sim_actor::SimActorConfig;
 use crate::skills_actor::SKILLS;
-use crate::stack::{Stack, StackConfig};
+use crate::stack::{SkillSource, Stack, StackConfig};
 
 /// Exit status: success.
 pub const EXIT_OK: u8 = 0;
@@ -66,9 +66,12 @@ enum Command {
         /// Seed of the scene layout.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Use the scripted experts as skills (the only skills so far).
+        /// Use the scripted experts as skills instead of the learned policies.
         #[arg(long)]
         experts: bool,
+        /// Folder of the learned policies (default: ./models, else the repository's).
+        #[arg(long)]
+        policies: Option<String>,
         /// Where to write the recording (default runs/<time>.mcap).
         #[arg(long)]
         record: Option<String>,
@@ -113,6 +116,12 @@ enum Command {
         /// One skill to host.
         #[arg(long)]
         skill: Option<String>,
+        /// Use the scripted experts instead of the learned policies.
+        #[arg(long)]
+        experts: bool,
+        /// Folder of the learned policies (default: ./models, else the repository's).
+        #[arg(long)]
+        policies: Option<String>,
     },
     /// Run the recorder alone.
     Recorder {
@@ -200,11 +209,15 @@ async fn dispatch(cli: Cli) -> Result<u8> {
         Command::Demo {
             instruction,
             seed,
-            experts: _,
+            experts,
+            policies,
             record,
             speed,
             json,
-        } => demo(&z, &instruction, seed, record, speed, json).await,
+        } => {
+            let source = skill_source(experts, policies.as_deref());
+            demo(&z, &instruction, seed, source, record, speed, json).await
+        }
         Command::Experts { episodes, json } => experts(episodes, json),
         Command::Inspect { file, json } => inspect(&file, json),
         Command::Sim {
@@ -233,7 +246,11 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             )
             .await
         }
-        Command::Skills { skill } => {
+        Command::Skills {
+            skill,
+            experts,
+            policies,
+        } => {
             let skills = match skill {
                 None => SKILLS.to_vec(),
                 Some(s) => match SKILLS.iter().find(|k| **k == s) {
@@ -251,6 +268,7 @@ async fn dispatch(cli: Cli) -> Result<u8> {
                 Role::Member,
                 StackConfig {
                     skills,
+                    source: skill_source(experts, policies.as_deref()),
                     ..Default::default()
                 },
             )
@@ -338,7 +356,18 @@ fn train(
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> ");
+        // Bars on a terminal; plain lines (each stage, every tenth) when logged to a file.
+        let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let mut last_tenth = (String::new(), u64::MAX);
         let mut progress = |stage: &str, done: u64, total: u64| {
+            if !tty {
+                let tenth = (done * 10).checked_div(total).unwrap_or(10);
+                if last_tenth.0 != stage || last_tenth.1 != tenth {
+                    eprintln!("{}-{}: {stage} {done}/{total}", sk.name(), variant.name());
+                    last_tenth = (stage.to_string(), tenth);
+                }
+                return;
+            }
             if current.as_ref().map(|c| c.0.as_str()) != Some(stage) {
                 if let Some((_, bar)) = current.take() {
                     bar.finish();
@@ -564,7 +593,8 @@ struct DemoReport {
     recording: Option<String>,
 }
 
-async fn run_goal(
+/// Sends goal `<plan>-<k>` with `text` to `skill` and waits for its result.
+pub async fn send_goal(
     session: &zenoh::Session,
     keys: &Keys,
     skill: &str,
@@ -606,10 +636,47 @@ async fn run_goal(
     )?)
 }
 
+/// The folder of the learned policies: `--policies`, else `./models` if it holds them,
+/// else the repository's `models/`.
+pub fn policy_dir(flag: Option<&str>) -> std::path::PathBuf {
+    if let Some(p) = flag {
+        return p.into();
+    }
+    let here = std::path::PathBuf::from("models");
+    if here.join("pick-film.safetensors").exists() {
+        return here;
+    }
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models")
+}
+
+/// Learned policies unless `--experts`; when no trained weights are there, the scripted
+/// experts, saying so.
+fn skill_source(experts: bool, policies: Option<&str>) -> SkillSource {
+    if experts {
+        return SkillSource::Experts;
+    }
+    let dir = policy_dir(policies);
+    let have = SKILLS
+        .iter()
+        .all(|s| dir.join(format!("{s}-film.safetensors")).exists());
+    if !have && policies.is_none() {
+        eprintln!(
+            "no learned policies in {} (train them with `sayzen train`); using the scripted experts",
+            dir.display()
+        );
+        return SkillSource::Experts;
+    }
+    SkillSource::Learned {
+        dir,
+        variant: "film".into(),
+    }
+}
+
 async fn demo(
     z: &ZenohArgs,
     instruction: &str,
     seed: u64,
+    source: SkillSource,
     record: Option<String>,
     speed: f64,
     json: bool,
@@ -629,6 +696,7 @@ async fn demo(
         viz_every: 1,
     };
     let mut cfg = StackConfig::full(sim, Some(path.clone()));
+    cfg.source = source;
     if let Some(r) = cfg.recorder.as_mut() {
         r.info = build_info(&format!("demo {instruction:?} --seed {seed}"));
     }
@@ -695,7 +763,7 @@ async fn demo_steps(
     .enumerate()
     {
         eprintln!("step {}: {text}", k + 1);
-        let r = run_goal(session, keys, skill, &plan, k, &text).await?;
+        let r = send_goal(session, keys, skill, &plan, k, &text).await?;
         eprintln!("step {}: {:?} after {} ticks", k + 1, r.outcome, r.ticks);
         let ok = r.outcome == Outcome::Succeeded;
         steps.push(StepReport {

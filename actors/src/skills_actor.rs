@@ -2,8 +2,10 @@
 //! `feedback` / `result` publications of DESIGN.md for one skill. A goal runs closed loop:
 //! every `sim/obs` it asks the policy for an action and publishes it on `sim/cmd`.
 //!
-//! The policy here is the scripted expert of `sayzen_sim::experts` (privileged state from
-//! `sim/state`); the learned policies take its place behind the same keys.
+//! A goal is driven by a [`Driver`]: the learned, language-conditioned policy of
+//! `sayzen_skills` (reads only `sim/obs`; ends when its terminate head fires, on cancel,
+//! or when the tick budget runs out), or the scripted expert of `sayzen_sim::experts`
+//! (privileged state from `sim/state`).
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -11,10 +13,13 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use sayzen_schemas::{
-    encode, AffordanceReply, AffordanceRequest, ArgKind, CancelRequest, GoalReply, Header, Keys,
-    ObjectKind, Outcome, SkillFeedback, SkillGoal, SkillResult, SkillSpec, Stamper, WorldState,
+    decode, encode, Action, AffordanceReply, AffordanceRequest, ArgKind, CancelRequest, GoalReply,
+    Header, Keys, ObjectKind, Observation, Outcome, SkillFeedback, SkillGoal, SkillResult,
+    SkillSpec, Stamper, WorldState,
 };
 use sayzen_sim::experts::{Expert, Step, Task};
+use sayzen_skills::encoder::Encoder;
+use sayzen_skills::runner::SkillPolicy;
 use tokio::sync::watch;
 use zenoh::Session;
 
@@ -22,6 +27,23 @@ use crate::bus::{self, now_ns, Counters};
 
 /// The skills sayzen has, by name.
 pub const SKILLS: [&str; 2] = ["pick", "place"];
+
+/// Ticks a learned skill may run before its goal fails.
+pub const TICK_BUDGET: u64 = 60;
+
+/// What drives a skill's goals.
+#[derive(Clone)]
+pub enum Driver {
+    /// The scripted expert, reading privileged state.
+    Expert,
+    /// A learned policy conditioned on the goal's text.
+    Learned {
+        /// The policy.
+        policy: Arc<SkillPolicy>,
+        /// The instruction encoder (shared; it caches embeddings).
+        encoder: Arc<Encoder>,
+    },
+}
 
 /// The language templates of a skill.
 pub fn spec(skill: &str) -> Option<(Vec<String>, Vec<ArgKind>)> {
@@ -89,6 +111,7 @@ pub async fn run(
     session: Session,
     keys: Keys,
     skill: &'static str,
+    driver: Driver,
     mut shutdown: watch::Receiver<bool>,
     ready: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> Result<()> {
@@ -164,10 +187,10 @@ pub async fn run(
                 if let Ok(mut r) = running.lock() { r.insert(goal.goal_id.clone(), tx); }
                 bus::reply(&q, &GoalReply { header: Header::new(&actor), goal_id: goal.goal_id.clone(), accepted: true, reason: None }).await;
                 tracing::info!("{actor}: goal {} `{}`", goal.goal_id, goal.text);
-                let (session, keys, running) = (session.clone(), keys.clone(), running.clone());
+                let (session, keys, running, driver) = (session.clone(), keys.clone(), running.clone(), driver.clone());
                 tokio::spawn(async move {
                     let id = goal.goal_id.clone();
-                    if let Err(e) = run_goal(&session, &keys, skill, goal, task, rx).await {
+                    if let Err(e) = run_goal(&session, &keys, skill, &driver, goal, task, rx).await {
                         tracing::error!("goal {id}: {e}");
                     }
                     if let Ok(mut r) = running.lock() { r.remove(&id); }
@@ -192,6 +215,7 @@ async fn run_goal(
     session: &Session,
     keys: &Keys,
     skill: &str,
+    driver: &Driver,
     goal: SkillGoal,
     task: Task,
     mut cancel: watch::Receiver<bool>,
@@ -205,34 +229,85 @@ async fn run_goal(
     let actor = format!("skills/{skill}");
     let mut cmd_stamp = Stamper::new(actor.clone());
     let mut fb_stamp = Stamper::new(actor.clone());
-    let mut expert = Expert::new(task);
+    let mut expert = Expert::new(task.clone());
+    // The learned policy's conditioning: the goal's text, embedded once.
+    let cond = match driver {
+        Driver::Learned { policy, encoder } => match encoder.embed(&goal.text) {
+            Ok(e) => Some(policy.condition(&task, &e)),
+            Err(e) => {
+                return finish(
+                    session,
+                    keys,
+                    skill,
+                    &goal,
+                    Outcome::Failed,
+                    0,
+                    format!("cannot embed the goal text: {e}"),
+                )
+                .await
+            }
+        },
+        Driver::Expert => None,
+    };
+    let obs_key = keys.sim_obs();
     let mut ticks = 0u64;
     let (outcome, reason) = loop {
         tokio::select! {
             _ = cancel.changed() => break (Outcome::Cancelled, "cancelled".to_string()),
             sample = tokio::time::timeout(Duration::from_secs(3), obs_sub.recv_async()) => {
-                let Ok(Ok(_obs)) = sample else { break (Outcome::Failed, "no observation from the sim for 3 s".to_string()) };
-                let state: WorldState = match bus::get(session, &keys.sim_state(), Duration::from_secs(2)).await {
-                    Ok(s) => s,
-                    Err(e) => break (Outcome::Failed, format!("cannot read the world: {e}")),
-                };
-                match expert.act(&state) {
-                    Step::Act(mut a) => {
-                        a.header = cmd_stamp.next(state.tick, now_ns());
-                        a.header.goal = Some(goal.goal_id.clone());
-                        a.header.plan = Some(goal.plan_id.clone());
-                        if let Err(e) = cmd_pub.put(encode(&a)).await { tracing::warn!("publish sim/cmd: {e}"); }
-                        ticks += 1;
-                        let mut fb = SkillFeedback { header: fb_stamp.next(state.tick, now_ns()), goal_id: goal.goal_id.clone(), ticks, phase: expert.phase().to_string() };
-                        fb.header.goal = Some(goal.goal_id.clone());
-                        let _ = bus::put(session, &keys.skill_feedback(skill, &goal.goal_id), &fb).await;
+                let Ok(Ok(sample)) = sample else { break (Outcome::Failed, "no observation from the sim for 3 s".to_string()) };
+                let (action, tick, phase): (Action, u64, String) = match (driver, &cond) {
+                    (Driver::Learned { policy, .. }, Some(cond)) => {
+                        if ticks >= TICK_BUDGET {
+                            break (Outcome::Failed, format!("tick budget of {TICK_BUDGET} ran out before the policy said done"));
+                        }
+                        let obs = match decode::<Observation>(&obs_key, &sample.payload().to_bytes()) {
+                            Ok(o) => o,
+                            Err(e) => { tracing::warn!("{actor}: refused: {e}"); continue; }
+                        };
+                        match policy.act(&obs, cond) {
+                            Ok((_, done)) if done > policy.terminate_threshold => break (Outcome::Succeeded, format!("terminate head fired (p = {done:.2})")),
+                            Ok((a, _)) => (a, obs.tick, "policy".to_string()),
+                            Err(e) => break (Outcome::Failed, format!("policy: {e}")),
+                        }
                     }
-                    Step::Done => break (Outcome::Succeeded, "done".to_string()),
-                    Step::Failed(why) => break (Outcome::Failed, why),
-                }
+                    _ => {
+                        let state: WorldState = match bus::get(session, &keys.sim_state(), Duration::from_secs(2)).await {
+                            Ok(s) => s,
+                            Err(e) => break (Outcome::Failed, format!("cannot read the world: {e}")),
+                        };
+                        match expert.act(&state) {
+                            Step::Act(a) => (a, state.tick, expert.phase().to_string()),
+                            Step::Done => break (Outcome::Succeeded, "done".to_string()),
+                            Step::Failed(why) => break (Outcome::Failed, why),
+                        }
+                    }
+                };
+                let mut a = action;
+                a.header = cmd_stamp.next(tick, now_ns());
+                a.header.goal = Some(goal.goal_id.clone());
+                a.header.plan = Some(goal.plan_id.clone());
+                if let Err(e) = cmd_pub.put(encode(&a)).await { tracing::warn!("publish sim/cmd: {e}"); }
+                ticks += 1;
+                let mut fb = SkillFeedback { header: fb_stamp.next(tick, now_ns()), goal_id: goal.goal_id.clone(), ticks, phase };
+                fb.header.goal = Some(goal.goal_id.clone());
+                let _ = bus::put(session, &keys.skill_feedback(skill, &goal.goal_id), &fb).await;
             }
         }
     };
+    finish(session, keys, skill, &goal, outcome, ticks, reason).await
+}
+
+async fn finish(
+    session: &Session,
+    keys: &Keys,
+    skill: &str,
+    goal: &SkillGoal,
+    outcome: Outcome,
+    ticks: u64,
+    reason: String,
+) -> Result<()> {
+    let actor = format!("skills/{skill}");
     let mut result = SkillResult {
         header: Header::new(&actor),
         goal_id: goal.goal_id.clone(),

@@ -10,7 +10,50 @@ use zenoh::Session;
 
 use crate::recorder_actor::{self, RecorderActorConfig};
 use crate::sim_actor::{self, SimActorConfig};
-use crate::skills_actor::{self, SKILLS};
+use crate::skills_actor::{self, Driver, SKILLS};
+
+/// Where the skill actors' policies come from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum SkillSource {
+    /// The scripted experts.
+    #[default]
+    Experts,
+    /// Learned policies: `<dir>/<skill>-<variant>.safetensors` (+ `.json`).
+    Learned {
+        /// Folder of the weights.
+        dir: std::path::PathBuf,
+        /// `film`, `xattn` or `onehot`.
+        variant: String,
+    },
+}
+
+impl SkillSource {
+    /// The driver of each skill in `skills`, loading the encoder once.
+    pub fn drivers(&self, skills: &[&'static str]) -> Result<Vec<Driver>> {
+        match self {
+            SkillSource::Experts => Ok(skills.iter().map(|_| Driver::Expert).collect()),
+            SkillSource::Learned { dir, variant } => {
+                if skills.is_empty() {
+                    return Ok(Vec::new());
+                }
+                let encoder = std::sync::Arc::new(crate::cli::load_encoder()?);
+                skills
+                    .iter()
+                    .map(|skill| {
+                        let path = dir.join(format!("{skill}-{variant}.safetensors"));
+                        let policy = sayzen_skills::runner::SkillPolicy::load(&path).map_err(|e| {
+                            anyhow!("cannot load the {skill} policy: {e} (train it with `sayzen train --skill {skill} --variant {variant}`, or pass --experts)")
+                        })?;
+                        Ok(Driver::Learned {
+                            policy: std::sync::Arc::new(policy),
+                            encoder: encoder.clone(),
+                        })
+                    })
+                    .collect()
+            }
+        }
+    }
+}
 
 /// Running actors and the switch that stops them.
 pub struct Stack {
@@ -26,6 +69,8 @@ pub struct StackConfig {
     pub sim: Option<SimActorConfig>,
     /// Skill actors to host (by name).
     pub skills: Vec<&'static str>,
+    /// What drives them.
+    pub source: SkillSource,
     /// The recorder, if any.
     pub recorder: Option<RecorderActorConfig>,
 }
@@ -36,6 +81,7 @@ impl StackConfig {
         StackConfig {
             sim: Some(sim),
             skills: SKILLS.to_vec(),
+            source: SkillSource::Experts,
             recorder: path.map(|path| RecorderActorConfig {
                 path,
                 topics: None,
@@ -66,7 +112,8 @@ impl Stack {
         }
         let mut actors = Vec::new();
         let mut readies = Vec::new();
-        for skill in cfg.skills {
+        let drivers = cfg.source.drivers(&cfg.skills)?;
+        for (skill, driver) in cfg.skills.into_iter().zip(drivers) {
             let (tx, ready) = oneshot::channel();
             readies.push(ready);
             actors.push((
@@ -75,6 +122,7 @@ impl Stack {
                     session.clone(),
                     keys.clone(),
                     skill,
+                    driver,
                     rx.clone(),
                     Some(tx),
                 )),

@@ -2,7 +2,7 @@
 //! the instruction, with an RT-1-style discretised action head.
 //!
 //! ```text
-//! image 4×64×64 ─ conv5×5/2 ─ FiLM ─ ReLU ─ conv3×3/2 ─ FiLM ─ ReLU ─ conv3×3/1 ─ FiLM ─ ReLU
+//! image 4×64×64 + x, y ─ conv5×5/2 ─ FiLM ─ ReLU ─ conv3×3/2 ─ FiLM ─ ReLU ─ conv3×3/1 ─ FiLM ─ ReLU
 //!   ─ spatial softmax (x, y per channel) ┐
 //! proprioception (7) ────────────────────┴ linear ─ FiLM ─ ReLU ─ linear ─ ReLU ─ head
 //! head: dx, dy, dz, dyaw × 256 bins; suction (off, on); terminate (no, yes)
@@ -218,6 +218,7 @@ pub struct Policy {
     fc2: Linear,
     head: Linear,
     grid: Tensor,
+    coords: Tensor,
 }
 
 /// What the head says, decoded.
@@ -236,7 +237,7 @@ impl Policy {
     pub fn new(cfg: &PolicyConfig, p: &mut Params) -> Result<Policy> {
         let [c1, c2, c3] = cfg.channels;
         let convs = vec![
-            conv(p, "conv1", CHANNELS, c1, 5, 2)?,
+            conv(p, "conv1", CHANNELS + 2, c1, 5, 2)?,
             conv(p, "conv2", c1, c2, 3, 2)?,
             conv(p, "conv3", c2, c3, 3, 1)?,
         ];
@@ -278,6 +279,12 @@ impl Policy {
             }
         }
         let grid = Tensor::from_vec(g, (side * side, 2), p.device())?;
+        // CoordConv: two constant channels, x and y in [-1, 1], beside the image.
+        let s = cfg.side;
+        let mut xy = Vec::with_capacity(2 * s * s);
+        xy.extend((0..s * s).map(|i| ((i % s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
+        xy.extend((0..s * s).map(|i| ((i / s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
+        let coords = Tensor::from_vec(xy, (1, 2, s, s), p.device())?;
         Ok(Policy {
             cfg: cfg.clone(),
             convs,
@@ -288,6 +295,7 @@ impl Policy {
             fc2,
             head,
             grid,
+            coords,
         })
     }
 
@@ -299,7 +307,11 @@ impl Policy {
     /// Logits (B, outputs) for images (B, 4, side, side), proprioception (B, 7) and
     /// conditioning (B, cond_dim).
     pub fn forward(&self, image: &Tensor, proprio: &Tensor, cond: &Tensor) -> Result<Tensor> {
-        let mut x = image.clone();
+        let b = image.dim(0)?;
+        let coords = self
+            .coords
+            .broadcast_as((b, 2, self.cfg.side, self.cfg.side))?;
+        let mut x = Tensor::cat(&[image, &coords], 1)?;
         for (i, conv) in self.convs.iter().enumerate() {
             x = conv.forward(&x)?;
             if let Some(f) = self.films.get(i) {

@@ -1,0 +1,77 @@
+//! The shipped pick policy, as a skill actor over zenoh, picks a block: the goal goes
+//! out on `skills/pick/goal`, the policy reads `sim/obs` and sends `sim/cmd` until its
+//! terminate head fires, and the sim's `held` predicate says whether it worked.
+
+use std::time::Duration;
+
+use sayzen::bus;
+use sayzen::cli::{policy_dir, send_goal};
+use sayzen::net::{Role, ZenohArgs};
+use sayzen::sim_actor::SimActorConfig;
+use sayzen::stack::{SkillSource, Stack, StackConfig};
+use sayzen_schemas::{EpisodeSpec, Header, Outcome, SceneSpec, WorldState};
+use sayzen_sim::Predicate;
+use sayzen_tests::free_port;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let host = ZenohArgs::loopback(&[&endpoint], &[]);
+    let keys = host.keys()?;
+    let session = host.open(Role::Host).await?;
+    let scene = SceneSpec {
+        objects: vec![
+            "red block".into(),
+            "blue block".into(),
+            "yellow block".into(),
+            "green bowl".into(),
+        ],
+        seed: 11,
+        poses: None,
+    };
+    let sim = SimActorConfig {
+        scene: scene.clone(),
+        speed: 5.0,
+        ..Default::default()
+    };
+    let stack = Stack::start(
+        &session,
+        &keys,
+        StackConfig {
+            sim: Some(sim),
+            skills: vec!["pick"],
+            source: SkillSource::Learned {
+                dir: policy_dir(None),
+                variant: "film".into(),
+            },
+            ..Default::default()
+        },
+    )
+    .await?;
+    // The skill runs in its own session, as it would in its own process.
+    let client = ZenohArgs::loopback(&[], &[&endpoint])
+        .open(Role::Client)
+        .await?;
+    let spec = EpisodeSpec {
+        header: Header::new("test"),
+        scene,
+    };
+    let _: WorldState = bus::request(&client, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
+    let mut held = 0;
+    for (k, text) in ["pick up the blue block", "grab the red cube"].iter().enumerate() {
+        let result = send_goal(&client, &keys, "pick", "test", k, text).await?;
+        let state: WorldState = bus::get(&client, &keys.sim_state(), Duration::from_secs(5)).await?;
+        let target = if k == 0 { "blue block" } else { "red block" };
+        if result.outcome == Outcome::Succeeded
+            && Predicate::Held(target.into()).holds(&state)
+        {
+            held += 1;
+        }
+        // Put the world back for the next instruction.
+        let _: WorldState =
+            bus::request(&client, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
+    }
+    stack.stop().await?;
+    assert_eq!(held, 2, "the learned pick held its block in {held} of 2 goals");
+    Ok(())
+}
