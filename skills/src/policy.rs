@@ -61,6 +61,9 @@ impl Variant {
     }
 }
 
+/// Starting sharpness of the keypoint softmax (added to a learned per-channel offset).
+pub const SOFTMAX_START: f64 = 10.0;
+
 /// Number of one-hot skill ids of the `onehot` variant.
 pub const SKILL_IDS: usize = 4;
 
@@ -166,9 +169,10 @@ fn conv(
 
 /// Softmax over each channel's pixels, then the expected (x, y) in [-1, 1]: (B, C, H, W)
 /// to (B, 2C). Also returns the attention-free per-pixel grid for reuse.
-fn spatial_softmax(x: &Tensor, grid: &Tensor) -> Result<Tensor> {
+fn spatial_softmax(x: &Tensor, grid: &Tensor, temperature: &Tensor) -> Result<Tensor> {
     let (b, c, h, w) = x.dims4()?;
-    let probs = candle_nn::ops::softmax_last_dim(&x.reshape((b, c, h * w))?)?;
+    let logits = x.reshape((b, c, h * w))?.broadcast_mul(temperature)?;
+    let probs = candle_nn::ops::softmax_last_dim(&logits)?;
     // grid: (H·W, 2) → (B, C, 2)
     probs.broadcast_matmul(grid)?.reshape((b, 2 * c))
 }
@@ -219,6 +223,7 @@ pub struct Policy {
     head: Linear,
     grid: Tensor,
     coords: Tensor,
+    temperature: Tensor,
 }
 
 /// What the head says, decoded.
@@ -262,6 +267,11 @@ impl Policy {
                 dim,
             })
         };
+        // Sharpness of the keypoint softmax, per channel, learned. It starts high: conv
+        // activations start small, and a near-uniform softmax gives every keypoint the
+        // image centre and almost no gradient.
+        let temperature =
+            (p.get("keypoint_temperature", &[1, c3, 1], Init::Zeros)? + SOFTMAX_START)?;
         let fc1 = linear(p, "fc1", features, cfg.hidden)?;
         let film_fc = if filmed {
             Some(Film::new(p, "film_fc", cfg.cond_dim, cfg.hidden)?)
@@ -296,6 +306,7 @@ impl Policy {
             head,
             grid,
             coords,
+            temperature,
         })
     }
 
@@ -319,7 +330,10 @@ impl Policy {
             }
             x = x.relu()?;
         }
-        let mut feats = vec![spatial_softmax(&x, &self.grid)?, proprio.clone()];
+        let mut feats = vec![
+            spatial_softmax(&x, &self.grid, &self.temperature)?,
+            proprio.clone(),
+        ];
         if let Some(xa) = &self.xattn {
             let (b, c, h, w) = x.dims4()?;
             let tokens = x.reshape((b, c, h * w))?.transpose(1, 2)?.contiguous()?;
