@@ -334,6 +334,9 @@ fn train(
             "unknown variant `{variant}` (film, xattn or onehot)"
         ))
     })?;
+    if episodes == Some(0) || steps == Some(0) {
+        return Err(usage("--episodes and --steps must be at least 1"));
+    }
     let encoder = load_encoder()?;
     let mut reports = Vec::new();
     let started = std::time::Instant::now();

@@ -80,6 +80,10 @@ fn bad_usage_exits_2_and_writes_nothing() {
         vec!["inspect", "/nonexistent/file.mcap"],
         vec!["experts", "--episodes", "0"],
         vec!["--robot", "a/b", "actors"],
+        vec!["train", "--skill", "juggle"],
+        vec!["train", "--variant", "lstm"],
+        vec!["train", "--steps", "0"],
+        vec!["models", "fetch", "gpt-9"],
     ] {
         let out = Command::new(sayzen_bin())
             .args(&args)
@@ -96,6 +100,10 @@ fn bad_usage_exits_2_and_writes_nothing() {
     assert!(
         !dir.join("runs").exists(),
         "a refused command wrote a recording"
+    );
+    assert!(
+        !dir.join("models").exists(),
+        "a refused train wrote model files"
     );
     // A file that is not MCAP is bad input too.
     std::fs::write(dir.join("x.mcap"), b"hello").unwrap();
