@@ -337,7 +337,8 @@ fn train(
     if episodes == Some(0) || steps == Some(0) {
         return Err(usage("--episodes and --steps must be at least 1"));
     }
-    let encoder = load_encoder()?;
+    let encoder =
+        sayzen_skills::encoder::Encoder::from_cache().map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut reports = Vec::new();
     let started = std::time::Instant::now();
     for sk in skills {
@@ -417,13 +418,6 @@ fn train(
         println!("trained in {wall:.0} s; files in {out}/");
     }
     Ok(EXIT_OK)
-}
-
-/// The instruction encoder from the model cache (fetched on first use).
-pub fn load_encoder() -> Result<sayzen_skills::encoder::Encoder> {
-    let dir = sayzen_skills::models::resolve(sayzen_skills::models::MINILM.name)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    sayzen_skills::encoder::Encoder::load(&dir).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 fn models(action: ModelsAction) -> Result<u8> {

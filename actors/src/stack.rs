@@ -36,7 +36,9 @@ impl SkillSource {
                 if skills.is_empty() {
                     return Ok(Vec::new());
                 }
-                let encoder = std::sync::Arc::new(crate::cli::load_encoder()?);
+                let encoder = std::sync::Arc::new(
+                    sayzen_skills::encoder::Encoder::from_cache().map_err(|e| anyhow!("{e}"))?,
+                );
                 skills
                     .iter()
                     .map(|skill| {

@@ -495,16 +495,8 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
     for e in 0..episodes as u64 {
         let scene = random_scene(e);
         let mut rng = ChaCha8Rng::seed_from_u64(e);
-        let blocks: Vec<&String> = scene
-            .objects
-            .iter()
-            .filter(|o| o.ends_with("block"))
-            .collect();
-        let bowls: Vec<&String> = scene
-            .objects
-            .iter()
-            .filter(|o| o.ends_with("bowl"))
-            .collect();
+        let blocks = crate::scene::blocks(&scene);
+        let bowls = crate::scene::bowls(&scene);
         let x = blocks[rng.gen_range(0..blocks.len())].clone();
         let others: Vec<&&String> = blocks.iter().filter(|b| ***b != x).collect();
         let places = [

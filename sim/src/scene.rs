@@ -103,6 +103,24 @@ fn footprint(kind: ObjectKind) -> f64 {
 /// Where each object starts: `(x, y, yaw)` on the table.
 pub type Layout = Vec<(ObjectSpec, [f64; 3])>;
 
+/// The blocks of a scene, by name, in scene order.
+pub fn blocks(scene: &SceneSpec) -> Vec<&String> {
+    scene
+        .objects
+        .iter()
+        .filter(|o| o.ends_with("block"))
+        .collect()
+}
+
+/// The bowls of a scene, by name, in scene order.
+pub fn bowls(scene: &SceneSpec) -> Vec<&String> {
+    scene
+        .objects
+        .iter()
+        .filter(|o| o.ends_with("bowl"))
+        .collect()
+}
+
 /// Most objects a scene may hold.
 pub const MAX_OBJECTS: usize = 12;
 

@@ -178,16 +178,8 @@ pub struct Episode {
 /// Draws the task of episode `seed`: a pick of a random block or, for places, the block
 /// to hold and where to put it (preferring the held-out colour when `colours` asks).
 pub fn task_of(scene: &SceneSpec, skill: Skill, rng: &mut impl Rng) -> (String, Task) {
-    let blocks: Vec<&String> = scene
-        .objects
-        .iter()
-        .filter(|o| o.ends_with("block"))
-        .collect();
-    let bowls: Vec<&String> = scene
-        .objects
-        .iter()
-        .filter(|o| o.ends_with("bowl"))
-        .collect();
+    let blocks = sayzen_sim::scene::blocks(scene);
+    let bowls = sayzen_sim::scene::bowls(scene);
     let held_out = |o: &&&String| o.starts_with("purple") || o.starts_with("orange");
     let x = blocks
         .iter()

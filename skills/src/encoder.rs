@@ -82,6 +82,20 @@ impl Encoder {
         })
     }
 
+    /// all-MiniLM-L6-v2 from the model cache, fetched on first use
+    /// ([`crate::models::resolve`]).
+    pub fn from_cache() -> Result<Encoder, EncoderError> {
+        let dir =
+            crate::models::resolve(crate::models::MINILM.name).map_err(|e| EncoderError::Load {
+                path: crate::models::cache_dir()
+                    .join(crate::models::MINILM.name)
+                    .display()
+                    .to_string(),
+                reason: e.to_string(),
+            })?;
+        Encoder::load(&dir)
+    }
+
     /// The embedding of `text`: 384 floats of unit length. Cached per exact text.
     pub fn embed(&self, text: &str) -> Result<Vec<f32>, EncoderError> {
         if text.trim().is_empty() {

@@ -4,7 +4,6 @@
 use sayzen_sim::SimConfig;
 use sayzen_skills::data::{demonstrate, Colours, Paraphraser, Skill};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::models;
 use sayzen_skills::policy::{PolicyConfig, Variant};
 use sayzen_skills::train::{fresh, train, Dataset, TrainConfig};
 
@@ -25,7 +24,7 @@ fn dataset(episodes: u64) -> Dataset {
         .collect();
     assert!(eps.iter().filter(|e| e.success).count() as u64 >= episodes * 9 / 10);
     let mut data = Dataset::from_episodes(&eps, 64);
-    let enc = Encoder::load(&models::resolve(models::MINILM.name).unwrap()).unwrap();
+    let enc = Encoder::from_cache().unwrap();
     data.embeddings = data.texts.iter().map(|t| enc.embed(t).unwrap()).collect();
     data
 }
