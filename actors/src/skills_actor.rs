@@ -20,6 +20,7 @@ use sayzen_schemas::{
 use sayzen_sim::experts::{Expert, Step, Task};
 use sayzen_skills::encoder::Encoder;
 use sayzen_skills::runner::SkillPolicy;
+use sayzen_skills::value::ValueNet;
 use tokio::sync::watch;
 use zenoh::Session;
 
@@ -42,7 +43,38 @@ pub enum Driver {
         policy: Arc<SkillPolicy>,
         /// The instruction encoder (shared; it caches embeddings).
         encoder: Arc<Encoder>,
+        /// The learned value function (affordance), when one is trained.
+        value: Option<Arc<ValueNet>>,
     },
+}
+
+/// The learned affordance of each candidate for the observation `obs`: the value
+/// network's P(success); 0 for a text that is not one of this skill's.
+pub fn learned_affordance(
+    skill: &str,
+    policy: &SkillPolicy,
+    encoder: &Encoder,
+    value: &ValueNet,
+    candidates: &[String],
+    obs: &Observation,
+) -> Result<Vec<f64>> {
+    let mut conds = Vec::new();
+    let mut slots = Vec::new();
+    for c in candidates {
+        match Task::parse(c) {
+            Some(task) if skill_of(&task) == skill => {
+                let e = encoder.embed(c).map_err(|e| anyhow!("{e}"))?;
+                slots.push(Some(conds.len()));
+                conds.push(policy.condition(&task, &e));
+            }
+            _ => slots.push(None),
+        }
+    }
+    let v = value.values_for(obs, &conds).map_err(|e| anyhow!("{e}"))?;
+    Ok(slots
+        .into_iter()
+        .map(|s| s.map_or(0.0, |i| v[i] as f64))
+        .collect())
 }
 
 /// The language templates of a skill.
@@ -146,6 +178,14 @@ pub async fn run(
         .map_err(z)?;
     let mut counters = Counters::new(&actor);
     let running: Running = Arc::default();
+    // The latest observation, for the learned affordance (kept as bytes; decoded when asked).
+    let learned_value = matches!(&driver, Driver::Learned { value: Some(_), .. });
+    let obs_sub = if learned_value {
+        Some(session.declare_subscriber(keys.sim_obs()).await.map_err(z)?)
+    } else {
+        None
+    };
+    let mut latest_obs: Option<Vec<u8>> = None;
     if let Some(tx) = ready {
         let _ = tx.send(());
     }
@@ -157,8 +197,31 @@ pub async fn run(
                 let s = SkillSpec { header: Header::new(&actor), name: skill.into(), templates: templates.clone(), args: args.clone() };
                 bus::reply(&q, &s).await;
             }
+            Ok(sample) = async { match &obs_sub { Some(sub) => sub.recv_async().await, None => std::future::pending().await } } => {
+                latest_obs = Some(sample.payload().to_bytes().to_vec());
+            }
             Ok(q) = afford_q.recv_async() => {
                 let Some(req) = bus::decode_query::<AffordanceRequest>(&q, &mut counters).await else { continue };
+                if let Driver::Learned { policy, encoder, value: Some(value) } = &driver {
+                    let obs = match &latest_obs {
+                        Some(bytes) => decode::<Observation>(&keys.sim_obs(), bytes).map_err(|e| anyhow!("{e}")),
+                        None => Err(anyhow!("no observation from the sim yet")),
+                    };
+                    let (policy, encoder, value, skill_name) = (policy.clone(), encoder.clone(), value.clone(), skill);
+                    let candidates = req.candidates.clone();
+                    let values = match obs {
+                        Ok(obs) => tokio::task::spawn_blocking(move || learned_affordance(skill_name, &policy, &encoder, &value, &candidates, &obs))
+                            .await
+                            .map_err(|e| anyhow!("{e}"))
+                            .and_then(|r| r),
+                        Err(e) => Err(e),
+                    };
+                    match values {
+                        Ok(values) => bus::reply(&q, &AffordanceReply { header: Header::new(&actor), values }).await,
+                        Err(e) => bus::reply_error(&q, "internal", &format!("affordance: {e}")).await,
+                    }
+                    continue;
+                }
                 match bus::get::<WorldState>(&session, &keys.sim_state(), Duration::from_secs(2)).await {
                     Ok(state) => {
                         let values = req.candidates.iter().map(|c| scripted_affordance(c, &state)).collect();
@@ -232,7 +295,9 @@ async fn run_goal(
     let mut expert = Expert::new(task.clone());
     // The learned policy's conditioning: the goal's text, embedded once.
     let cond = match driver {
-        Driver::Learned { policy, encoder } => match encoder.embed(&goal.text) {
+        Driver::Learned {
+            policy, encoder, ..
+        } => match encoder.embed(&goal.text) {
             Ok(e) => Some(policy.condition(&task, &e)),
             Err(e) => {
                 return finish(

@@ -46,9 +46,22 @@ impl SkillSource {
                         let policy = sayzen_skills::runner::SkillPolicy::load(&path).map_err(|e| {
                             anyhow!("cannot load the {skill} policy: {e} (train it with `sayzen train --skill {skill} --variant {variant}`, or pass --experts)")
                         })?;
+                        // The value network (affordance) is optional: without one, the
+                        // skill answers `affordance` with the scripted feasibility check.
+                        let vpath = dir.join(format!("{skill}-{variant}-value.safetensors"));
+                        let value = if vpath.exists() {
+                            Some(std::sync::Arc::new(
+                                sayzen_skills::value::ValueNet::load(&vpath).map_err(|e| {
+                                    anyhow!("cannot load the {skill} value network: {e}")
+                                })?,
+                            ))
+                        } else {
+                            None
+                        };
                         Ok(Driver::Learned {
                             policy: std::sync::Arc::new(policy),
                             encoder: encoder.clone(),
+                            value,
                         })
                     })
                     .collect()

@@ -135,6 +135,23 @@ impl Camera {
         self.world_from_camera
     }
 
+    /// Where the world point `p` appears in the image, as (x, y) in [-1, 1] across the
+    /// width and down the height (pixel centres at `(i + 0.5) / side · 2 − 1`); `None`
+    /// behind the camera.
+    pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
+        let c = self
+            .world_from_camera
+            .inverse_transform_point(&Vector3::from(p).into());
+        if c.z <= 1e-6 {
+            return None;
+        }
+        let (w, h) = (self.cfg.width as f64, self.cfg.height as f64);
+        let f = (h / 2.0) / (self.cfg.fov_y_deg.to_radians() / 2.0).tan();
+        let u = f * c.x / c.z + w / 2.0;
+        let v = f * c.y / c.z + h / 2.0;
+        Some([u / w * 2.0 - 1.0, v / h * 2.0 - 1.0])
+    }
+
     /// Renders the world as it is now.
     pub fn render(&self, phys: &PhysicsWorld) -> Frame {
         let qp = phys.query_pipeline();
@@ -166,6 +183,40 @@ impl Camera {
             height: self.cfg.height,
             rgb,
             depth,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{SimConfig, World};
+    use sayzen_schemas::SceneSpec;
+
+    #[test]
+    fn a_projected_block_centre_lands_on_the_block() {
+        let scene = SceneSpec {
+            objects: vec!["red block".into(), "blue block".into(), "green bowl".into()],
+            seed: 4,
+            poses: None,
+        };
+        let world = World::new(SimConfig::default(), &scene).unwrap();
+        let cam = world.camera().unwrap();
+        let frame = world.render().unwrap();
+        for (spec, pose) in world.objects() {
+            if spec.name.ends_with("bowl") {
+                continue;
+            }
+            let mut top = pose.translation.vector;
+            top.z += 0.02;
+            let [x, y] = cam.project([top.x, top.y, top.z]).unwrap();
+            let u = ((x + 1.0) / 2.0 * frame.width as f64) as usize;
+            let v = ((y + 1.0) / 2.0 * frame.height as f64) as usize;
+            let px = &frame.rgb[3 * (v * frame.width as usize + u)..][..3];
+            let (r, b) = (px[0] as i32, px[2] as i32);
+            match spec.name.as_str() {
+                "red block" => assert!(r > b + 40, "{}: {px:?}", spec.name),
+                _ => assert!(b > r + 40, "{}: {px:?}", spec.name),
+            }
         }
     }
 }

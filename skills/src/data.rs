@@ -160,6 +160,22 @@ pub struct Sample {
     pub action: Action,
     /// The expert judged the task done at this observation (the action is a no-op).
     pub terminate: bool,
+    /// Where the task's object appears in the image, (x, y) in [-1, 1]: privileged,
+    /// for the auxiliary keypoint loss at training time only.
+    pub target: Option<[f32; 2]>,
+}
+
+/// Where in the image the object `task` is about appears (a pick's block, a place's
+/// bowl or block; none for a zone).
+pub fn target_in_image(world: &World, task: &Task) -> Option<[f32; 2]> {
+    let name = match task {
+        Task::Pick(x) | Task::PlaceIn(x) | Task::PlaceOn(x) => x,
+        Task::PlaceAt(_) => return None,
+    };
+    let (_, pose) = world.objects().into_iter().find(|(o, _)| &o.name == name)?;
+    let p = pose.translation.vector;
+    let [x, y] = world.camera()?.project([p.x, p.y, p.z + 0.02])?;
+    Some([x as f32, y as f32])
 }
 
 /// A demonstration: one skill run by its expert.
@@ -233,6 +249,7 @@ pub fn demonstrate(
     let mut suction = world.held().is_some();
     for _ in 0..max_ticks {
         let obs = world.observe(Header::new("data"));
+        let target = target_in_image(&world, &task);
         match expert.act(&world.state(Header::new("data"))) {
             Step::Act(a) => {
                 suction = a.suction;
@@ -254,6 +271,7 @@ pub fn demonstrate(
                     text: text.clone(),
                     action: a,
                     terminate: false,
+                    target,
                 });
             }
             Step::Done => {
@@ -265,6 +283,7 @@ pub fn demonstrate(
                         ..Default::default()
                     },
                     terminate: true,
+                    target,
                 });
                 break;
             }

@@ -1,6 +1,7 @@
 //! sayzen's skills: the instruction encoder, the model cache, demonstrations from the
 //! scripted experts, and the language-conditioned policy networks with their training.
 
+pub mod conv;
 pub mod data;
 pub mod encoder;
 pub mod features;
@@ -11,6 +12,7 @@ pub mod plot;
 pub mod policy;
 pub mod runner;
 pub mod train;
+pub mod value;
 
 #[cfg(test)]
 mod tests;

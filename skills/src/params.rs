@@ -22,6 +22,9 @@ pub enum Init {
 pub struct Params {
     vars: BTreeMap<String, Var>,
     loaded: Option<HashMap<String, Tensor>>,
+    /// A loaded tensor that is missing or of another shape is drawn fresh instead of
+    /// being an error (warm starts).
+    lenient: bool,
     rng: ChaCha8Rng,
     device: Device,
 }
@@ -32,6 +35,7 @@ impl Params {
         Params {
             vars: BTreeMap::new(),
             loaded: None,
+            lenient: false,
             rng: ChaCha8Rng::seed_from_u64(seed),
             device: Device::Cpu,
         }
@@ -43,9 +47,27 @@ impl Params {
         Ok(Params {
             vars: BTreeMap::new(),
             loaded: Some(loaded),
+            lenient: false,
             rng: ChaCha8Rng::seed_from_u64(0),
             device: Device::Cpu,
         })
+    }
+
+    /// Parameters that start from `from`'s tensors where a name and shape match, and are
+    /// drawn from `seed` elsewhere (a value network starting from its policy's trunk).
+    pub fn warm(seed: u64, from: &Params) -> Params {
+        let loaded = from
+            .vars
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_tensor().detach()))
+            .collect();
+        Params {
+            vars: BTreeMap::new(),
+            loaded: Some(loaded),
+            lenient: true,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            device: Device::Cpu,
+        }
     }
 
     /// The device tensors live on.
@@ -55,8 +77,13 @@ impl Params {
 
     /// The parameter `name` of `shape`: loaded, or drawn by `init`.
     pub fn get(&mut self, name: &str, shape: &[usize], init: Init) -> Result<Tensor> {
+        let reuse = match &self.loaded {
+            Some(map) if self.lenient => map.get(name).is_some_and(|t| t.dims() == shape),
+            Some(_) => true,
+            None => false,
+        };
         let t = match &self.loaded {
-            Some(map) => {
+            Some(map) if reuse => {
                 let t = map.get(name).ok_or_else(|| {
                     candle_core::Error::Msg(format!("no tensor {name:?} in the weights file"))
                 })?;
@@ -68,7 +95,7 @@ impl Params {
                 }
                 t.to_dtype(DType::F32)?
             }
-            None => {
+            _ => {
                 let n: usize = shape.iter().product();
                 let values: Vec<f32> = match init {
                     Init::Zeros => vec![0.0; n],
@@ -89,6 +116,11 @@ impl Params {
     /// Every parameter, in name order (for the optimiser).
     pub fn vars(&self) -> Vec<Var> {
         self.vars.values().cloned().collect()
+    }
+
+    /// Every parameter with its name, in name order.
+    pub fn named(&self) -> impl Iterator<Item = (&str, &Var)> {
+        self.vars.iter().map(|(k, v)| (k.as_str(), v))
     }
 
     /// Number of scalar parameters.

@@ -14,6 +14,7 @@ use crate::plot::{self, Series};
 use crate::policy::{PolicyConfig, Variant};
 use crate::runner::{rollout, PolicyFile, Rollout, SkillPolicy};
 use crate::train::{fresh, train, Dataset, LossPoint, TrainConfig};
+use crate::value::{self, ValueQuality, ValueSample};
 
 /// What to train.
 #[derive(Clone, Debug, Serialize)]
@@ -39,6 +40,12 @@ pub struct TrainSpec {
     pub eval_held_out: u64,
     /// Tick budget of one skill run.
     pub max_ticks: u32,
+    /// Value-network (affordance) situations to learn from; 0 trains none.
+    pub value_situations: u64,
+    /// Value-network situations to measure on, per colour set.
+    pub value_eval: u64,
+    /// Value-network optimiser settings.
+    pub value_train: TrainConfig,
 }
 
 impl TrainSpec {
@@ -58,6 +65,14 @@ impl TrainSpec {
             eval_training: 200,
             eval_held_out: 100,
             max_ticks: 60,
+            value_situations: 1200,
+            value_eval: 300,
+            value_train: TrainConfig {
+                steps: 600,
+                lr: 5e-4,
+                seed: seed ^ 0x7a1e,
+                ..TrainConfig::default()
+            },
         }
     }
 }
@@ -100,6 +115,27 @@ pub struct Report {
     pub training: Success,
     /// Held-out colours (purple blocks, orange bowls).
     pub held_out: Success,
+    /// The value network, when one was trained.
+    pub value: Option<ValueReport>,
+}
+
+/// What the value network's training wrote into the report.
+#[derive(Clone, Debug, Serialize)]
+pub struct ValueReport {
+    /// Training samples (observations) and situations.
+    pub samples: usize,
+    /// Situations they came from.
+    pub situations: usize,
+    /// Positive labels among the samples.
+    pub positives: usize,
+    /// Seconds spent on rollouts, training and measuring.
+    pub seconds: [f64; 3],
+    /// Loss every 10 steps.
+    pub loss: Vec<f32>,
+    /// Fresh situations, training colours.
+    pub training: ValueQuality,
+    /// Fresh situations, held-out colours.
+    pub held_out: ValueQuality,
 }
 
 /// Progress: a stage name, done, total.
@@ -227,6 +263,196 @@ pub fn paths(dir: &Path, skill: Skill, variant: Variant) -> [PathBuf; 4] {
     ]
 }
 
+/// Paths of a skill's value network in `dir`: weights, config, calibration plot.
+pub fn value_paths(dir: &Path, skill: Skill, variant: Variant) -> [PathBuf; 3] {
+    let stem = format!("{}-{}-value", skill.name(), variant.name());
+    [
+        dir.join(format!("{stem}.safetensors")),
+        dir.join(format!("{stem}.json")),
+        dir.join(format!("{stem}.calibration.png")),
+    ]
+}
+
+/// Value samples of the situations `seeds`, on two threads (the result does not depend
+/// on their timing: each seed's samples are its own, joined in seed order).
+fn value_samples(
+    policy: &SkillPolicy,
+    encoder: &Encoder,
+    skill: Skill,
+    colours: Colours,
+    seeds: std::ops::Range<u64>,
+    max_ticks: u32,
+    stage: &str,
+    progress: Progress,
+) -> Result<Vec<ValueSample>> {
+    let seeds: Vec<u64> = seeds.collect();
+    let total = seeds.len() as u64;
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let embed = |t: &str| {
+        encoder
+            .embed(t)
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))
+    };
+    let parts: Vec<Result<Vec<ValueSample>>> = std::thread::scope(|s| {
+        let handles: Vec<_> = seeds
+            .chunks(seeds.len().div_ceil(2).max(1))
+            .map(|chunk| {
+                let (done, embed) = (&done, &embed);
+                s.spawn(move || -> Result<Vec<ValueSample>> {
+                    let mut out = Vec::new();
+                    for &seed in chunk {
+                        out.extend(value::samples(policy, embed, seed, skill, colours, max_ticks)?);
+                        done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    Ok(out)
+                })
+            })
+            .collect();
+        loop {
+            progress(stage, done.load(std::sync::atomic::Ordering::Relaxed), total);
+            if handles.iter().all(|h| h.is_finished()) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(candle_core::Error::Msg("a worker panicked".into())))
+            })
+            .collect()
+    });
+    let mut out = Vec::new();
+    for p in parts {
+        out.extend(p?);
+    }
+    Ok(out)
+}
+
+/// Trains, measures and writes the value network of `spec` beside its trained policy.
+fn run_value(
+    spec: &TrainSpec,
+    policy: &SkillPolicy,
+    policy_params: &crate::params::Params,
+    encoder: &Encoder,
+    dir: &Path,
+    progress: Progress,
+) -> Result<ValueReport> {
+    let msg = |e: std::io::Error| candle_core::Error::Msg(e.to_string());
+    let t0 = Instant::now();
+    let base = spec.seed.wrapping_mul(7_000_003) ^ 0x7a1e_0000;
+    let data = value_samples(
+        policy,
+        encoder,
+        spec.skill,
+        Colours::Training,
+        base..base + spec.value_situations,
+        spec.max_ticks,
+        "value rollouts",
+        progress,
+    )?;
+    let texts: Vec<Vec<f32>> = data
+        .iter()
+        .map(|s| encoder.embed(&s.text))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+    let t_data = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let cfg = PolicyConfig::value(spec.variant);
+    let mut params = crate::params::Params::warm(spec.value_train.seed, policy_params);
+    let net = crate::policy::Policy::new(&cfg, &mut params)?;
+    let steps = spec.value_train.steps as u64;
+    let curve = value::train_value(
+        &net,
+        params.vars(),
+        &data,
+        &|i| texts[i].clone(),
+        &spec.value_train,
+        &mut |step, _| {
+            if step % 10 == 0 {
+                progress("value training", step as u64, steps);
+            }
+        },
+    )?;
+    progress("value training", steps, steps);
+    let t_train = t1.elapsed().as_secs_f64();
+    let [weights, config, png] = value_paths(dir, spec.skill, spec.variant);
+    params.save(&weights)?;
+    let file = PolicyFile {
+        skill: spec.skill.name().to_string(),
+        config: cfg,
+    };
+    std::fs::write(&config, serde_json::to_string_pretty(&file).unwrap_or_default())
+        .map_err(msg)?;
+
+    let t2 = Instant::now();
+    let net = value::ValueNet::new(net);
+    let mut measure = |colours: Colours, stage: &str| -> Result<ValueQuality> {
+        let seeds = EVAL_SEED + 7_000..EVAL_SEED + 7_000 + spec.value_eval;
+        let samples: Vec<ValueSample> = value_samples(
+            policy, encoder, spec.skill, colours, seeds, spec.max_ticks, stage, progress,
+        )?
+        .into_iter()
+        .filter(|s| s.first)
+        .collect();
+        let mut p = Vec::with_capacity(samples.len());
+        for s in &samples {
+            let c = encoder
+                .embed(&s.text)
+                .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+            p.push(net.values(&s.frame, &[c])?[0]);
+        }
+        Ok(value::quality(&samples, &p))
+    };
+    let training = measure(Colours::Training, "value measure (training colours)")?;
+    let held_out = measure(Colours::HeldOut, "value measure (held-out colours)")?;
+    let t_eval = t2.elapsed().as_secs_f64();
+    let cal = |q: &ValueQuality| -> Vec<(f64, f64)> {
+        q.calibration
+            .iter()
+            .filter(|b| b.2 > 0)
+            .map(|b| (b.0, b.1))
+            .collect()
+    };
+    plot::write_png(
+        &png,
+        &[
+            Series {
+                label: "perfect calibration",
+                points: vec![(0.0, 0.0), (1.0, 1.0)],
+                rgb: [170, 170, 170],
+            },
+            Series {
+                label: "training colours",
+                points: cal(&training),
+                rgb: [200, 40, 40],
+            },
+            Series {
+                label: "held-out colours",
+                points: cal(&held_out),
+                rgb: [40, 120, 200],
+            },
+        ],
+        Some((0.0, 1.0)),
+        false,
+    )
+    .map_err(msg)?;
+    Ok(ValueReport {
+        samples: data.len(),
+        situations: data.iter().filter(|s| s.first).count(),
+        positives: data.iter().filter(|s| s.label).count(),
+        seconds: [t_data, t_train, t_eval],
+        loss: curve
+            .chunks(10)
+            .map(|c| c.iter().sum::<f32>() / c.len() as f32)
+            .collect(),
+        training,
+        held_out,
+    })
+}
+
 /// Runs the whole recipe and writes the weights, their config, the report and the loss
 /// curve into `dir`.
 pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) -> Result<Report> {
@@ -288,6 +514,11 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
         progress,
     )?;
     let t_eval = t2.elapsed().as_secs_f64();
+    let value = if spec.value_situations > 0 {
+        Some(run_value(spec, &skill_policy, &params, encoder, dir, progress)?)
+    } else {
+        None
+    };
 
     let loss: Vec<LossPoint> = curve
         .chunks(10)
@@ -299,6 +530,7 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
                 action: c.iter().map(|p| p.action).sum::<f32>() / n,
                 suction: c.iter().map(|p| p.suction).sum::<f32>() / n,
                 terminate: c.iter().map(|p| p.terminate).sum::<f32>() / n,
+                keypoint: c.iter().map(|p| p.keypoint).sum::<f32>() / n,
             }
         })
         .collect();
@@ -328,6 +560,11 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
                 points: pts(|p| p.terminate),
                 rgb: [40, 160, 60],
             },
+            Series {
+                label: "keypoint",
+                points: pts(|p| p.keypoint),
+                rgb: [160, 60, 200],
+            },
         ],
         None,
         false,
@@ -344,6 +581,7 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
         loss,
         training,
         held_out,
+        value,
     };
     std::fs::write(
         &report_path,

@@ -2,8 +2,8 @@
 //! the instruction, with an RT-1-style discretised action head.
 //!
 //! ```text
-//! image 4×64×64 + x, y ─ conv5×5/2 ─ FiLM ─ ReLU ─ conv3×3/2 ─ FiLM ─ ReLU ─ conv3×3/1 ─ FiLM ─ ReLU
-//!   ─ spatial softmax (x, y per channel) ┐
+//! image 4×64×64 + x, y ─ conv5×5/2 ─ FiLM ─ ReLU ─ conv1×1 ─ FiLM ─ ReLU ─ conv1×1 ─ FiLM
+//!   ─ spatial softmax over 32×32 (x, y per channel; channel 0 ≈ the instruction's object) ┐
 //! proprioception (7) ────────────────────┴ linear ─ FiLM ─ ReLU ─ linear ─ ReLU ─ head
 //! head: dx, dy, dz, dyaw × 256 bins; suction (off, on); terminate (no, yes)
 //! ```
@@ -12,7 +12,7 @@
 //! `β = W_β c`, both projections zero at start, so an untrained layer is the identity.
 //! Variants behind [`Variant`]: `film` (conditioning `c` = the 384-d instruction
 //! embedding); `xattn` (no FiLM: the embedding is the query of a 4-head attention over
-//! the 16×16 visual tokens, whose attended features and expected positions join the
+//! the 32×32 visual tokens, whose attended features and expected positions join the
 //! head's input); `onehot` (FiLM on a one-hot skill id instead of language: the
 //! no-language baseline).
 //!
@@ -22,7 +22,9 @@
 //! the modes apart where a regression head would average them.
 
 use candle_core::{DType, Module, Result, Tensor, D};
-use candle_nn::{Conv2d, Conv2dConfig, Linear};
+use candle_nn::Linear;
+
+use crate::conv::Conv;
 use serde::{Deserialize, Serialize};
 
 use crate::features::{BINS, CHANNELS, PROPRIO};
@@ -61,6 +63,17 @@ impl Variant {
     }
 }
 
+/// What the network's head predicts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Head {
+    /// The skill's next action: dx, dy, dz, dyaw bins, suction, terminate.
+    #[default]
+    Action,
+    /// One logit: will the skill succeed from here (the affordance)?
+    Value,
+}
+
 /// Starting sharpness of the keypoint softmax (added to a learned per-channel offset).
 pub const SOFTMAX_START: f64 = 10.0;
 
@@ -80,6 +93,9 @@ pub struct PolicyConfig {
     pub hidden: usize,
     /// Width of the conditioning vector (384 for language, [`SKILL_IDS`] for one-hot).
     pub cond_dim: usize,
+    /// What the head predicts.
+    #[serde(default)]
+    pub head: Head,
 }
 
 impl PolicyConfig {
@@ -88,18 +104,31 @@ impl PolicyConfig {
         PolicyConfig {
             variant,
             side: 64,
-            channels: [16, 32, 32],
+            channels: [16, 16, 16],
             hidden: 256,
             cond_dim: match variant {
                 Variant::Onehot => SKILL_IDS,
                 _ => crate::encoder::DIM,
             },
+            head: Head::Action,
         }
     }
 
-    /// Width of the head's output: 4 × bins, then suction (2), then terminate (2).
+    /// The value network (affordance) beside the policy of `variant`: the same trunk.
+    pub fn value(variant: Variant) -> PolicyConfig {
+        PolicyConfig {
+            head: Head::Value,
+            ..PolicyConfig::new(variant)
+        }
+    }
+
+    /// Width of the head's output: 4 × bins, then suction (2), then terminate (2); or
+    /// one logit for a value head.
     pub fn outputs(&self) -> usize {
-        4 * BINS + 4
+        match self.head {
+            Head::Action => 4 * BINS + 4,
+            Head::Value => 1,
+        }
     }
 }
 
@@ -151,7 +180,7 @@ fn conv(
     out: usize,
     k: usize,
     stride: usize,
-) -> Result<Conv2d> {
+) -> Result<Conv> {
     let fan_in = inp * k * k;
     let w = p.get(
         &format!("{name}.weight"),
@@ -159,12 +188,7 @@ fn conv(
         Init::FanIn(fan_in),
     )?;
     let b = p.get(&format!("{name}.bias"), &[out], Init::FanIn(fan_in))?;
-    let cfg = Conv2dConfig {
-        padding: k / 2,
-        stride,
-        ..Default::default()
-    };
-    Ok(Conv2d::new(w, Some(b), cfg))
+    Conv::new(w, b, stride)
 }
 
 /// Softmax over each channel's pixels, then the expected (x, y) in [-1, 1]: (B, C, H, W)
@@ -172,7 +196,9 @@ fn conv(
 fn spatial_softmax(x: &Tensor, grid: &Tensor, temperature: &Tensor) -> Result<Tensor> {
     let (b, c, h, w) = x.dims4()?;
     let logits = x.reshape((b, c, h * w))?.broadcast_mul(temperature)?;
-    let probs = candle_nn::ops::softmax_last_dim(&logits)?;
+    // `softmax`, not `softmax_last_dim`: the latter is a fused kernel without a backward
+    // pass, and gradient would silently stop here (it did: the image went unlearned).
+    let probs = candle_nn::ops::softmax(&logits, D::Minus1)?;
     // grid: (H·W, 2) → (B, C, 2)
     probs.broadcast_matmul(grid)?.reshape((b, 2 * c))
 }
@@ -204,7 +230,7 @@ impl CrossAttention {
             .squeeze(3)?
             .affine(1.0 / (self.dim as f64).sqrt(), 0.0)?
             .contiguous()?; // (B, h, N)
-        let att = candle_nn::ops::softmax_last_dim(&scores)?;
+        let att = candle_nn::ops::softmax(&scores, D::Minus1)?;
         let values = att.matmul(tokens)?; // (B, h, C)
         let pos = att.broadcast_matmul(grid)?; // (B, h, 2)
         Tensor::cat(&[values, pos], 2)?.flatten_from(1)
@@ -214,7 +240,7 @@ impl CrossAttention {
 /// A policy network.
 pub struct Policy {
     cfg: PolicyConfig,
-    convs: Vec<Conv2d>,
+    convs: Vec<Conv>,
     films: Vec<Film>,
     xattn: Option<CrossAttention>,
     fc1: Linear,
@@ -243,8 +269,8 @@ impl Policy {
         let [c1, c2, c3] = cfg.channels;
         let convs = vec![
             conv(p, "conv1", CHANNELS + 2, c1, 5, 2)?,
-            conv(p, "conv2", c1, c2, 3, 2)?,
-            conv(p, "conv3", c2, c3, 3, 1)?,
+            conv(p, "conv2", c1, c2, 1, 1)?,
+            conv(p, "conv3", c2, c3, 1, 1)?,
         ];
         let filmed = cfg.variant != Variant::Xattn;
         let mut films = Vec::new();
@@ -253,7 +279,7 @@ impl Policy {
                 films.push(Film::new(p, &format!("film{}", i + 1), cfg.cond_dim, *c)?);
             }
         }
-        let side = cfg.side / 4;
+        let side = cfg.side / 2;
         let mut features = 2 * c3 + PROPRIO;
         let xattn = if filmed {
             None
@@ -318,6 +344,20 @@ impl Policy {
     /// Logits (B, outputs) for images (B, 4, side, side), proprioception (B, 7) and
     /// conditioning (B, cond_dim).
     pub fn forward(&self, image: &Tensor, proprio: &Tensor, cond: &Tensor) -> Result<Tensor> {
+        Ok(self.forward_with_keypoints(image, proprio, cond)?.0)
+    }
+
+    /// Logits, and the network's own estimate (B, 2) of where the instruction's object is
+    /// in the image: the first keypoint of the spatial softmax (film, onehot) or the
+    /// expected position under the first attention head (xattn). Training pulls it
+    /// towards the object's true image position (an auxiliary loss, privileged
+    /// information used at training time only).
+    pub fn forward_with_keypoints(
+        &self,
+        image: &Tensor,
+        proprio: &Tensor,
+        cond: &Tensor,
+    ) -> Result<(Tensor, Tensor)> {
         let b = image.dim(0)?;
         let coords = self
             .coords
@@ -328,23 +368,29 @@ impl Policy {
             if let Some(f) = self.films.get(i) {
                 x = f.forward(&x, cond)?;
             }
-            x = x.relu()?;
+            // No ReLU before the spatial softmax: a channel that is negative everywhere
+            // would be flat (its keypoint stuck at the image centre, with no gradient).
+            if i + 1 < self.convs.len() {
+                x = x.relu()?;
+            }
         }
-        let mut feats = vec![
-            spatial_softmax(&x, &self.grid, &self.temperature)?,
-            proprio.clone(),
-        ];
+        let points = spatial_softmax(&x, &self.grid, &self.temperature)?;
+        let mut keypoint = points.narrow(1, 0, 2)?;
+        let mut feats = vec![points, proprio.clone()];
         if let Some(xa) = &self.xattn {
             let (b, c, h, w) = x.dims4()?;
             let tokens = x.reshape((b, c, h * w))?.transpose(1, 2)?.contiguous()?;
-            feats.push(xa.forward(&tokens, cond, &self.grid)?);
+            let attended = xa.forward(&tokens, cond, &self.grid)?;
+            // Head 0's expected position: after its C attended features.
+            keypoint = attended.narrow(1, c, 2)?;
+            feats.push(attended);
         }
         let mut h = self.fc1.forward(&Tensor::cat(&feats, 1)?)?;
         if let Some(f) = &self.film_fc {
             h = f.forward(&h, cond)?;
         }
         let h = self.fc2.forward(&h.relu()?)?.relu()?;
-        self.head.forward(&h)
+        Ok((self.head.forward(&h)?, keypoint))
     }
 
     /// Decodes logits (B, outputs) into one decision per row.
@@ -381,7 +427,14 @@ pub struct Targets {
     pub suction: Tensor,
     /// Done (1) or not (0), (B,).
     pub terminate: Tensor,
+    /// The task's object in the image, (B, 2) in [-1, 1].
+    pub target: Tensor,
+    /// 1 where `target` is known (B,).
+    pub target_mask: Tensor,
 }
+
+/// Weight of the auxiliary keypoint loss.
+pub const KEYPOINT_WEIGHT: f64 = 10.0;
 
 /// Smoothing of the bin targets, in bins.
 pub const LABEL_SIGMA: f64 = 1.5;
@@ -414,10 +467,26 @@ pub struct Loss {
     pub suction: f32,
     /// Cross-entropy of terminate.
     pub terminate: f32,
+    /// Mean squared image-position error of the keypoint (0 without keypoints).
+    pub keypoint: f32,
+}
+
+/// Binary cross-entropy of a value head's logits (B, 1) against labels (B,) in {0, 1}:
+/// `softplus(z) − y·z`, written stably as `max(z, 0) + ln(1 + e^−|z|) − y·z`.
+pub fn value_loss(logits: &Tensor, labels: &Tensor) -> Result<Tensor> {
+    let z = logits.squeeze(1)?;
+    let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+    (softplus - (labels * &z)?)?.mean_all()
 }
 
 /// Cross-entropy of the head's logits against `t`.
 pub fn loss(logits: &Tensor, t: &Targets) -> Result<Loss> {
+    loss_with_keypoints(logits, None, t)
+}
+
+/// [`loss`], plus [`KEYPOINT_WEIGHT`] × the squared error of `keypoints` (B, 2) against
+/// the targets' object positions where they are known.
+pub fn loss_with_keypoints(logits: &Tensor, keypoints: Option<&Tensor>, t: &Targets) -> Result<Loss> {
     let b = logits.dim(0)?;
     let deltas = logits.narrow(1, 0, 4 * BINS)?.reshape((b, 4, BINS))?;
     let logp = candle_nn::ops::log_softmax(&deltas, D::Minus1)?;
@@ -425,12 +494,23 @@ pub fn loss(logits: &Tensor, t: &Targets) -> Result<Loss> {
     let suction = candle_nn::loss::cross_entropy(&logits.narrow(1, 4 * BINS, 2)?, &t.suction)?;
     let terminate =
         candle_nn::loss::cross_entropy(&logits.narrow(1, 4 * BINS + 2, 2)?, &t.terminate)?;
-    let total = ((&action * 4.0)? + &suction + (&terminate * 2.0)?)?;
+    let mut total = ((&action * 4.0)? + &suction + (&terminate * 2.0)?)?;
     let scalar = |t: &Tensor| -> Result<f32> { t.to_dtype(DType::F32)?.to_scalar::<f32>() };
+    let mut keypoint = 0.0;
+    if let Some(k) = keypoints {
+        let err = (k - &t.target)?.sqr()?.sum(D::Minus1)?; // (B,)
+        let known = t.target_mask.sum_all()?.to_scalar::<f32>()?;
+        if known > 0.0 {
+            let kp = ((err * &t.target_mask)?.sum_all()? / known as f64)?;
+            keypoint = scalar(&kp)?;
+            total = (total + (kp * KEYPOINT_WEIGHT)?)?;
+        }
+    }
     Ok(Loss {
         action: scalar(&action)?,
         suction: scalar(&suction)?,
         terminate: scalar(&terminate)?,
+        keypoint,
         total,
     })
 }

@@ -42,6 +42,15 @@ impl SkillPolicy {
 
     /// Loads `<stem>.safetensors` with its `<stem>.json`.
     pub fn load(weights: &Path) -> Result<SkillPolicy> {
+        let net = SkillPolicy::load_network(weights)?;
+        if net.config().head != crate::policy::Head::Action {
+            candle_core::bail!("{} is not a policy (it has a value head)", weights.display());
+        }
+        Ok(SkillPolicy::new(net))
+    }
+
+    /// The network of `<stem>.safetensors` and its `<stem>.json`, whatever its head.
+    pub fn load_network(weights: &Path) -> Result<Policy> {
         let cfg_path = weights.with_extension("json");
         let text = std::fs::read_to_string(&cfg_path)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
@@ -49,7 +58,7 @@ impl SkillPolicy {
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
         let mut p = Params::load(weights)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", weights.display())))?;
-        Ok(SkillPolicy::new(Policy::new(&file.config, &mut p)?))
+        Policy::new(&file.config, &mut p)
     }
 
     /// The network's configuration.
@@ -108,6 +117,40 @@ pub struct Rollout {
     pub ticks: u32,
 }
 
+/// Runs `policy` in `world` until its terminate head fires or `max_ticks` pass, then
+/// lets the world settle for five ticks with the suction as it was; `seen` gets every
+/// observation the policy acted on. Returns (terminated, ticks).
+pub fn drive(
+    policy: &SkillPolicy,
+    world: &mut World,
+    cond: &[f32],
+    max_ticks: u32,
+    seen: &mut dyn FnMut(&Observation),
+) -> Result<(bool, u32)> {
+    let mut ticks = 0;
+    let mut terminated = false;
+    let mut suction = world.held().is_some();
+    while ticks < max_ticks {
+        let obs = world.observe(Header::new("eval"));
+        let (a, done) = policy.act(&obs, cond)?;
+        if done > policy.terminate_threshold {
+            terminated = true;
+            break;
+        }
+        seen(&obs);
+        suction = a.suction;
+        world.step(&a);
+        ticks += 1;
+    }
+    for _ in 0..5 {
+        world.step(&Action {
+            suction,
+            ..Default::default()
+        });
+    }
+    Ok((terminated, ticks))
+}
+
 /// Runs `policy` on episode `seed` of `skill`: the same scenes and tasks as the
 /// demonstrations (places start from the expert's pick), with a paraphrase of the task.
 pub fn rollout(
@@ -134,26 +177,7 @@ pub fn rollout(
     }
     let text = Paraphraser::new().draw(&task, &mut rng);
     let cond = policy.condition(&task, &embed(&text)?);
-    let mut ticks = 0;
-    let mut terminated = false;
-    let mut suction = world.held().is_some();
-    while ticks < max_ticks {
-        let obs = world.observe(Header::new("eval"));
-        let (a, done) = policy.act(&obs, &cond)?;
-        if done > policy.terminate_threshold {
-            terminated = true;
-            break;
-        }
-        suction = a.suction;
-        world.step(&a);
-        ticks += 1;
-    }
-    for _ in 0..5 {
-        world.step(&Action {
-            suction,
-            ..Default::default()
-        });
-    }
+    let (terminated, ticks) = drive(policy, &mut world, &cond, max_ticks, &mut |_| {})?;
     let success = task.goal(&x).holds(&world.state(Header::new("eval")));
     Ok(Some(Rollout {
         seed,

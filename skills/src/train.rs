@@ -39,6 +39,8 @@ pub struct Dataset {
     pub suction: Vec<bool>,
     /// The expert was done at this sample.
     pub terminate: Vec<bool>,
+    /// Where the task's object is in the image (privileged; the auxiliary loss).
+    pub target: Vec<Option<[f32; 2]>>,
 }
 
 impl Dataset {
@@ -62,6 +64,7 @@ impl Dataset {
                 d.bins.push(features::action_bins(&s.action));
                 d.suction.push(s.action.suction);
                 d.terminate.push(s.terminate);
+                d.target.push(s.target);
             }
         }
         d
@@ -91,7 +94,12 @@ impl Dataset {
         let mut bins = vec![0f32; b * 4 * BINS];
         let mut suction = Vec::with_capacity(b);
         let mut terminate = Vec::with_capacity(b);
+        let mut target = Vec::with_capacity(2 * b);
+        let mut mask = Vec::with_capacity(b);
         for (k, &i) in idx.iter().enumerate() {
+            let t = self.target.get(i).copied().flatten();
+            target.extend_from_slice(&t.unwrap_or([0.0, 0.0]));
+            mask.push(t.is_some() as u8 as f32);
             let f = &self.frames[i];
             f.push_image(&mut image);
             proprio.extend_from_slice(&f.proprio);
@@ -117,6 +125,8 @@ impl Dataset {
                 bins: Tensor::from_vec(bins, (b, 4, BINS), dev)?,
                 suction: Tensor::from_vec(suction, b, dev)?,
                 terminate: Tensor::from_vec(terminate, b, dev)?,
+                target: Tensor::from_vec(target, (b, 2), dev)?,
+                target_mask: Tensor::from_vec(mask, b, dev)?,
             },
         })
     }
@@ -174,6 +184,28 @@ pub struct LossPoint {
     pub suction: f32,
     /// Terminate cross-entropy.
     pub terminate: f32,
+    /// Auxiliary keypoint loss (squared image-position error of the task's object).
+    pub keypoint: f32,
+}
+
+/// The rate at `step`: cosine decay from `cfg.lr` to a tenth of it.
+pub fn learning_rate(cfg: &TrainConfig, step: usize) -> f64 {
+    let frac = step as f64 / cfg.steps.max(1) as f64;
+    cfg.lr * (0.1 + 0.9 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos()))
+}
+
+/// Asks glibc to keep freed memory in the process instead of returning every large
+/// buffer to the kernel. A training step allocates and frees tens of MB of activations;
+/// by default each comes back as fresh zeroed pages, and page faults took half the step
+/// (measured: 320 ms a step, 650 ms without). Process-wide and idempotent.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator thresholds; it is safe to call at any time.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+        libc::mallopt(libc::M_TOP_PAD, 64 << 20);
+    }
 }
 
 /// Trains `policy` (whose parameters are `vars`) on `data`; calls `progress` after every
@@ -188,6 +220,7 @@ pub fn train(
     if data.is_empty() {
         return Err(candle_core::Error::Msg("no training samples".into()));
     }
+    keep_freed_memory();
     let dev = Device::Cpu;
     let mut opt = AdamW::new(
         vars,
@@ -200,22 +233,19 @@ pub fn train(
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0ba7_c4e5);
     let mut curve = Vec::with_capacity(cfg.steps);
     for step in 0..cfg.steps {
-        // Cosine decay to a tenth of the rate.
-        let frac = step as f64 / cfg.steps.max(1) as f64;
-        opt.set_learning_rate(
-            cfg.lr * (0.1 + 0.9 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos())),
-        );
+        opt.set_learning_rate(learning_rate(cfg, step));
         let idx: Vec<usize> = (0..cfg.batch.min(data.len()))
             .map(|_| rng.gen_range(0..data.len()))
             .collect();
         let b = data.batch(&idx, policy.config().variant, &dev)?;
-        let logits = policy.forward(&b.image, &b.proprio, &b.cond)?;
+        let (logits, keypoints) = policy.forward_with_keypoints(&b.image, &b.proprio, &b.cond)?;
         let Loss {
             total,
             action,
             suction,
             terminate,
-        } = policy::loss(&logits, &b.targets)?;
+            keypoint,
+        } = policy::loss_with_keypoints(&logits, Some(&keypoints), &b.targets)?;
         opt.backward_step(&total)?;
         let point = LossPoint {
             step,
@@ -223,6 +253,7 @@ pub fn train(
             action,
             suction,
             terminate,
+            keypoint,
         };
         progress(&point);
         curve.push(point);

@@ -1,5 +1,5 @@
 //! A few training steps on real demonstrations: the loss falls, and the same seed gives
-//! the same weights.
+//! the same weights, and gradient reaches every parameter.
 
 use sayzen_sim::SimConfig;
 use sayzen_skills::data::{demonstrate, Colours, Paraphraser, Skill};
@@ -78,6 +78,17 @@ fn every_variant_builds_and_runs() {
         let b = data.batch(&idx, v, &candle_core::Device::Cpu).unwrap();
         let logits = policy.forward(&b.image, &b.proprio, &b.cond).unwrap();
         assert_eq!(logits.dims(), &[4, cfg.outputs()]);
+        // Every parameter gets gradient. (A fused softmax without a backward pass once cut
+        // the whole image path off, silently: the loss still fell, through the MLP alone.)
+        let l = sayzen_skills::policy::loss(&logits, &b.targets).unwrap();
+        let grads = l.total.backward().unwrap();
+        for (name, var) in params.named() {
+            let g = grads
+                .get(var.as_tensor())
+                .unwrap_or_else(|| panic!("{}: no gradient reaches {name}", v.name()));
+            let norm = g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(norm.is_finite(), "{}: {name} gradient {norm}", v.name());
+        }
         let d = sayzen_skills::policy::Policy::decode(&logits).unwrap();
         assert_eq!(d.len(), 4);
         assert!(d.iter().all(|x| (0.0..=1.0).contains(&x.suction)));

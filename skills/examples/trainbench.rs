@@ -1,0 +1,30 @@
+use sayzen_sim::SimConfig;
+use sayzen_skills::data::{demonstrate, Colours, Paraphraser, Skill};
+use sayzen_skills::encoder::Encoder;
+use sayzen_skills::policy::{PolicyConfig, Variant};
+use sayzen_skills::train::{fresh, train, Dataset, TrainConfig};
+use std::time::Instant;
+fn main() -> candle_core::Result<()> {
+    let phrases = Paraphraser::new();
+    let cfg = SimConfig::default();
+    let eps: Vec<_> = (0..200)
+        .filter_map(|s| demonstrate(&cfg, s, Skill::Pick, Colours::Training, &phrases, 60, 0.0))
+        .collect();
+    let mut data = Dataset::from_episodes(&eps, 64);
+    let enc = Encoder::from_cache().map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+    data.embeddings = data.texts.iter().map(|t| enc.embed(t).unwrap()).collect();
+    let pcfg = PolicyConfig::new(Variant::Film);
+    let (pol, params) = fresh(&pcfg, 1)?;
+    let steps: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(30);
+    let tc = TrainConfig { steps, ..Default::default() };
+    let mut last = Instant::now();
+    let t0 = Instant::now();
+    train(&pol, params.vars(), &data, &tc, |p| {
+        if p.step % 10 == 9 {
+            println!("step {} {:?}/step loss {:.3} action {:.3} kp {:.4}", p.step, last.elapsed() / 10, p.total, p.action, p.keypoint);
+            last = Instant::now();
+        }
+    })?;
+    println!("total {:?}", t0.elapsed());
+    Ok(())
+}
