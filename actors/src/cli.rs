@@ -153,6 +153,10 @@ enum Command {
         /// Closed-loop evaluation episodes with training colours (held-out: half).
         #[arg(long)]
         eval: Option<u64>,
+        /// Situations the value network (affordance) learns from; 0 trains none
+        /// (default: the recipe's for film, none for the comparison variants).
+        #[arg(long)]
+        value: Option<u64>,
         /// Folder to write into.
         #[arg(long, default_value = "models")]
         out: String,
@@ -298,9 +302,12 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             episodes,
             steps,
             eval,
+            value,
             out,
             json,
-        } => train(&skill, &variant, seed, episodes, steps, eval, &out, json),
+        } => train(
+            &skill, &variant, seed, episodes, steps, eval, value, &out, json,
+        ),
         Command::Actors { json } => actors(&z, json).await,
     }
 }
@@ -313,6 +320,7 @@ fn train(
     episodes: Option<u64>,
     steps: Option<usize>,
     eval: Option<u64>,
+    value: Option<u64>,
     out: &str,
     json: bool,
 ) -> Result<u8> {
@@ -352,6 +360,12 @@ fn train(
         if let Some(e) = eval {
             spec.eval_training = e;
             spec.eval_held_out = e.div_ceil(2);
+            spec.value_eval = spec.value_eval.min(e.max(50));
+        }
+        match value {
+            Some(v) => spec.value_situations = v,
+            None if variant != Variant::Film => spec.value_situations = 0,
+            None => {}
         }
         let bars = indicatif::MultiProgress::new();
         let mut current: Option<(String, indicatif::ProgressBar)> = None;

@@ -181,7 +181,12 @@ pub async fn run(
     // The latest observation, for the learned affordance (kept as bytes; decoded when asked).
     let learned_value = matches!(&driver, Driver::Learned { value: Some(_), .. });
     let obs_sub = if learned_value {
-        Some(session.declare_subscriber(keys.sim_obs()).await.map_err(z)?)
+        Some(
+            session
+                .declare_subscriber(keys.sim_obs())
+                .await
+                .map_err(z)?,
+        )
     } else {
         None
     };

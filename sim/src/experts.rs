@@ -14,6 +14,9 @@ use crate::{SimConfig, World};
 
 /// Height the cup travels at between objects.
 const TRAVEL_Z: f64 = 0.15;
+/// How close above its target (in x, y) the tool must be before an expert descends; the
+/// descent itself keeps steering to the exact spot.
+const APPROACH_TOLERANCE: f64 = 0.012;
 /// Tick budget of one expert run.
 pub const TICK_BUDGET: u32 = 150;
 
@@ -260,7 +263,12 @@ impl Expert {
                     );
                 }
                 Phase::Approach => {
-                    if (tip.xy() - p.xy()).norm() < 0.004 && (tip.z - above.z).abs() < 0.03 {
+                    // Descend once within 12 mm (the cup holds within 17 mm of the face's
+                    // centre, and the descent keeps correcting): a threshold a learned
+                    // policy, seeing 3-pixel blocks, can imitate.
+                    if (tip.xy() - p.xy()).norm() < APPROACH_TOLERANCE
+                        && (tip.z - above.z).abs() < 0.03
+                    {
                         self.phase = Phase::Descend;
                         continue;
                     }
@@ -373,7 +381,7 @@ impl Expert {
                     if !held_now {
                         return Step::Failed(format!("the {held} was dropped"));
                     }
-                    if (tip.xy() - target.xy()).norm() < 0.003 {
+                    if (tip.xy() - target.xy()).norm() < APPROACH_TOLERANCE {
                         self.phase = Phase::Descend;
                         continue;
                     }

@@ -65,8 +65,14 @@ fn main() {
         let (p50, p99) = time(300, || {
             policy.act(&obs, &cond).expect("act");
         });
-        println!("| {} network forward (baseline) | {b50:.2} | {b99:.2} |", variant.name());
-        println!("| {} policy step: observation in, action out | {p50:.2} | {p99:.2} |", variant.name());
+        println!(
+            "| {} network forward (baseline) | {b50:.2} | {b99:.2} |",
+            variant.name()
+        );
+        println!(
+            "| {} policy step: observation in, action out | {p50:.2} | {p99:.2} |",
+            variant.name()
+        );
     }
     let (vnet, _) = fresh(&PolicyConfig::value(Variant::Film), 0).expect("net");
     let value = ValueNet::new(vnet);

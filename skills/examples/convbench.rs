@@ -22,7 +22,11 @@ fn main() -> candle_core::Result<()> {
         let t = Instant::now();
         let _ = y2.sqr()?.sum_all()?.backward()?;
         let bk = t.elapsed();
-        let conv = sayzen_skills::conv::Conv::new(w.as_tensor().clone(), Tensor::zeros(cout, candle_core::DType::F32, &dev)?, s)?;
+        let conv = sayzen_skills::conv::Conv::new(
+            w.as_tensor().clone(),
+            Tensor::zeros(cout, candle_core::DType::F32, &dev)?,
+            s,
+        )?;
         use candle_core::Module;
         let t = Instant::now();
         let y3 = conv.forward(x.as_tensor())?;

@@ -15,13 +15,26 @@ fn main() -> candle_core::Result<()> {
     data.embeddings = data.texts.iter().map(|t| enc.embed(t).unwrap()).collect();
     let pcfg = PolicyConfig::new(Variant::Film);
     let (pol, params) = fresh(&pcfg, 1)?;
-    let steps: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(30);
-    let tc = TrainConfig { steps, ..Default::default() };
+    let steps: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30);
+    let tc = TrainConfig {
+        steps,
+        ..Default::default()
+    };
     let mut last = Instant::now();
     let t0 = Instant::now();
     train(&pol, params.vars(), &data, &tc, |p| {
         if p.step % 10 == 9 {
-            println!("step {} {:?}/step loss {:.3} action {:.3} kp {:.4}", p.step, last.elapsed() / 10, p.total, p.action, p.keypoint);
+            println!(
+                "step {} {:?}/step loss {:.3} action {:.3} kp {:.4}",
+                p.step,
+                last.elapsed() / 10,
+                p.total,
+                p.action,
+                p.keypoint
+            );
             last = Instant::now();
         }
     })?;

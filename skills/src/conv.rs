@@ -96,8 +96,12 @@ impl Module for Conv {
                 .broadcast_add(&self.bias.reshape((1, out, 1, 1))?);
         }
         let y = kernel.broadcast_matmul(&self.patches_of_data(x)?)?; // (B, out, Ho·Wo)
-        y.broadcast_add(&self.bias.reshape((1, out, 1))?)?
-            .reshape((b, out, self.out_side(h), self.out_side(w)))
+        y.broadcast_add(&self.bias.reshape((1, out, 1))?)?.reshape((
+            b,
+            out,
+            self.out_side(h),
+            self.out_side(w),
+        ))
     }
 }
 
@@ -109,7 +113,12 @@ mod tests {
     #[test]
     fn matches_candle_conv2d() {
         let dev = Device::Cpu;
-        for &(cin, cout, side, k, s) in &[(6, 16, 64, 5, 2), (16, 32, 32, 3, 2), (32, 8, 16, 3, 1), (3, 4, 9, 3, 2)] {
+        for &(cin, cout, side, k, s) in &[
+            (6, 16, 64, 5, 2),
+            (16, 32, 32, 3, 2),
+            (32, 8, 16, 3, 1),
+            (3, 4, 9, 3, 2),
+        ] {
             let x = Tensor::randn(0f32, 1.0, (2, cin, side, side), &dev).unwrap();
             let w = Tensor::randn(0f32, 0.2, (cout, cin, k, k), &dev).unwrap();
             let bias = Tensor::randn(0f32, 0.2, cout, &dev).unwrap();

@@ -244,6 +244,21 @@ pub fn demonstrate(
         }
     }
     let text = phrases.draw(&task, &mut rng);
+    // Start from a wandered-off arm in three episodes of four: from the same home pose
+    // every time, the tool's position a few ticks in already says where the expert is
+    // heading, and a policy learns to continue its own motion instead of looking.
+    if rng.gen_bool(0.75) {
+        let hold = world.held().is_some();
+        for _ in 0..rng.gen_range(1..=8) {
+            world.step(&Action {
+                dx: rng.gen_range(-0.05..0.05),
+                dy: rng.gen_range(-0.05..0.05),
+                dz: rng.gen_range(-0.02..0.04),
+                suction: hold,
+                ..Default::default()
+            });
+        }
+    }
     let mut expert = Expert::new(task.clone());
     let mut samples = Vec::new();
     let mut suction = world.held().is_some();

@@ -40,6 +40,12 @@ pub struct TrainSpec {
     pub eval_held_out: u64,
     /// Tick budget of one skill run.
     pub max_ticks: u32,
+    /// DAgger rounds after the first training: the policy drives, the expert labels.
+    pub dagger_rounds: usize,
+    /// Episodes the policy drives per DAgger round.
+    pub dagger_episodes: u64,
+    /// Optimiser steps after each DAgger round.
+    pub dagger_steps: usize,
     /// Value-network (affordance) situations to learn from; 0 trains none.
     pub value_situations: u64,
     /// Value-network situations to measure on, per colour set.
@@ -65,6 +71,9 @@ impl TrainSpec {
             eval_training: 200,
             eval_held_out: 100,
             max_ticks: 60,
+            dagger_rounds: 2,
+            dagger_episodes: 600,
+            dagger_steps: 600,
             value_situations: 1200,
             value_eval: 300,
             value_train: TrainConfig {
@@ -109,8 +118,10 @@ pub struct Report {
     pub phrasings: usize,
     /// Seconds spent generating data, training and evaluating.
     pub seconds: [f64; 3],
-    /// The loss every 10 steps (mean over those steps).
+    /// The loss every 10 steps (mean over those steps), DAgger rounds included.
     pub loss: Vec<LossPoint>,
+    /// Samples added by each DAgger round.
+    pub dagger_samples: Vec<usize>,
     /// Training colours.
     pub training: Success,
     /// Held-out colours (purple blocks, orange bowls).
@@ -249,6 +260,73 @@ pub fn evaluate(
     Ok(s)
 }
 
+/// Seeds of DAgger episodes start here (between the demonstrations' and the evaluation's).
+pub const DAGGER_SEED: u64 = 1 << 36;
+
+/// DAgger episodes `seeds` of `skill` driven by `policy`, labelled by the expert, on two
+/// threads (joined in seed order).
+fn relabel(
+    policy: &SkillPolicy,
+    encoder: &Encoder,
+    skill: Skill,
+    seeds: std::ops::Range<u64>,
+    max_ticks: u32,
+    stage: &str,
+    progress: Progress,
+) -> Result<Vec<crate::data::Episode>> {
+    let seeds: Vec<u64> = seeds.collect();
+    let total = seeds.len() as u64;
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let embed = |t: &str| {
+        encoder
+            .embed(t)
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))
+    };
+    let parts: Vec<Result<Vec<crate::data::Episode>>> = std::thread::scope(|s| {
+        let handles: Vec<_> = seeds
+            .chunks(seeds.len().div_ceil(2).max(1))
+            .map(|chunk| {
+                let (done, embed) = (&done, &embed);
+                s.spawn(move || -> Result<Vec<crate::data::Episode>> {
+                    let mut out = Vec::new();
+                    for &seed in chunk {
+                        if let Some(e) =
+                            crate::runner::relabelled(policy, embed, seed, skill, max_ticks)?
+                        {
+                            out.push(e);
+                        }
+                        done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    Ok(out)
+                })
+            })
+            .collect();
+        loop {
+            progress(
+                stage,
+                done.load(std::sync::atomic::Ordering::Relaxed),
+                total,
+            );
+            if handles.iter().all(|h| h.is_finished()) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(candle_core::Error::Msg("a worker panicked".into())))
+            })
+            .collect()
+    });
+    let mut out = Vec::new();
+    for p in parts {
+        out.extend(p?);
+    }
+    Ok(out)
+}
+
 /// Seeds of evaluation episodes start here, far from the demonstrations' seeds.
 pub const EVAL_SEED: u64 = 1 << 40;
 
@@ -278,13 +356,13 @@ pub fn value_paths(dir: &Path, skill: Skill, variant: Variant) -> [PathBuf; 3] {
 fn value_samples(
     policy: &SkillPolicy,
     encoder: &Encoder,
-    skill: Skill,
+    spec: &TrainSpec,
     colours: Colours,
     seeds: std::ops::Range<u64>,
-    max_ticks: u32,
     stage: &str,
     progress: Progress,
 ) -> Result<Vec<ValueSample>> {
+    let (skill, max_ticks) = (spec.skill, spec.max_ticks);
     let seeds: Vec<u64> = seeds.collect();
     let total = seeds.len() as u64;
     let done = std::sync::atomic::AtomicU64::new(0);
@@ -301,7 +379,9 @@ fn value_samples(
                 s.spawn(move || -> Result<Vec<ValueSample>> {
                     let mut out = Vec::new();
                     for &seed in chunk {
-                        out.extend(value::samples(policy, embed, seed, skill, colours, max_ticks)?);
+                        out.extend(value::samples(
+                            policy, embed, seed, skill, colours, max_ticks,
+                        )?);
                         done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     }
                     Ok(out)
@@ -309,7 +389,11 @@ fn value_samples(
             })
             .collect();
         loop {
-            progress(stage, done.load(std::sync::atomic::Ordering::Relaxed), total);
+            progress(
+                stage,
+                done.load(std::sync::atomic::Ordering::Relaxed),
+                total,
+            );
             if handles.iter().all(|h| h.is_finished()) {
                 break;
             }
@@ -345,10 +429,9 @@ fn run_value(
     let data = value_samples(
         policy,
         encoder,
-        spec.skill,
+        spec,
         Colours::Training,
         base..base + spec.value_situations,
-        spec.max_ticks,
         "value rollouts",
         progress,
     )?;
@@ -384,19 +467,21 @@ fn run_value(
         skill: spec.skill.name().to_string(),
         config: cfg,
     };
-    std::fs::write(&config, serde_json::to_string_pretty(&file).unwrap_or_default())
-        .map_err(msg)?;
+    std::fs::write(
+        &config,
+        serde_json::to_string_pretty(&file).unwrap_or_default(),
+    )
+    .map_err(msg)?;
 
     let t2 = Instant::now();
     let net = value::ValueNet::new(net);
     let mut measure = |colours: Colours, stage: &str| -> Result<ValueQuality> {
         let seeds = EVAL_SEED + 7_000..EVAL_SEED + 7_000 + spec.value_eval;
-        let samples: Vec<ValueSample> = value_samples(
-            policy, encoder, spec.skill, colours, seeds, spec.max_ticks, stage, progress,
-        )?
-        .into_iter()
-        .filter(|s| s.first)
-        .collect();
+        let samples: Vec<ValueSample> =
+            value_samples(policy, encoder, spec, colours, seeds, stage, progress)?
+                .into_iter()
+                .filter(|s| s.first)
+                .collect();
         let mut p = Vec::with_capacity(samples.len());
         for s in &samples {
             let c = encoder
@@ -474,12 +559,57 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
     let cfg = PolicyConfig::new(spec.variant);
     let (policy, params) = fresh(&cfg, spec.seed)?;
     let steps = spec.train.steps as u64;
-    let curve = train(&policy, params.vars(), &data, &spec.train, |p| {
+    let mut curve = train(&policy, params.vars(), &data, &spec.train, |p| {
         if p.step % 10 == 0 {
             progress("training", p.step as u64, steps);
         }
     })?;
     progress("training", steps, steps);
+    let mut dagger_samples = Vec::new();
+    // The optimiser updates the network's variables in place: the policy that drives
+    // each DAgger round is the one trained so far.
+    let skill_policy = SkillPolicy::new(policy);
+    for round in 0..spec.dagger_rounds {
+        let base = DAGGER_SEED + round as u64 * 1_000_000 + spec.seed * 10_000_000;
+        let stage = format!("dagger {} rollouts", round + 1);
+        let episodes = relabel(
+            &skill_policy,
+            encoder,
+            spec.skill,
+            base..base + spec.dagger_episodes,
+            spec.max_ticks,
+            &stage,
+            progress,
+        )?;
+        let before = data.len();
+        data.append(&episodes, 64);
+        dagger_samples.push(data.len() - before);
+        let known = data.embeddings.len();
+        for t in &data.texts[known..] {
+            data.embeddings.push(
+                encoder
+                    .embed(t)
+                    .map_err(|e| candle_core::Error::Msg(e.to_string()))?,
+            );
+        }
+        let cfg = TrainConfig {
+            steps: spec.dagger_steps,
+            lr: spec.train.lr / 2.0,
+            seed: spec.train.seed ^ (round as u64 + 1),
+            ..spec.train.clone()
+        };
+        let stage = format!("dagger {} training", round + 1);
+        let offset = curve.len();
+        let more = train(skill_policy.network(), params.vars(), &data, &cfg, |p| {
+            if p.step % 10 == 0 {
+                progress(&stage, p.step as u64, cfg.steps as u64);
+            }
+        })?;
+        curve.extend(more.into_iter().map(|mut p| {
+            p.step += offset;
+            p
+        }));
+    }
     let t_train = t1.elapsed().as_secs_f64();
     let [weights, config, report_path, png] = paths(dir, spec.skill, spec.variant);
     params.save(&weights)?;
@@ -494,7 +624,6 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
     .map_err(msg)?;
 
     let t2 = Instant::now();
-    let skill_policy = SkillPolicy::new(policy);
     let training = evaluate(
         &skill_policy,
         encoder,
@@ -515,7 +644,14 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
     )?;
     let t_eval = t2.elapsed().as_secs_f64();
     let value = if spec.value_situations > 0 {
-        Some(run_value(spec, &skill_policy, &params, encoder, dir, progress)?)
+        Some(run_value(
+            spec,
+            &skill_policy,
+            &params,
+            encoder,
+            dir,
+            progress,
+        )?)
     } else {
         None
     };
@@ -582,6 +718,7 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
         training,
         held_out,
         value,
+        dagger_samples,
     };
     std::fs::write(
         &report_path,

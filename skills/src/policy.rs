@@ -255,8 +255,10 @@ pub struct Policy {
 /// What the head says, decoded.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Decision {
-    /// Bins of dx, dy, dz, dyaw.
+    /// Bins of dx, dy, dz, dyaw (the most likely).
     pub bins: [usize; 4],
+    /// The expected bin of each (fractional).
+    pub expected: [f32; 4],
     /// Probability that suction should be on.
     pub suction: f32,
     /// Probability that the skill is done.
@@ -296,8 +298,12 @@ impl Policy {
         // Sharpness of the keypoint softmax, per channel, learned. It starts high: conv
         // activations start small, and a near-uniform softmax gives every keypoint the
         // image centre and almost no gradient.
-        let temperature =
-            (p.get("keypoint_temperature", &[1, c3, 1], Init::Zeros)? + SOFTMAX_START)?;
+        // Learned in log space, so that it can grow by a large factor in a few hundred
+        // steps.
+        let temperature = (p
+            .get("keypoint_temperature", &[1, c3, 1], Init::Zeros)?
+            .exp()?
+            * SOFTMAX_START)?;
         let fc1 = linear(p, "fc1", features, cfg.hidden)?;
         let film_fc = if filmed {
             Some(Film::new(p, "film_fc", cfg.cond_dim, cfg.hidden)?)
@@ -398,6 +404,11 @@ impl Policy {
         let b = logits.dim(0)?;
         let deltas = logits.narrow(1, 0, 4 * BINS)?.reshape((b, 4, BINS))?;
         let bins = deltas.argmax(D::Minus1)?.to_vec2::<u32>()?;
+        let index = Tensor::arange(0f32, BINS as f32, logits.device())?;
+        let expected = candle_nn::ops::softmax_last_dim(&deltas.contiguous()?)?
+            .broadcast_mul(&index)?
+            .sum(D::Minus1)?
+            .to_vec2::<f32>()?;
         let probs = |start: usize| -> Result<Vec<f32>> {
             let p = candle_nn::ops::softmax_last_dim(&logits.narrow(1, start, 2)?.contiguous()?)?;
             p.narrow(1, 1, 1)?.squeeze(1)?.to_vec1::<f32>()
@@ -411,6 +422,12 @@ impl Policy {
                     bins[i][1] as usize,
                     bins[i][2] as usize,
                     bins[i][3] as usize,
+                ],
+                expected: [
+                    expected[i][0],
+                    expected[i][1],
+                    expected[i][2],
+                    expected[i][3],
                 ],
                 suction: suction[i],
                 terminate: terminate[i],
@@ -486,7 +503,11 @@ pub fn loss(logits: &Tensor, t: &Targets) -> Result<Loss> {
 
 /// [`loss`], plus [`KEYPOINT_WEIGHT`] × the squared error of `keypoints` (B, 2) against
 /// the targets' object positions where they are known.
-pub fn loss_with_keypoints(logits: &Tensor, keypoints: Option<&Tensor>, t: &Targets) -> Result<Loss> {
+pub fn loss_with_keypoints(
+    logits: &Tensor,
+    keypoints: Option<&Tensor>,
+    t: &Targets,
+) -> Result<Loss> {
     let b = logits.dim(0)?;
     let deltas = logits.narrow(1, 0, 4 * BINS)?.reshape((b, 4, BINS))?;
     let logp = candle_nn::ops::log_softmax(&deltas, D::Minus1)?;

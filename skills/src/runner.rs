@@ -20,6 +20,18 @@ pub struct SkillPolicy {
     policy: Policy,
     /// Probability above which the terminate head ends the skill.
     pub terminate_threshold: f32,
+    /// How an action is read off the bins.
+    pub decode: Decode,
+}
+
+/// How an action is read off the head's 256 bins per dimension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Decode {
+    /// The most likely bin (RT-1).
+    Argmax,
+    /// The expected value under the bins' distribution.
+    Mean,
 }
 
 /// The JSON file written beside the weights.
@@ -37,6 +49,7 @@ impl SkillPolicy {
         SkillPolicy {
             policy,
             terminate_threshold: 0.5,
+            decode: Decode::Argmax,
         }
     }
 
@@ -44,7 +57,10 @@ impl SkillPolicy {
     pub fn load(weights: &Path) -> Result<SkillPolicy> {
         let net = SkillPolicy::load_network(weights)?;
         if net.config().head != crate::policy::Head::Action {
-            candle_core::bail!("{} is not a policy (it has a value head)", weights.display());
+            candle_core::bail!(
+                "{} is not a policy (it has a value head)",
+                weights.display()
+            );
         }
         Ok(SkillPolicy::new(net))
     }
@@ -59,6 +75,11 @@ impl SkillPolicy {
         let mut p = Params::load(weights)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", weights.display())))?;
         Policy::new(&file.config, &mut p)
+    }
+
+    /// The network itself.
+    pub fn network(&self) -> &Policy {
+        &self.policy
     }
 
     /// The network's configuration.
@@ -90,12 +111,18 @@ impl SkillPolicy {
         let cond = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev)?;
         let logits = self.policy.forward(&image, &proprio, &cond)?;
         let d = Policy::decode(&logits)?.remove(0);
+        let value = |k: usize| match self.decode {
+            Decode::Argmax => from_bin(d.bins[k], MAX_STEP[k]),
+            Decode::Mean => {
+                ((d.expected[k] as f64 + 0.5) / features::BINS as f64 * 2.0 - 1.0) * MAX_STEP[k]
+            }
+        };
         let action = Action {
             header: Header::new("policy"),
-            dx: from_bin(d.bins[0], MAX_STEP[0]),
-            dy: from_bin(d.bins[1], MAX_STEP[1]),
-            dz: from_bin(d.bins[2], MAX_STEP[2]),
-            dyaw: from_bin(d.bins[3], MAX_STEP[3]),
+            dx: value(0),
+            dy: value(1),
+            dz: value(2),
+            dyaw: value(3),
             suction: d.suction > 0.5,
         };
         Ok((action, d.terminate))
@@ -185,5 +212,79 @@ pub fn rollout(
         success,
         terminated,
         ticks,
+    }))
+}
+
+/// DAgger (Ross et al. 2011): the policy drives episode `seed` of `skill` while the
+/// expert, run alongside on the true state, labels every observation the policy
+/// reaches. Returns those samples as an episode (what the expert would have done there),
+/// or `None` when the scene or the place's opening pick fails.
+pub fn relabelled(
+    policy: &SkillPolicy,
+    embed: &dyn Fn(&str) -> Result<Vec<f32>>,
+    seed: u64,
+    skill: Skill,
+    max_ticks: u32,
+) -> Result<Option<data::Episode>> {
+    let scene = data::scene(seed, Colours::Training);
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
+        seed.wrapping_mul(0x2545_f491_4f6c_dd1d),
+    );
+    let (x, task) = data::task_of(&scene, skill, &mut rng);
+    let Ok(mut world) = World::new(SimConfig::default(), &scene) else {
+        return Ok(None);
+    };
+    if skill == Skill::Place {
+        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
+        if world.held() != Some(x.as_str()) {
+            return Ok(None);
+        }
+    }
+    let text = Paraphraser::new().draw(&task, &mut rng);
+    let cond = policy.condition(&task, &embed(&text)?);
+    let mut expert = Expert::new(task.clone());
+    let mut samples = Vec::new();
+    let mut suction = world.held().is_some();
+    for _ in 0..max_ticks {
+        let obs = world.observe(Header::new("dagger"));
+        let target = data::target_in_image(&world, &task);
+        let label = expert.act(&world.state(Header::new("dagger")));
+        let (a, done) = policy.act(&obs, &cond)?;
+        match label {
+            sayzen_sim::experts::Step::Act(l) => {
+                suction = l.suction;
+                samples.push(data::Sample {
+                    obs,
+                    text: text.clone(),
+                    action: l,
+                    terminate: false,
+                    target,
+                });
+            }
+            sayzen_sim::experts::Step::Done => {
+                samples.push(data::Sample {
+                    obs,
+                    text: text.clone(),
+                    action: Action {
+                        suction,
+                        ..Default::default()
+                    },
+                    terminate: true,
+                    target,
+                });
+                break;
+            }
+            sayzen_sim::experts::Step::Failed(_) => break,
+        }
+        if done > policy.terminate_threshold {
+            break;
+        }
+        world.step(&a);
+    }
+    Ok(Some(data::Episode {
+        skill,
+        task,
+        samples,
+        success: true,
     }))
 }

@@ -48,7 +48,20 @@ impl Dataset {
     /// failed are left out.
     pub fn from_episodes(episodes: &[Episode], side: u32) -> Dataset {
         let mut d = Dataset::default();
-        let mut index = std::collections::HashMap::new();
+        d.append(episodes, side);
+        d
+    }
+
+    /// Adds the samples of `episodes` (as [`Dataset::from_episodes`]); texts not seen
+    /// before go to the end of `texts`, whose embeddings the caller adds.
+    pub fn append(&mut self, episodes: &[Episode], side: u32) {
+        let d = self;
+        let mut index: std::collections::HashMap<String, usize> = d
+            .texts
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (t.clone(), i))
+            .collect();
         for ep in episodes.iter().filter(|e| e.success) {
             for s in &ep.samples {
                 let Ok(frame) = features::frame(&s.obs, (side, side)) else {
@@ -67,7 +80,6 @@ impl Dataset {
                 d.target.push(s.target);
             }
         }
-        d
     }
 
     /// Number of samples.

@@ -86,7 +86,13 @@ fn every_variant_builds_and_runs() {
             let g = grads
                 .get(var.as_tensor())
                 .unwrap_or_else(|| panic!("{}: no gradient reaches {name}", v.name()));
-            let norm = g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap();
+            let norm = g
+                .sqr()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
             assert!(norm.is_finite(), "{}: {name} gradient {norm}", v.name());
         }
         let d = sayzen_skills::policy::Policy::decode(&logits).unwrap();

@@ -1,6 +1,8 @@
 //! The shipped pick policy, as a skill actor over zenoh, picks a block: the goal goes
 //! out on `skills/pick/goal`, the policy reads `sim/obs` and sends `sim/cmd` until its
-//! terminate head fires, and the sim's `held` predicate says whether it worked.
+//! terminate head fires, and the sim's `held` predicate says whether it worked. Its
+//! learned affordance, asked over zenoh, rates a block on the table above one that is
+//! not.
 
 use std::time::Duration;
 
@@ -9,7 +11,9 @@ use sayzen::cli::{policy_dir, send_goal};
 use sayzen::net::{Role, ZenohArgs};
 use sayzen::sim_actor::SimActorConfig;
 use sayzen::stack::{SkillSource, Stack, StackConfig};
-use sayzen_schemas::{EpisodeSpec, Header, Outcome, SceneSpec, WorldState};
+use sayzen_schemas::{
+    AffordanceReply, AffordanceRequest, EpisodeSpec, Header, Outcome, SceneSpec, WorldState,
+};
 use sayzen_sim::Predicate;
 use sayzen_tests::free_port;
 
@@ -57,6 +61,27 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
         scene,
     };
     let _: WorldState = bus::request(&client, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
+    // Give the skill actor a few observations to answer from.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let req = AffordanceRequest {
+        header: Header::new("test"),
+        candidates: vec![
+            "pick up the blue block".into(),
+            "pick up the purple block".into(),
+            "place it in the green bowl".into(),
+        ],
+    };
+    let reply: AffordanceReply =
+        bus::request(&client, &keys.skill_affordance("pick"), &req, Duration::from_secs(10)).await?;
+    assert_eq!(reply.values.len(), 3);
+    assert!(reply.values.iter().all(|v| (0.0..=1.0).contains(v)), "{:?}", reply.values);
+    assert!(
+        reply.values[0] > 0.5 && reply.values[1] < 0.5,
+        "present block {:.3}, absent block {:.3}",
+        reply.values[0],
+        reply.values[1]
+    );
+    assert_eq!(reply.values[2], 0.0, "a place text is not a pick");
     let mut held = 0;
     for (k, text) in ["pick up the blue block", "grab the red cube"].iter().enumerate() {
         let result = send_goal(&client, &keys, "pick", "test", k, text).await?;
