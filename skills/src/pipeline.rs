@@ -71,7 +71,7 @@ impl TrainSpec {
             eval_training: 200,
             eval_held_out: 100,
             max_ticks: 60,
-            dagger_rounds: 2,
+            dagger_rounds: 0,
             dagger_episodes: 600,
             dagger_steps: 600,
             value_situations: 1200,
