@@ -364,6 +364,19 @@ impl Policy {
         proprio: &Tensor,
         cond: &Tensor,
     ) -> Result<(Tensor, Tensor)> {
+        self.forward_parts(image, proprio, cond, None)
+    }
+
+    /// [`Policy::forward_with_keypoints`], with keypoint 0 replaced by `given` (B, 2)
+    /// when there is one: a diagnostic (the true object position in, to tell
+    /// perception errors from control errors), never used by a shipped skill.
+    pub fn forward_parts(
+        &self,
+        image: &Tensor,
+        proprio: &Tensor,
+        cond: &Tensor,
+        given: Option<&Tensor>,
+    ) -> Result<(Tensor, Tensor)> {
         let b = image.dim(0)?;
         let coords = self
             .coords
@@ -380,7 +393,11 @@ impl Policy {
                 x = x.relu()?;
             }
         }
-        let points = spatial_softmax(&x, &self.grid, &self.temperature)?;
+        let mut points = spatial_softmax(&x, &self.grid, &self.temperature)?;
+        if let Some(g) = given {
+            let c = points.dim(1)?;
+            points = Tensor::cat(&[g, &points.narrow(1, 2, c - 2)?], 1)?;
+        }
         let mut keypoint = points.narrow(1, 0, 2)?;
         let mut feats = vec![points, proprio.clone()];
         if let Some(xa) = &self.xattn {

@@ -268,9 +268,14 @@ impl ValueNet {
         if conds.is_empty() {
             return Ok(Vec::new());
         }
-        let frames: Vec<&Frame> = vec![frame; conds.len()];
-        let b = batch(&frames, conds, &Device::Cpu)?;
-        sigmoid(&self.net.forward(&b.0, &b.1, &b.2)?)
+        // In batches of at most 64, so that a long candidate list costs time, not memory.
+        let mut out = Vec::with_capacity(conds.len());
+        for chunk in conds.chunks(64) {
+            let frames: Vec<&Frame> = vec![frame; chunk.len()];
+            let b = batch(&frames, chunk, &Device::Cpu)?;
+            out.extend(sigmoid(&self.net.forward(&b.0, &b.1, &b.2)?)?);
+        }
+        Ok(out)
     }
 
     /// P(success) for an observation, each candidate given by its conditioning.
@@ -453,6 +458,48 @@ pub fn quality(samples: &[ValueSample], p: &[f32]) -> ValueQuality {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn situations_cover_every_kind_and_the_infeasible_ones_are_so() {
+        let phrases = Paraphraser::new();
+        for skill in [Skill::Pick, Skill::Place] {
+            let mut seen = std::collections::HashSet::new();
+            for seed in 0..60 {
+                let Some(s) = situation(seed, skill, Colours::Training, &phrases) else {
+                    continue;
+                };
+                seen.insert(s.case);
+                let state = s.world.state(Header::new("test"));
+                match s.case {
+                    Case::Feasible => {}
+                    Case::Absent => {
+                        let named = match &s.task {
+                            Task::Pick(x) | Task::PlaceIn(x) | Task::PlaceOn(x) => x.clone(),
+                            Task::PlaceAt(_) => panic!("a zone is never absent"),
+                        };
+                        assert!(state.objects.iter().all(|o| o.name != named), "{named}");
+                    }
+                    Case::Holding => {
+                        assert!(state.held.is_some() && state.held.as_deref() != Some(&s.block))
+                    }
+                    Case::Covered => assert!(state.objects.iter().any(|o| o.name != s.block
+                        && sayzen_sim::predicates::Predicate::On(o.name.clone(), s.block.clone())
+                            .holds(&state))),
+                    Case::NothingHeld => assert!(state.held.is_none()),
+                }
+            }
+            let want: &[Case] = match skill {
+                Skill::Pick => &[Case::Feasible, Case::Absent, Case::Holding, Case::Covered],
+                Skill::Place => &[Case::Feasible, Case::Absent, Case::NothingHeld],
+            };
+            for c in want {
+                assert!(
+                    seen.contains(c),
+                    "{skill:?}: no {c:?} situation in 60 seeds"
+                );
+            }
+        }
+    }
 
     #[test]
     fn auc_of_perfect_random_and_reversed_scores() {
