@@ -49,7 +49,9 @@ impl SkillPolicy {
         SkillPolicy {
             policy,
             terminate_threshold: 0.5,
-            decode: Decode::Argmax,
+            // Measured: with the true object position, 46/50 picks against 27/50 by
+            // argmax (docs/SKILLS.md).
+            decode: Decode::Mean,
         }
     }
 
