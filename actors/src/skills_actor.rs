@@ -48,35 +48,6 @@ pub enum Driver {
     },
 }
 
-/// The learned affordance of each candidate for the observation `obs`: the value
-/// network's P(success); 0 for a text that is not one of this skill's.
-pub fn learned_affordance(
-    skill: &str,
-    policy: &SkillPolicy,
-    encoder: &Encoder,
-    value: &ValueNet,
-    candidates: &[String],
-    obs: &Observation,
-) -> Result<Vec<f64>> {
-    let mut conds = Vec::new();
-    let mut slots = Vec::new();
-    for c in candidates {
-        match Task::parse(c) {
-            Some(task) if skill_of(&task) == skill => {
-                let e = encoder.embed(c).map_err(|e| anyhow!("{e}"))?;
-                slots.push(Some(conds.len()));
-                conds.push(policy.condition(&task, &e));
-            }
-            _ => slots.push(None),
-        }
-    }
-    let v = value.values_for(obs, &conds).map_err(|e| anyhow!("{e}"))?;
-    Ok(slots
-        .into_iter()
-        .map(|s| s.map_or(0.0, |i| v[i] as f64))
-        .collect())
-}
-
 /// The language templates of a skill.
 pub fn spec(skill: &str) -> Option<(Vec<String>, Vec<ArgKind>)> {
     let t = |v: &[(&str, ArgKind)]| {
@@ -207,19 +178,20 @@ pub async fn run(
             }
             Ok(q) = afford_q.recv_async() => {
                 let Some(req) = bus::decode_query::<AffordanceRequest>(&q, &mut counters).await else { continue };
-                if let Driver::Learned { policy, encoder, value: Some(value) } = &driver {
+                if let Driver::Learned { encoder, value: Some(value), .. } = &driver {
                     let obs = match &latest_obs {
                         Some(bytes) => decode::<Observation>(&keys.sim_obs(), bytes).map_err(|e| anyhow!("{e}")),
                         None => Err(anyhow!("no observation from the sim yet")),
                     };
-                    let (policy, encoder, value, skill_name) = (policy.clone(), encoder.clone(), value.clone(), skill);
+                    let (encoder, value) = (encoder.clone(), value.clone());
                     let candidates = req.candidates.clone();
-                    let values = match obs {
-                        Ok(obs) => tokio::task::spawn_blocking(move || learned_affordance(skill_name, &policy, &encoder, &value, &candidates, &obs))
+                    let values = match (obs, sayzen_skills::data::Skill::from_name(skill)) {
+                        (Ok(obs), Some(sk)) => tokio::task::spawn_blocking(move || value.affordances(sk, &encoder, &candidates, &obs))
                             .await
                             .map_err(|e| anyhow!("{e}"))
-                            .and_then(|r| r),
-                        Err(e) => Err(e),
+                            .and_then(|r| r.map_err(|e| anyhow!("{e}"))),
+                        (Ok(_), None) => Err(anyhow!("no learned skill `{skill}`")),
+                        (Err(e), _) => Err(e),
                     };
                     match values {
                         Ok(values) => bus::reply(&q, &AffordanceReply { header: Header::new(&actor), values }).await,

@@ -44,6 +44,23 @@ impl Skill {
             Skill::Place => "place",
         }
     }
+
+    /// The skill named `name` on the bus.
+    pub fn from_name(name: &str) -> Option<Skill> {
+        match name {
+            "pick" => Some(Skill::Pick),
+            "place" => Some(Skill::Place),
+            _ => None,
+        }
+    }
+
+    /// The skill that carries out `task`.
+    pub fn of(task: &Task) -> Skill {
+        match task {
+            Task::Pick(_) => Skill::Pick,
+            _ => Skill::Place,
+        }
+    }
 }
 
 #[derive(Deserialize)]

@@ -152,6 +152,57 @@ pub struct ValueReport {
 /// Progress: a stage name, done, total.
 pub type Progress<'a> = &'a mut dyn FnMut(&str, u64, u64);
 
+/// `work` for every seed of `seeds` on two threads, the outputs joined in seed order (so
+/// the result does not depend on the threads' timing), `progress` told under `stage`.
+fn on_two_threads<T: Send>(
+    seeds: &[u64],
+    stage: &str,
+    progress: Progress,
+    work: impl Fn(u64) -> Result<Vec<T>> + Sync,
+) -> Result<Vec<T>> {
+    let total = seeds.len() as u64;
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let parts: Vec<Result<Vec<T>>> = std::thread::scope(|s| {
+        let handles: Vec<_> = seeds
+            .chunks(seeds.len().div_ceil(2).max(1))
+            .map(|chunk| {
+                let (done, work) = (&done, &work);
+                s.spawn(move || -> Result<Vec<T>> {
+                    let mut out = Vec::new();
+                    for &seed in chunk {
+                        out.extend(work(seed)?);
+                        done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    }
+                    Ok(out)
+                })
+            })
+            .collect();
+        loop {
+            progress(
+                stage,
+                done.load(std::sync::atomic::Ordering::Relaxed),
+                total,
+            );
+            if handles.iter().all(|h| h.is_finished()) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(candle_core::Error::Msg("a worker panicked".into())))
+            })
+            .collect()
+    });
+    let mut out = Vec::new();
+    for p in parts {
+        out.extend(p?);
+    }
+    Ok(out)
+}
+
 /// Generates demonstrations of `spec` (two threads; the result does not depend on
 /// their timing).
 pub fn demonstrations(spec: &TrainSpec, progress: Progress) -> Vec<crate::data::Episode> {
@@ -164,48 +215,22 @@ pub fn demonstrations(spec: &TrainSpec, progress: Progress) -> Vec<crate::data::
         // Which episodes are perturbed: a fixed share by seed.
         (seed.wrapping_mul(0x9e37_79b9) % 1000) as f64 / 1000.0 < spec.noisy_share
     };
-    let done = std::sync::atomic::AtomicU64::new(0);
-    let halves: Vec<Vec<crate::data::Episode>> = std::thread::scope(|s| {
-        let handles: Vec<_> = seeds
-            .chunks(seeds.len().div_ceil(2).max(1))
-            .map(|chunk| {
-                let (phrases, cfg, done) = (&phrases, &cfg, &done);
-                s.spawn(move || {
-                    chunk
-                        .iter()
-                        .filter_map(|&seed| {
-                            let noise = if noisy(seed) { spec.noise } else { 0.0 };
-                            let ep = demonstrate(
-                                cfg,
-                                seed,
-                                spec.skill,
-                                Colours::Training,
-                                phrases,
-                                spec.max_ticks,
-                                noise,
-                            );
-                            done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                            ep
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        let mut out = Vec::new();
-        loop {
-            let n = done.load(std::sync::atomic::Ordering::Relaxed);
-            progress("demonstrations", n, spec.episodes);
-            if handles.iter().all(|h| h.is_finished()) {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(200));
-        }
-        for h in handles {
-            out.push(h.join().unwrap_or_default());
-        }
-        out
+    let episodes = on_two_threads(&seeds, "demonstrations", progress, |seed| {
+        let noise = if noisy(seed) { spec.noise } else { 0.0 };
+        Ok(demonstrate(
+            &cfg,
+            seed,
+            spec.skill,
+            Colours::Training,
+            &phrases,
+            spec.max_ticks,
+            noise,
+        )
+        .into_iter()
+        .collect())
     });
-    halves.into_iter().flatten().collect()
+    // Demonstrating cannot fail (a failed episode is left out), so neither can this.
+    episodes.unwrap_or_default()
 }
 
 /// Success of `policy` over closed-loop runs of the episodes `seeds`.
@@ -274,57 +299,19 @@ fn relabel(
     stage: &str,
     progress: Progress,
 ) -> Result<Vec<crate::data::Episode>> {
-    let seeds: Vec<u64> = seeds.collect();
-    let total = seeds.len() as u64;
-    let done = std::sync::atomic::AtomicU64::new(0);
     let embed = |t: &str| {
         encoder
             .embed(t)
             .map_err(|e| candle_core::Error::Msg(e.to_string()))
     };
-    let parts: Vec<Result<Vec<crate::data::Episode>>> = std::thread::scope(|s| {
-        let handles: Vec<_> = seeds
-            .chunks(seeds.len().div_ceil(2).max(1))
-            .map(|chunk| {
-                let (done, embed) = (&done, &embed);
-                s.spawn(move || -> Result<Vec<crate::data::Episode>> {
-                    let mut out = Vec::new();
-                    for &seed in chunk {
-                        if let Some(e) =
-                            crate::runner::relabelled(policy, embed, seed, skill, max_ticks)?
-                        {
-                            out.push(e);
-                        }
-                        done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    }
-                    Ok(out)
-                })
-            })
-            .collect();
-        loop {
-            progress(
-                stage,
-                done.load(std::sync::atomic::Ordering::Relaxed),
-                total,
-            );
-            if handles.iter().all(|h| h.is_finished()) {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(200));
-        }
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err(candle_core::Error::Msg("a worker panicked".into())))
-            })
-            .collect()
-    });
-    let mut out = Vec::new();
-    for p in parts {
-        out.extend(p?);
-    }
-    Ok(out)
+    let seeds: Vec<u64> = seeds.collect();
+    on_two_threads(&seeds, stage, progress, |seed| {
+        Ok(
+            crate::runner::relabelled(policy, &embed, seed, skill, max_ticks)?
+                .into_iter()
+                .collect(),
+        )
+    })
 }
 
 /// Seeds of evaluation episodes start here, far from the demonstrations' seeds.
@@ -362,56 +349,15 @@ fn value_samples(
     stage: &str,
     progress: Progress,
 ) -> Result<Vec<ValueSample>> {
-    let (skill, max_ticks) = (spec.skill, spec.max_ticks);
-    let seeds: Vec<u64> = seeds.collect();
-    let total = seeds.len() as u64;
-    let done = std::sync::atomic::AtomicU64::new(0);
     let embed = |t: &str| {
         encoder
             .embed(t)
             .map_err(|e| candle_core::Error::Msg(e.to_string()))
     };
-    let parts: Vec<Result<Vec<ValueSample>>> = std::thread::scope(|s| {
-        let handles: Vec<_> = seeds
-            .chunks(seeds.len().div_ceil(2).max(1))
-            .map(|chunk| {
-                let (done, embed) = (&done, &embed);
-                s.spawn(move || -> Result<Vec<ValueSample>> {
-                    let mut out = Vec::new();
-                    for &seed in chunk {
-                        out.extend(value::samples(
-                            policy, embed, seed, skill, colours, max_ticks,
-                        )?);
-                        done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    }
-                    Ok(out)
-                })
-            })
-            .collect();
-        loop {
-            progress(
-                stage,
-                done.load(std::sync::atomic::Ordering::Relaxed),
-                total,
-            );
-            if handles.iter().all(|h| h.is_finished()) {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(200));
-        }
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|_| Err(candle_core::Error::Msg("a worker panicked".into())))
-            })
-            .collect()
-    });
-    let mut out = Vec::new();
-    for p in parts {
-        out.extend(p?);
-    }
-    Ok(out)
+    let seeds: Vec<u64> = seeds.collect();
+    on_two_threads(&seeds, stage, progress, |seed| {
+        value::samples(policy, &embed, seed, spec.skill, colours, spec.max_ticks)
+    })
 }
 
 /// Trains, measures and writes the value network of `spec` beside its trained policy.

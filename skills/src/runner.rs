@@ -15,6 +15,17 @@ use crate::params::Params;
 use crate::policy::{Policy, PolicyConfig, Variant, SKILL_IDS};
 use crate::train::skill_id;
 
+/// The conditioning vector of a `variant` network for `task` given the embedding of its
+/// text: the embedding, or the one-hot skill id for `onehot`.
+pub fn condition(variant: Variant, task: &Task, embedding: &[f32]) -> Vec<f32> {
+    match variant {
+        Variant::Onehot => (0..SKILL_IDS)
+            .map(|j| if j == skill_id(task) { 1.0 } else { 0.0 })
+            .collect(),
+        _ => embedding.to_vec(),
+    }
+}
+
 /// A policy ready to act.
 pub struct SkillPolicy {
     policy: Policy,
@@ -91,12 +102,7 @@ impl SkillPolicy {
 
     /// The conditioning vector for `task` given the embedding of its text.
     pub fn condition(&self, task: &Task, embedding: &[f32]) -> Vec<f32> {
-        match self.policy.config().variant {
-            Variant::Onehot => (0..SKILL_IDS)
-                .map(|j| if j == skill_id(task) { 1.0 } else { 0.0 })
-                .collect(),
-            _ => embedding.to_vec(),
-        }
+        condition(self.policy.config().variant, task, embedding)
     }
 
     /// The action for `obs`, and whether the skill says it is done.
@@ -180,6 +186,30 @@ pub fn drive(
     Ok((terminated, ticks))
 }
 
+/// The world of episode `seed` of `skill` as a skill finds it (a place after the
+/// expert's pick), the block the goal is about, the task and a paraphrase of it, drawn
+/// from `seed × salt`; `None` when the scene or the opening pick fails.
+fn episode_start(
+    seed: u64,
+    skill: Skill,
+    colours: Colours,
+    salt: u64,
+) -> Option<(World, String, Task, String)> {
+    let scene = data::scene(seed, colours);
+    let mut rng =
+        <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed.wrapping_mul(salt));
+    let (x, task) = data::task_of(&scene, skill, &mut rng);
+    let mut world = World::new(SimConfig::default(), &scene).ok()?;
+    if skill == Skill::Place {
+        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
+        if world.held() != Some(x.as_str()) {
+            return None;
+        }
+    }
+    let text = Paraphraser::new().draw(&task, &mut rng);
+    Some((world, x, task, text))
+}
+
 /// Runs `policy` on episode `seed` of `skill`: the same scenes and tasks as the
 /// demonstrations (places start from the expert's pick), with a paraphrase of the task.
 pub fn rollout(
@@ -190,21 +220,11 @@ pub fn rollout(
     colours: Colours,
     max_ticks: u32,
 ) -> Result<Option<Rollout>> {
-    let scene = data::scene(seed, colours);
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
-        seed.wrapping_mul(0x9e37_79b9_7f4a_7c15),
-    );
-    let (x, task) = data::task_of(&scene, skill, &mut rng);
-    let Ok(mut world) = World::new(SimConfig::default(), &scene) else {
+    let Some((mut world, x, task, text)) =
+        episode_start(seed, skill, colours, 0x9e37_79b9_7f4a_7c15)
+    else {
         return Ok(None);
     };
-    if skill == Skill::Place {
-        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
-        if world.held() != Some(x.as_str()) {
-            return Ok(None);
-        }
-    }
-    let text = Paraphraser::new().draw(&task, &mut rng);
     let cond = policy.condition(&task, &embed(&text)?);
     let (terminated, ticks) = drive(policy, &mut world, &cond, max_ticks, &mut |_| {})?;
     let success = task.goal(&x).holds(&world.state(Header::new("eval")));
@@ -228,21 +248,11 @@ pub fn relabelled(
     skill: Skill,
     max_ticks: u32,
 ) -> Result<Option<data::Episode>> {
-    let scene = data::scene(seed, Colours::Training);
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
-        seed.wrapping_mul(0x2545_f491_4f6c_dd1d),
-    );
-    let (x, task) = data::task_of(&scene, skill, &mut rng);
-    let Ok(mut world) = World::new(SimConfig::default(), &scene) else {
+    let Some((mut world, _, task, text)) =
+        episode_start(seed, skill, Colours::Training, 0x2545_f491_4f6c_dd1d)
+    else {
         return Ok(None);
     };
-    if skill == Skill::Place {
-        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
-        if world.held() != Some(x.as_str()) {
-            return Ok(None);
-        }
-    }
-    let text = Paraphraser::new().draw(&task, &mut rng);
     let cond = policy.condition(&task, &embed(&text)?);
     let mut expert = Expert::new(task.clone());
     let mut samples = Vec::new();

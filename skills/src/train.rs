@@ -232,24 +232,10 @@ pub fn train(
     if data.is_empty() {
         return Err(candle_core::Error::Msg("no training samples".into()));
     }
-    keep_freed_memory();
     let dev = Device::Cpu;
-    let mut opt = AdamW::new(
-        vars,
-        ParamsAdamW {
-            lr: cfg.lr,
-            weight_decay: cfg.weight_decay,
-            ..Default::default()
-        },
-    )?;
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0ba7_c4e5);
     let mut curve = Vec::with_capacity(cfg.steps);
-    for step in 0..cfg.steps {
-        opt.set_learning_rate(learning_rate(cfg, step));
-        let idx: Vec<usize> = (0..cfg.batch.min(data.len()))
-            .map(|_| rng.gen_range(0..data.len()))
-            .collect();
-        let b = data.batch(&idx, policy.config().variant, &dev)?;
+    fit(vars, cfg, data.len(), 0x0ba7_c4e5, |step, idx| {
+        let b = data.batch(idx, policy.config().variant, &dev)?;
         let (logits, keypoints) = policy.forward_with_keypoints(&b.image, &b.proprio, &b.cond)?;
         let Loss {
             total,
@@ -258,7 +244,6 @@ pub fn train(
             terminate,
             keypoint,
         } = policy::loss_with_keypoints(&logits, Some(&keypoints), &b.targets)?;
-        opt.backward_step(&total)?;
         let point = LossPoint {
             step,
             total: total.to_scalar::<f32>()?,
@@ -269,8 +254,43 @@ pub fn train(
         };
         progress(&point);
         curve.push(point);
-    }
+        Ok(total)
+    })?;
     Ok(curve)
+}
+
+/// The optimiser loop every network here shares: `cfg.steps` AdamW steps over `vars`,
+/// each on a batch of `cfg.batch` sample indices below `samples` drawn from
+/// `cfg.seed ^ salt`; `loss(step, indices)` returns the batch's loss to minimise.
+pub fn fit(
+    vars: Vec<candle_core::Var>,
+    cfg: &TrainConfig,
+    samples: usize,
+    salt: u64,
+    mut loss: impl FnMut(usize, &[usize]) -> Result<Tensor>,
+) -> Result<()> {
+    if samples == 0 {
+        return Err(candle_core::Error::Msg("no training samples".into()));
+    }
+    keep_freed_memory();
+    let mut opt = AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr: cfg.lr,
+            weight_decay: cfg.weight_decay,
+            ..Default::default()
+        },
+    )?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ salt);
+    for step in 0..cfg.steps {
+        opt.set_learning_rate(learning_rate(cfg, step));
+        let idx: Vec<usize> = (0..cfg.batch.min(samples))
+            .map(|_| rng.gen_range(0..samples))
+            .collect();
+        let l = loss(step, &idx)?;
+        opt.backward_step(&l)?;
+    }
+    Ok(())
 }
 
 /// A fresh policy of `cfg` with weights drawn from `seed`, and its parameters.

@@ -16,7 +16,6 @@
 //! situations, and calibration against the rollouts' outcomes.
 
 use candle_core::{Device, Result, Tensor};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -278,6 +277,36 @@ impl ValueNet {
         Ok(out)
     }
 
+    /// The affordance of each candidate text for `skill` in the observation `obs`: the
+    /// network's P(success), in one batch; 0 for a text that is not one of `skill`'s.
+    pub fn affordances(
+        &self,
+        skill: Skill,
+        encoder: &crate::encoder::Encoder,
+        candidates: &[String],
+        obs: &Observation,
+    ) -> Result<Vec<f64>> {
+        let mut conds = Vec::new();
+        let mut slots = Vec::new();
+        for c in candidates {
+            match Task::parse(c) {
+                Some(task) if Skill::of(&task) == skill => {
+                    let e = encoder
+                        .embed(c)
+                        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+                    slots.push(Some(conds.len()));
+                    conds.push(crate::runner::condition(self.config().variant, &task, &e));
+                }
+                _ => slots.push(None),
+            }
+        }
+        let v = self.values_for(obs, &conds)?;
+        Ok(slots
+            .into_iter()
+            .map(|s| s.map_or(0.0, |i| v[i] as f64))
+            .collect())
+    }
+
     /// P(success) for an observation, each candidate given by its conditioning.
     pub fn values_for(&self, obs: &Observation, conds: &[Vec<f32>]) -> Result<Vec<f32>> {
         let side = self.config().side as u32;
@@ -328,34 +357,20 @@ pub fn train_value(
     if data.is_empty() {
         candle_core::bail!("no value samples");
     }
-    crate::train::keep_freed_memory();
     let dev = Device::Cpu;
-    let mut opt = AdamW::new(
-        vars,
-        ParamsAdamW {
-            lr: cfg.lr,
-            weight_decay: cfg.weight_decay,
-            ..Default::default()
-        },
-    )?;
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0a1f_fd0c);
     let mut curve = Vec::with_capacity(cfg.steps);
-    for step in 0..cfg.steps {
-        opt.set_learning_rate(crate::train::learning_rate(cfg, step));
-        let idx: Vec<usize> = (0..cfg.batch.min(data.len()))
-            .map(|_| rng.gen_range(0..data.len()))
-            .collect();
+    crate::train::fit(vars, cfg, data.len(), 0x0a1f_fd0c, |step, idx| {
         let frames: Vec<&Frame> = idx.iter().map(|&i| &data[i].frame).collect();
         let conds: Vec<Vec<f32>> = idx.iter().map(|&i| cond(i)).collect();
         let labels: Vec<f32> = idx.iter().map(|&i| data[i].label as u8 as f32).collect();
         let (image, proprio, c) = batch(&frames, &conds, &dev)?;
         let labels = Tensor::from_vec(labels, idx.len(), &dev)?;
         let loss = policy::value_loss(&net.forward(&image, &proprio, &c)?, &labels)?;
-        opt.backward_step(&loss)?;
         let l = loss.to_scalar::<f32>()?;
         progress(step, l);
         curve.push(l);
-    }
+        Ok(loss)
+    })?;
     Ok(curve)
 }
 
