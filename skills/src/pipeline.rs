@@ -613,6 +613,7 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
                 suction: c.iter().map(|p| p.suction).sum::<f32>() / n,
                 terminate: c.iter().map(|p| p.terminate).sum::<f32>() / n,
                 keypoint: c.iter().map(|p| p.keypoint).sum::<f32>() / n,
+                map: c.iter().map(|p| p.map).sum::<f32>() / n,
             }
         })
         .collect();
@@ -646,6 +647,11 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
                 label: "keypoint",
                 points: pts(|p| p.keypoint),
                 rgb: [160, 60, 200],
+            },
+            Series {
+                label: "object map",
+                points: pts(|p| p.map),
+                rgb: [220, 140, 20],
             },
         ],
         None,

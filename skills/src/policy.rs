@@ -89,6 +89,9 @@ pub struct PolicyConfig {
     pub side: usize,
     /// Channels of the three conv blocks.
     pub channels: [usize; 3],
+    /// Kernel sides of the three conv blocks (the first has stride 2, the others 1).
+    #[serde(default = "default_kernels")]
+    pub kernels: [usize; 3],
     /// Width of the hidden layers.
     pub hidden: usize,
     /// Width of the conditioning vector (384 for language, [`SKILL_IDS`] for one-hot).
@@ -98,6 +101,10 @@ pub struct PolicyConfig {
     pub head: Head,
 }
 
+fn default_kernels() -> [usize; 3] {
+    [5, 3, 3]
+}
+
 impl PolicyConfig {
     /// The default network of `variant` for 64×64 images.
     pub fn new(variant: Variant) -> PolicyConfig {
@@ -105,6 +112,7 @@ impl PolicyConfig {
             variant,
             side: 64,
             channels: [16, 16, 16],
+            kernels: default_kernels(),
             hidden: 256,
             cond_dim: match variant {
                 Variant::Onehot => SKILL_IDS,
@@ -192,15 +200,37 @@ fn conv(
 }
 
 /// Softmax over each channel's pixels, then the expected (x, y) in [-1, 1]: (B, C, H, W)
-/// to (B, 2C). Also returns the attention-free per-pixel grid for reuse.
-fn spatial_softmax(x: &Tensor, grid: &Tensor, temperature: &Tensor) -> Result<Tensor> {
+/// to (B, 2C); also channel 0's log-probabilities over the pixels (B, H·W).
+fn spatial_softmax(x: &Tensor, grid: &Tensor, temperature: &Tensor) -> Result<(Tensor, Tensor)> {
     let (b, c, h, w) = x.dims4()?;
     let logits = x.reshape((b, c, h * w))?.broadcast_mul(temperature)?;
     // `softmax`, not `softmax_last_dim`: the latter is a fused kernel without a backward
     // pass, and gradient would silently stop here (it did: the image went unlearned).
     let probs = candle_nn::ops::softmax(&logits, D::Minus1)?;
+    let log_map = candle_nn::ops::log_softmax(&logits.narrow(1, 0, 1)?.squeeze(1)?, D::Minus1)?;
     // grid: (H·W, 2) → (B, C, 2)
-    probs.broadcast_matmul(grid)?.reshape((b, 2 * c))
+    Ok((probs.broadcast_matmul(grid)?.reshape((b, 2 * c))?, log_map))
+}
+
+/// Pixel centres of a `side`×`side` map in [-1, 1], row-major, (x, y) each: x to the
+/// right, y down the image.
+fn pixel_grid(side: usize) -> Vec<f32> {
+    let mut g = Vec::with_capacity(side * side * 2);
+    for row in 0..side {
+        for col in 0..side {
+            g.push((col as f32 + 0.5) / side as f32 * 2.0 - 1.0);
+            g.push((row as f32 + 0.5) / side as f32 * 2.0 - 1.0);
+        }
+    }
+    g
+}
+
+/// Where the network thinks the instruction's object is.
+pub struct ObjectEstimate {
+    /// Expected image position (B, 2) in [-1, 1].
+    pub position: Tensor,
+    /// Log-probability of each cell of the map it is read from (B, H·W), row-major.
+    pub log_map: Tensor,
 }
 
 /// The 4-head cross-attention of the `xattn` variant.
@@ -212,8 +242,9 @@ struct CrossAttention {
 }
 
 impl CrossAttention {
-    /// `tokens` (B, N, C), `cond` (B, D), `grid` (N, 2) → (B, heads·(C + 2)).
-    fn forward(&self, tokens: &Tensor, cond: &Tensor, grid: &Tensor) -> Result<Tensor> {
+    /// `tokens` (B, N, C), `cond` (B, D), `grid` (N, 2) → (B, heads·(C + 2)), and head
+    /// 0's log-attention (B, N).
+    fn forward(&self, tokens: &Tensor, cond: &Tensor, grid: &Tensor) -> Result<(Tensor, Tensor)> {
         let (b, n, _) = tokens.dims3()?;
         let q = self
             .query
@@ -231,9 +262,10 @@ impl CrossAttention {
             .affine(1.0 / (self.dim as f64).sqrt(), 0.0)?
             .contiguous()?; // (B, h, N)
         let att = candle_nn::ops::softmax(&scores, D::Minus1)?;
+        let log_map = candle_nn::ops::log_softmax(&scores.narrow(1, 0, 1)?.squeeze(1)?, D::Minus1)?;
         let values = att.matmul(tokens)?; // (B, h, C)
         let pos = att.broadcast_matmul(grid)?; // (B, h, 2)
-        Tensor::cat(&[values, pos], 2)?.flatten_from(1)
+        Ok((Tensor::cat(&[values, pos], 2)?.flatten_from(1)?, log_map))
     }
 }
 
@@ -270,9 +302,9 @@ impl Policy {
     pub fn new(cfg: &PolicyConfig, p: &mut Params) -> Result<Policy> {
         let [c1, c2, c3] = cfg.channels;
         let convs = vec![
-            conv(p, "conv1", CHANNELS + 2, c1, 5, 2)?,
-            conv(p, "conv2", c1, c2, 1, 1)?,
-            conv(p, "conv3", c2, c3, 1, 1)?,
+            conv(p, "conv1", CHANNELS + 2, c1, cfg.kernels[0], 2)?,
+            conv(p, "conv2", c1, c2, cfg.kernels[1], 1)?,
+            conv(p, "conv3", c2, c3, cfg.kernels[2], 1)?,
         ];
         let filmed = cfg.variant != Variant::Xattn;
         let mut films = Vec::new();
@@ -312,15 +344,7 @@ impl Policy {
         };
         let fc2 = linear(p, "fc2", cfg.hidden, cfg.hidden)?;
         let head = linear(p, "head", cfg.hidden, cfg.outputs())?;
-        // Pixel centres in [-1, 1]: x to the right, y down the image.
-        let mut g = Vec::with_capacity(side * side * 2);
-        for row in 0..side {
-            for col in 0..side {
-                g.push((col as f32 + 0.5) / side as f32 * 2.0 - 1.0);
-                g.push((row as f32 + 0.5) / side as f32 * 2.0 - 1.0);
-            }
-        }
-        let grid = Tensor::from_vec(g, (side * side, 2), p.device())?;
+        let grid = Tensor::from_vec(pixel_grid(side), (side * side, 2), p.device())?;
         // CoordConv: two constant channels, x and y in [-1, 1], beside the image.
         let s = cfg.side;
         let mut xy = Vec::with_capacity(2 * s * s);
@@ -363,7 +387,7 @@ impl Policy {
         image: &Tensor,
         proprio: &Tensor,
         cond: &Tensor,
-    ) -> Result<(Tensor, Tensor)> {
+    ) -> Result<(Tensor, ObjectEstimate)> {
         self.forward_parts(image, proprio, cond, None)
     }
 
@@ -376,7 +400,7 @@ impl Policy {
         proprio: &Tensor,
         cond: &Tensor,
         given: Option<&Tensor>,
-    ) -> Result<(Tensor, Tensor)> {
+    ) -> Result<(Tensor, ObjectEstimate)> {
         let b = image.dim(0)?;
         let coords = self
             .coords
@@ -393,7 +417,7 @@ impl Policy {
                 x = x.relu()?;
             }
         }
-        let mut points = spatial_softmax(&x, &self.grid, &self.temperature)?;
+        let (mut points, mut log_map) = spatial_softmax(&x, &self.grid, &self.temperature)?;
         if let Some(g) = given {
             let c = points.dim(1)?;
             points = Tensor::cat(&[g, &points.narrow(1, 2, c - 2)?], 1)?;
@@ -403,9 +427,10 @@ impl Policy {
         if let Some(xa) = &self.xattn {
             let (b, c, h, w) = x.dims4()?;
             let tokens = x.reshape((b, c, h * w))?.transpose(1, 2)?.contiguous()?;
-            let attended = xa.forward(&tokens, cond, &self.grid)?;
+            let (attended, head0) = xa.forward(&tokens, cond, &self.grid)?;
             // Head 0's expected position: after its C attended features.
             keypoint = attended.narrow(1, c, 2)?;
+            log_map = head0;
             feats.push(attended);
         }
         let mut h = self.fc1.forward(&Tensor::cat(&feats, 1)?)?;
@@ -413,7 +438,13 @@ impl Policy {
             h = f.forward(&h, cond)?;
         }
         let h = self.fc2.forward(&h.relu()?)?.relu()?;
-        Ok((self.head.forward(&h)?, keypoint))
+        Ok((
+            self.head.forward(&h)?,
+            ObjectEstimate {
+                position: keypoint,
+                log_map,
+            },
+        ))
     }
 
     /// Decodes logits (B, outputs) into one decision per row.
@@ -503,6 +534,8 @@ pub struct Loss {
     pub terminate: f32,
     /// Mean squared image-position error of the keypoint (0 without keypoints).
     pub keypoint: f32,
+    /// Cross-entropy of the object map against its target (0 without keypoints).
+    pub map: f32,
 }
 
 /// Binary cross-entropy of a value head's logits (B, 1) against labels (B,) in {0, 1}:
@@ -518,11 +551,30 @@ pub fn loss(logits: &Tensor, t: &Targets) -> Result<Loss> {
     loss_with_keypoints(logits, None, t)
 }
 
-/// [`loss`], plus [`KEYPOINT_WEIGHT`] × the squared error of `keypoints` (B, 2) against
-/// the targets' object positions where they are known.
+/// Width of the Gaussian the object map is trained towards, in cells of the map.
+pub const MAP_SIGMA: f64 = 1.0;
+
+/// Normalised Gaussian bumps (B, side²) around `target` (B, 2) on a `side`×`side` map:
+/// what the object map should look like.
+pub fn target_maps(target: &Tensor, side: usize) -> Result<Tensor> {
+    let grid = Tensor::from_vec(pixel_grid(side), (1, side * side, 2), target.device())?;
+    let d2 = grid
+        .broadcast_sub(&target.unsqueeze(1)?)?
+        .sqr()?
+        .sum(D::Minus1)?; // (B, N)
+    let cell = 2.0 / side as f64;
+    let logits = (d2 * (-0.5 / (MAP_SIGMA * cell).powi(2)))?;
+    candle_nn::ops::softmax_last_dim(&logits)
+}
+
+/// [`loss`], plus the object estimate's losses where the object's position is known:
+/// the cross-entropy of its map against a Gaussian around the true position
+/// ([`MAP_SIGMA`]), and [`KEYPOINT_WEIGHT`] × the squared error of its expected
+/// position. The map's cross-entropy is the dense signal (every cell is told whether it
+/// is the object); the squared error alone lets the estimate settle between two blobs.
 pub fn loss_with_keypoints(
     logits: &Tensor,
-    keypoints: Option<&Tensor>,
+    estimate: Option<&ObjectEstimate>,
     t: &Targets,
 ) -> Result<Loss> {
     let b = logits.dim(0)?;
@@ -534,14 +586,19 @@ pub fn loss_with_keypoints(
         candle_nn::loss::cross_entropy(&logits.narrow(1, 4 * BINS + 2, 2)?, &t.terminate)?;
     let mut total = ((&action * 4.0)? + &suction + (&terminate * 2.0)?)?;
     let scalar = |t: &Tensor| -> Result<f32> { t.to_dtype(DType::F32)?.to_scalar::<f32>() };
-    let mut keypoint = 0.0;
-    if let Some(k) = keypoints {
-        let err = (k - &t.target)?.sqr()?.sum(D::Minus1)?; // (B,)
+    let (mut keypoint, mut map) = (0.0, 0.0);
+    if let Some(e) = estimate {
         let known = t.target_mask.sum_all()?.to_scalar::<f32>()?;
         if known > 0.0 {
+            let err = (&e.position - &t.target)?.sqr()?.sum(D::Minus1)?; // (B,)
             let kp = ((err * &t.target_mask)?.sum_all()? / known as f64)?;
+            let side = (e.log_map.dim(1)? as f64).sqrt().round() as usize;
+            let want = target_maps(&t.target, side)?;
+            let ce = (want * &e.log_map)?.sum(D::Minus1)?.neg()?; // (B,)
+            let ce = ((ce * &t.target_mask)?.sum_all()? / known as f64)?;
             keypoint = scalar(&kp)?;
-            total = (total + (kp * KEYPOINT_WEIGHT)?)?;
+            map = scalar(&ce)?;
+            total = (total + (kp * KEYPOINT_WEIGHT)? + ce)?;
         }
     }
     Ok(Loss {
@@ -549,6 +606,7 @@ pub fn loss_with_keypoints(
         suction: scalar(&suction)?,
         terminate: scalar(&terminate)?,
         keypoint,
+        map,
         total,
     })
 }

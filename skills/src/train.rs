@@ -198,6 +198,8 @@ pub struct LossPoint {
     pub terminate: f32,
     /// Auxiliary keypoint loss (squared image-position error of the task's object).
     pub keypoint: f32,
+    /// Cross-entropy of the object map against a Gaussian at the object.
+    pub map: f32,
 }
 
 /// The rate at `step`: cosine decay from `cfg.lr` to a tenth of it.
@@ -243,6 +245,7 @@ pub fn train(
             suction,
             terminate,
             keypoint,
+            map,
         } = policy::loss_with_keypoints(&logits, Some(&keypoints), &b.targets)?;
         let point = LossPoint {
             step,
@@ -251,6 +254,7 @@ pub fn train(
             suction,
             terminate,
             keypoint,
+            map,
         };
         progress(&point);
         curve.push(point);
