@@ -327,6 +327,7 @@ fn train(
     use sayzen_skills::data::Skill;
     use sayzen_skills::pipeline::{self, TrainSpec};
     use sayzen_skills::policy::Variant;
+    // `all`: one network shared by both skills (docs/SKILLS.md says why).
     let skills = match skill {
         "pick" => vec![Skill::Pick],
         "place" => vec![Skill::Place],
@@ -349,7 +350,9 @@ fn train(
         sayzen_skills::encoder::Encoder::from_cache().map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut reports = Vec::new();
     let started = std::time::Instant::now();
-    for sk in skills {
+    {
+        let sk = skills[0];
+        let name = if skills.len() > 1 { "all" } else { sk.name() };
         let mut spec = TrainSpec::new(sk, variant, seed);
         if let Some(e) = episodes {
             spec.episodes = e;
@@ -381,7 +384,7 @@ fn train(
             if !tty {
                 let tenth = (done * 10).checked_div(total).unwrap_or(10);
                 if last_tenth.0 != stage || last_tenth.1 != tenth {
-                    eprintln!("{}-{}: {stage} {done}/{total}", sk.name(), variant.name());
+                    eprintln!("{name}-{}: {stage} {done}/{total}", variant.name());
                     last_tenth = (stage.to_string(), tenth);
                 }
                 return;
@@ -392,7 +395,7 @@ fn train(
                 }
                 let bar = bars.add(indicatif::ProgressBar::new(total));
                 bar.set_style(style.clone());
-                bar.set_prefix(format!("{}-{}", sk.name(), variant.name()));
+                bar.set_prefix(format!("{name}-{}", variant.name()));
                 bar.set_message(stage.to_string());
                 current = Some((stage.to_string(), bar));
             }
@@ -401,14 +404,21 @@ fn train(
                 bar.set_position(done);
             }
         };
-        let report = pipeline::run(&spec, &encoder, std::path::Path::new(out), &mut progress)
-            .map_err(|e| anyhow::anyhow!("training {}: {e}", sk.name()))?;
+        let done = pipeline::run_joint(
+            &spec,
+            &skills,
+            &encoder,
+            std::path::Path::new(out),
+            &mut progress,
+        )
+        .map_err(|e| anyhow::anyhow!("training {name}: {e}"))?;
         if let Some((_, bar)) = current.take() {
             bar.finish();
         }
-        eprintln!(
+        for report in done {
+            eprintln!(
             "{}-{}: {} samples, {} params; success {:.1}% (training colours, {} episodes), {:.1}% (held out, {}); {:.0} s data, {:.0} s training, {:.0} s evaluation",
-            sk.name(),
+            report.skill,
             variant.name(),
             report.samples,
             report.parameters,
@@ -420,7 +430,8 @@ fn train(
             report.seconds[1],
             report.seconds[2]
         );
-        reports.push(report);
+            reports.push(report);
+        }
     }
     let wall = started.elapsed().as_secs_f64();
     if json {

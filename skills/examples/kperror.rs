@@ -21,7 +21,10 @@ fn keypoint(pol: &SkillPolicy, obs: &sayzen_schemas::Observation, cond: &[f32]) 
     let image = Tensor::from_vec(img, (1, features::CHANNELS, s, s), &dev).unwrap();
     let proprio = Tensor::from_vec(f.proprio.to_vec(), (1, PROPRIO), &dev).unwrap();
     let c = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev).unwrap();
-    let (_, kp) = pol.network().forward_with_keypoints(&image, &proprio, &c).unwrap();
+    let (_, kp) = pol
+        .network()
+        .forward_with_keypoints(&image, &proprio, &c)
+        .unwrap();
     let v = kp.position.to_vec2::<f32>().unwrap();
     [v[0][0], v[0][1]]
 }
@@ -47,13 +50,27 @@ fn main() {
             let mut expert = Expert::new(task.clone());
             for tick in 0..60 {
                 let obs = world.observe(Header::new("kp"));
-                let Some(t) = data::target_in_image(&world, &task) else { break };
+                let Some(t) = data::target_in_image(&world, &task) else {
+                    break;
+                };
                 let k = keypoint(&pol, &obs, &cond);
                 let e = ((k[0] - t[0]).powi(2) + (k[1] - t[1]).powi(2)).sqrt() * half;
                 let tool = world.world_from_tool().translation.vector;
-                let (_, pose) = world.objects().into_iter().find(|(o, _)| o.name == x).unwrap();
-                let d = ((tool.x - pose.translation.x).powi(2) + (tool.y - pose.translation.y).powi(2)).sqrt();
-                let b = if d > 0.10 { 0 } else if d > 0.03 { 1 } else { 2 };
+                let (_, pose) = world
+                    .objects()
+                    .into_iter()
+                    .find(|(o, _)| o.name == x)
+                    .unwrap();
+                let d = ((tool.x - pose.translation.x).powi(2)
+                    + (tool.y - pose.translation.y).powi(2))
+                .sqrt();
+                let b = if d > 0.10 {
+                    0
+                } else if d > 0.03 {
+                    1
+                } else {
+                    2
+                };
                 list[b].push(e);
                 if let (Some(dir), true) = (&png, mode == 0 && e > 5.0 && tick % 3 == 0) {
                     let fr = world.render().unwrap();
@@ -67,7 +84,8 @@ fn main() {
                             rgb[i..i + 3].copy_from_slice(&col);
                         }
                     }
-                    let path = format!("{dir}/s{seed}_t{tick:02}_d{:.0}cm_e{e:.1}px.png", d * 100.0);
+                    let path =
+                        format!("{dir}/s{seed}_t{tick:02}_d{:.0}cm_e{e:.1}px.png", d * 100.0);
                     let f = std::fs::File::create(path).unwrap();
                     let mut en = png::Encoder::new(f, fr.width, fr.height);
                     en.set_color(png::ColorType::Rgb);
@@ -81,7 +99,9 @@ fn main() {
                     }
                 } else {
                     let (a, done) = pol.act(&obs, &cond).unwrap();
-                    if done > 0.5 { break; }
+                    if done > 0.5 {
+                        break;
+                    }
                     a
                 };
                 world.step(&a);
@@ -92,9 +112,17 @@ fn main() {
         for (b, bn) in [">10cm", "3-10cm", "<3cm"].iter().enumerate() {
             let mut v = errs[mode][b].clone();
             v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-            if v.is_empty() { continue; }
+            if v.is_empty() {
+                continue;
+            }
             let q = |f: f32| v[((v.len() - 1) as f32 * f) as usize];
-            println!("{name} {bn}: n={} median {:.2} px, p90 {:.2}, max {:.2}", v.len(), q(0.5), q(0.9), q(1.0));
+            println!(
+                "{name} {bn}: n={} median {:.2} px, p90 {:.2}, max {:.2}",
+                v.len(),
+                q(0.5),
+                q(0.9),
+                q(1.0)
+            );
         }
     }
 }

@@ -40,7 +40,6 @@ impl Conv {
     pub fn out_side(&self, n: usize) -> usize {
         (n + 2 * (self.kernel / 2) - self.kernel) / self.stride + 1
     }
-
 }
 
 /// The shape of an unfolding: input (B, C, H, W), kernel side, stride, padding `k / 2`.
@@ -127,10 +126,7 @@ impl CustomOp1 for Unfold {
                 *v = src[i + j * st];
             }
         });
-        Ok((
-            CpuStorage::F32(out),
-            Shape::from((self.b, rows, ho * wo)),
-        ))
+        Ok((CpuStorage::F32(out), Shape::from((self.b, rows, ho * wo))))
     }
 
     fn bwd(&self, _arg: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
@@ -217,17 +213,30 @@ mod tests {
                 .unwrap()
                 .forward(xv.as_tensor())
                 .unwrap();
-            let g1 = (&tracked * &r).unwrap().sum_all().unwrap().backward().unwrap();
+            let g1 = (&tracked * &r)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
             let reference = xv
                 .as_tensor()
                 .conv2d(wv.as_tensor(), k / 2, s, 1, 1)
                 .unwrap();
-            let g2 = (&reference * &r).unwrap().sum_all().unwrap().backward().unwrap();
+            let g2 = (&reference * &r)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
             for v in [&xv, &wv] {
                 let a = g1.get(v.as_tensor()).unwrap();
                 let b = g2.get(v.as_tensor()).unwrap();
                 let d = (a - b).unwrap().abs().unwrap().max_all().unwrap();
-                assert!(d.to_scalar::<f32>().unwrap() < 1e-3, "{cin} {cout} {side} {k} {s}");
+                assert!(
+                    d.to_scalar::<f32>().unwrap() < 1e-3,
+                    "{cin} {cout} {side} {k} {s}"
+                );
             }
             let theirs = x
                 .conv2d(&w, k / 2, s, 1, 1)

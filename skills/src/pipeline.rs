@@ -61,10 +61,11 @@ impl TrainSpec {
             skill,
             variant,
             seed,
-            episodes: 1500,
+            episodes: 4000,
             noisy_share: 0.5,
             noise: 0.3,
             train: TrainConfig {
+                steps: 2500,
                 seed,
                 ..TrainConfig::default()
             },
@@ -77,7 +78,7 @@ impl TrainSpec {
             value_situations: 1200,
             value_eval: 300,
             value_train: TrainConfig {
-                steps: 600,
+                steps: 400,
                 lr: 5e-4,
                 seed: seed ^ 0x7a1e,
                 ..TrainConfig::default()
@@ -106,6 +107,8 @@ pub struct Success {
 pub struct Report {
     /// Skill.
     pub skill: String,
+    /// The skills whose demonstrations trained this network (it is shared by them).
+    pub skills: Vec<String>,
     /// Recipe.
     pub spec: TrainSpec,
     /// Network.
@@ -204,12 +207,22 @@ fn on_two_threads<T: Send>(
 }
 
 /// Generates demonstrations of `spec` (two threads; the result does not depend on
-/// their timing).
-pub fn demonstrations(spec: &TrainSpec, progress: Progress) -> Vec<crate::data::Episode> {
+/// their timing). `part` tells the skills of one joint training apart: each draws its
+/// scenes from its own seeds.
+pub fn demonstrations(
+    spec: &TrainSpec,
+    part: u64,
+    progress: Progress,
+) -> Vec<crate::data::Episode> {
     let phrases = Paraphraser::new();
     let cfg = SimConfig::default();
     let seeds: Vec<u64> = (0..spec.episodes)
-        .map(|e| spec.seed.wrapping_mul(1_000_003).wrapping_add(e))
+        .map(|e| {
+            spec.seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add(e)
+                .wrapping_add(part << 32)
+        })
         .collect();
     let noisy = |seed: u64| {
         // Which episodes are perturbed: a fixed share by seed.
@@ -484,15 +497,40 @@ fn run_value(
     })
 }
 
-/// Runs the whole recipe and writes the weights, their config, the report and the loss
-/// curve into `dir`.
+/// Runs the whole recipe for `spec.skill` alone and writes the weights, their config,
+/// the report and the loss curve into `dir`.
 pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) -> Result<Report> {
+    let mut reports = run_joint(spec, &[spec.skill], encoder, dir, progress)?;
+    reports
+        .pop()
+        .ok_or_else(|| candle_core::Error::Msg("no report".into()))
+}
+
+/// Runs the recipe of `spec` for one network shared by `skills` (`spec.skill` is
+/// ignored): demonstrations of each (`spec.episodes` apiece), one training over all of
+/// them, then per skill the closed-loop evaluation, the value network and the files in
+/// `dir` (the same policy weights under each skill's name). One network for all skills
+/// is what lets a colour learned in one skill's data (purple bowls for places) serve
+/// another's (purple blocks for picks, held out).
+pub fn run_joint(
+    spec: &TrainSpec,
+    skills: &[Skill],
+    encoder: &Encoder,
+    dir: &Path,
+    progress: Progress,
+) -> Result<Vec<Report>> {
     let msg = |e: std::io::Error| candle_core::Error::Msg(e.to_string());
     std::fs::create_dir_all(dir).map_err(msg)?;
+    let per_skill = |skill: Skill| TrainSpec {
+        skill,
+        ..spec.clone()
+    };
     let t0 = Instant::now();
-    let episodes = demonstrations(spec, progress);
-    let mut data = Dataset::from_episodes(&episodes, 64);
-    drop(episodes);
+    let mut data = Dataset::from_episodes(&[], 64);
+    for (part, &skill) in skills.iter().enumerate() {
+        let episodes = demonstrations(&per_skill(skill), part as u64, progress);
+        data.append(&episodes, 64);
+    }
     data.embeddings = data
         .texts
         .iter()
@@ -516,19 +554,24 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
     // each DAgger round is the one trained so far.
     let skill_policy = SkillPolicy::new(policy);
     for round in 0..spec.dagger_rounds {
-        let base = DAGGER_SEED + round as u64 * 1_000_000 + spec.seed * 10_000_000;
-        let stage = format!("dagger {} rollouts", round + 1);
-        let episodes = relabel(
-            &skill_policy,
-            encoder,
-            spec.skill,
-            base..base + spec.dagger_episodes,
-            spec.max_ticks,
-            &stage,
-            progress,
-        )?;
         let before = data.len();
-        data.append(&episodes, 64);
+        for (part, &skill) in skills.iter().enumerate() {
+            let base = DAGGER_SEED
+                + round as u64 * 1_000_000
+                + spec.seed * 10_000_000
+                + ((part as u64) << 32);
+            let stage = format!("dagger {} rollouts", round + 1);
+            let episodes = relabel(
+                &skill_policy,
+                encoder,
+                skill,
+                base..base + spec.dagger_episodes,
+                spec.max_ticks,
+                &stage,
+                progress,
+            )?;
+            data.append(&episodes, 64);
+        }
         dagger_samples.push(data.len() - before);
         let known = data.embeddings.len();
         for t in &data.texts[known..] {
@@ -557,52 +600,82 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
         }));
     }
     let t_train = t1.elapsed().as_secs_f64();
-    let [weights, config, report_path, png] = paths(dir, spec.skill, spec.variant);
-    params.save(&weights)?;
-    let file = PolicyFile {
-        skill: spec.skill.name().to_string(),
-        config: cfg.clone(),
-    };
-    std::fs::write(
-        &config,
-        serde_json::to_string_pretty(&file).unwrap_or_default(),
-    )
-    .map_err(msg)?;
+    let mut reports = Vec::new();
+    for &skill in skills {
+        let spec = &per_skill(skill);
+        let [weights, config, report_path, png] = paths(dir, spec.skill, spec.variant);
+        params.save(&weights)?;
+        let file = PolicyFile {
+            skill: spec.skill.name().to_string(),
+            config: cfg.clone(),
+        };
+        std::fs::write(
+            &config,
+            serde_json::to_string_pretty(&file).unwrap_or_default(),
+        )
+        .map_err(msg)?;
 
-    let t2 = Instant::now();
-    let training = evaluate(
-        &skill_policy,
-        encoder,
-        spec.skill,
-        Colours::Training,
-        EVAL_SEED..EVAL_SEED + spec.eval_training,
-        spec.max_ticks,
-        progress,
-    )?;
-    let held_out = evaluate(
-        &skill_policy,
-        encoder,
-        spec.skill,
-        Colours::HeldOut,
-        EVAL_SEED..EVAL_SEED + spec.eval_held_out,
-        spec.max_ticks,
-        progress,
-    )?;
-    let t_eval = t2.elapsed().as_secs_f64();
-    let value = if spec.value_situations > 0 {
-        Some(run_value(
-            spec,
+        let t2 = Instant::now();
+        let training = evaluate(
             &skill_policy,
-            &params,
             encoder,
-            dir,
+            spec.skill,
+            Colours::Training,
+            EVAL_SEED..EVAL_SEED + spec.eval_training,
+            spec.max_ticks,
             progress,
-        )?)
-    } else {
-        None
-    };
+        )?;
+        let held_out = evaluate(
+            &skill_policy,
+            encoder,
+            spec.skill,
+            Colours::HeldOut,
+            EVAL_SEED..EVAL_SEED + spec.eval_held_out,
+            spec.max_ticks,
+            progress,
+        )?;
+        let t_eval = t2.elapsed().as_secs_f64();
+        let value = if spec.value_situations > 0 {
+            Some(run_value(
+                spec,
+                &skill_policy,
+                &params,
+                encoder,
+                dir,
+                progress,
+            )?)
+        } else {
+            None
+        };
+        let report = Report {
+            skill: spec.skill.name().to_string(),
+            skills: skills.iter().map(|s| s.name().to_string()).collect(),
+            spec: spec.clone(),
+            config: cfg.clone(),
+            parameters: params.count(),
+            samples: data.len(),
+            phrasings: data.texts.len(),
+            seconds: [t_data, t_train, t_eval],
+            loss: loss_curve(&curve),
+            training,
+            held_out,
+            value,
+            dagger_samples: dagger_samples.clone(),
+        };
+        write_loss_png(&png, &report.loss)?;
+        std::fs::write(
+            &report_path,
+            serde_json::to_string_pretty(&report).unwrap_or_default(),
+        )
+        .map_err(msg)?;
+        reports.push(report);
+    }
+    Ok(reports)
+}
 
-    let loss: Vec<LossPoint> = curve
+/// The loss every 10 steps, averaged over them.
+fn loss_curve(curve: &[LossPoint]) -> Vec<LossPoint> {
+    curve
         .chunks(10)
         .map(|c| {
             let n = c.len() as f32;
@@ -616,12 +689,17 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
                 map: c.iter().map(|p| p.map).sum::<f32>() / n,
             }
         })
-        .collect();
+        .collect()
+}
+
+/// Writes the loss curve as a PNG.
+fn write_loss_png(png: &Path, loss: &[LossPoint]) -> Result<()> {
+    let msg = |e: std::io::Error| candle_core::Error::Msg(e.to_string());
     let pts = |f: fn(&LossPoint) -> f32| -> Vec<(f64, f64)> {
         loss.iter().map(|p| (p.step as f64, f(p) as f64)).collect()
     };
     plot::write_png(
-        &png,
+        png,
         &[
             Series {
                 label: "total",
@@ -658,24 +736,6 @@ pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) 
         false,
     )
     .map_err(msg)?;
-    let report = Report {
-        skill: spec.skill.name().to_string(),
-        spec: spec.clone(),
-        config: cfg,
-        parameters: params.count(),
-        samples: data.len(),
-        phrasings: data.texts.len(),
-        seconds: [t_data, t_train, t_eval],
-        loss,
-        training,
-        held_out,
-        value,
-        dagger_samples,
-    };
-    std::fs::write(
-        &report_path,
-        serde_json::to_string_pretty(&report).unwrap_or_default(),
-    )
-    .map_err(msg)?;
-    Ok(report)
+
+    Ok(())
 }

@@ -1,0 +1,507 @@
+//! SayCan selection (Ahn et al. 2022) as a pure state machine: events in, commands out.
+//!
+//! Every step scores each candidate skill text `c` as `p_LLM(c | instruction, steps so
+//! far) × affordance(c | state)`, where `p_LLM` is the language model's likelihood of
+//! `c` normalised over the candidates (a softmax of the log-likelihoods, optionally
+//! length-normalised), and runs the best. "done" is a candidate with affordance 1 and
+//! ends the plan. The plan fails when a step fails more often than the retry budget
+//! allows or when the step budget runs out; an instruction whose best first step scores
+//! under the refusal threshold is refused before anything moves.
+//!
+//! No clock, no network, no randomness: the actor feeds it events and carries out its
+//! commands.
+
+use sayzen_schemas::{Outcome, PlanState, PlanStep, ScoredCandidate};
+
+/// The candidate that ends a plan.
+pub const DONE: &str = "done";
+
+/// How the language model's log-likelihoods become a distribution over candidates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Normalise {
+    /// Softmax of each candidate's summed token log-probabilities.
+    Sum,
+    /// Softmax of each candidate's mean token log-probability (length-normalised).
+    Mean,
+}
+
+/// Selection settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SelectConfig {
+    /// Log-likelihood normalisation.
+    pub normalise: Normalise,
+    /// Most steps a plan may run (not counting "done").
+    pub max_steps: usize,
+    /// Failed steps a plan survives; one more fails it.
+    pub retries: u32,
+    /// A first step whose combined score is below this refuses the instruction.
+    pub refuse_below: f64,
+}
+
+impl Default for SelectConfig {
+    fn default() -> Self {
+        SelectConfig {
+            normalise: Normalise::Mean,
+            max_steps: 8,
+            retries: 2,
+            refuse_below: 0.05,
+        }
+    }
+}
+
+/// One candidate's inputs to the score.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CandidateInput {
+    /// The skill text, or [`DONE`].
+    pub text: String,
+    /// Summed log-probability of its tokens after the prompt.
+    pub logprob: f64,
+    /// How many tokens it has (at least 1).
+    pub tokens: usize,
+    /// Affordance in `[0, 1]` (1 for [`DONE`]).
+    pub affordance: f64,
+}
+
+/// The score table of one step, in candidate order.
+pub fn score_table(inputs: &[CandidateInput], normalise: Normalise) -> Vec<ScoredCandidate> {
+    let logits: Vec<f64> = inputs
+        .iter()
+        .map(|c| match normalise {
+            Normalise::Sum => c.logprob,
+            Normalise::Mean => c.logprob / c.tokens.max(1) as f64,
+        })
+        .collect();
+    let max = logits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let exp: Vec<f64> = logits.iter().map(|l| (l - max).exp()).collect();
+    let sum: f64 = exp.iter().sum();
+    inputs
+        .iter()
+        .zip(exp)
+        .map(|(c, e)| {
+            let p = if sum > 0.0 && sum.is_finite() {
+                e / sum
+            } else {
+                0.0
+            };
+            let a = if c.affordance.is_finite() {
+                c.affordance.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            ScoredCandidate {
+                text: c.text.clone(),
+                llm_logprob: c.logprob,
+                llm_prob: p,
+                affordance: a,
+                score: p * a,
+            }
+        })
+        .collect()
+}
+
+/// Index of the best candidate (the first of equals); `None` for an empty table.
+pub fn best(table: &[ScoredCandidate]) -> Option<usize> {
+    let mut best: Option<usize> = None;
+    for (i, c) in table.iter().enumerate() {
+        if best.is_none_or(|b| c.score > table[b].score) {
+            best = Some(i);
+        }
+    }
+    best
+}
+
+/// What happened, as the plan learns it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// The candidates of the next step, scored.
+    Scored(Vec<ScoredCandidate>),
+    /// The running step ended.
+    StepFinished(Outcome),
+    /// A user cancelled the plan.
+    Cancel,
+}
+
+/// What the actor is to do next.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Command {
+    /// Score the next step's candidates (re-read state and affordances first).
+    Score,
+    /// Run step `index`: the skill text `text`.
+    Start {
+        /// Index of the step.
+        index: usize,
+        /// The skill text.
+        text: String,
+    },
+    /// The plan has ended in this state (cancel any running goal first when cancelled).
+    Finish(PlanState),
+}
+
+/// An event the plan cannot take in its state.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("plan is {state}: cannot take {event}")]
+pub struct WrongState {
+    /// The plan's state.
+    pub state: String,
+    /// The event.
+    pub event: String,
+}
+
+/// One plan's selection.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    cfg: SelectConfig,
+    state: PlanState,
+    steps: Vec<PlanStep>,
+    failures: u32,
+}
+
+impl Plan {
+    /// A plan that starts by scoring its first step.
+    pub fn new(cfg: SelectConfig) -> (Plan, Command) {
+        let plan = Plan {
+            cfg,
+            state: PlanState::Planning,
+            steps: Vec::new(),
+            failures: 0,
+        };
+        (plan, Command::Score)
+    }
+
+    /// Its state.
+    pub fn state(&self) -> &PlanState {
+        &self.state
+    }
+
+    /// Its steps so far, with their score tables and outcomes.
+    pub fn steps(&self) -> &[PlanStep] {
+        &self.steps
+    }
+
+    /// Whether it has ended.
+    pub fn is_done(&self) -> bool {
+        matches!(
+            self.state,
+            PlanState::Succeeded | PlanState::Failed { .. } | PlanState::Cancelled
+        )
+    }
+
+    fn finish(&mut self, state: PlanState) -> Command {
+        self.state = state.clone();
+        Command::Finish(state)
+    }
+
+    fn wrong(&self, event: &Event) -> WrongState {
+        WrongState {
+            state: format!("{:?}", self.state),
+            event: match event {
+                Event::Scored(_) => "a score table".into(),
+                Event::StepFinished(o) => format!("a step result ({o:?})"),
+                Event::Cancel => "a cancel".into(),
+            },
+        }
+    }
+
+    /// Takes `event`; says what to do next. An event that does not fit the state (a
+    /// result while planning, anything after the end) changes nothing and is an error.
+    pub fn handle(&mut self, event: Event) -> Result<Command, WrongState> {
+        if self.is_done() {
+            return Err(self.wrong(&event));
+        }
+        match (event, self.state.clone()) {
+            (Event::Cancel, _) => Ok(self.finish(PlanState::Cancelled)),
+            (Event::Scored(table), PlanState::Planning) => Ok(self.choose(table)),
+            (Event::StepFinished(outcome), PlanState::Executing { step }) => {
+                if let Some(s) = self.steps.get_mut(step) {
+                    s.outcome = Some(outcome);
+                }
+                match outcome {
+                    Outcome::Succeeded => {
+                        self.state = PlanState::Planning;
+                        Ok(Command::Score)
+                    }
+                    Outcome::Cancelled => Ok(self.finish(PlanState::Cancelled)),
+                    Outcome::Failed => {
+                        self.failures += 1;
+                        if self.failures > self.cfg.retries {
+                            let text = self.steps.get(step).map(|s| s.text.clone());
+                            Ok(self.finish(PlanState::Failed {
+                                reason: format!(
+                                    "step {} ({}) failed; {} failed steps, {} allowed",
+                                    step + 1,
+                                    text.unwrap_or_default(),
+                                    self.failures,
+                                    self.cfg.retries
+                                ),
+                            }))
+                        } else {
+                            self.state = PlanState::Planning;
+                            Ok(Command::Score)
+                        }
+                    }
+                }
+            }
+            (event, _) => Err(self.wrong(&event)),
+        }
+    }
+
+    fn choose(&mut self, table: Vec<ScoredCandidate>) -> Command {
+        let Some(b) = best(&table) else {
+            return self.finish(PlanState::Failed {
+                reason: "no candidates to choose from".into(),
+            });
+        };
+        let chosen = table[b].clone();
+        let first = self.steps.is_empty();
+        if chosen.text == DONE {
+            let step = PlanStep {
+                text: DONE.into(),
+                candidates: table,
+                outcome: None,
+                goal_id: None,
+            };
+            self.steps.push(step);
+            return if first {
+                self.finish(PlanState::Failed {
+                    reason: "refused: the best first step is \"done\"".into(),
+                })
+            } else {
+                self.finish(PlanState::Succeeded)
+            };
+        }
+        if chosen.score < self.cfg.refuse_below {
+            let reason = if first {
+                format!(
+                    "refused: the best first step, \"{}\", scores {:.3} (below {:.3})",
+                    chosen.text, chosen.score, self.cfg.refuse_below
+                )
+            } else {
+                format!(
+                    "stuck: the best next step, \"{}\", scores {:.3} (below {:.3})",
+                    chosen.text, chosen.score, self.cfg.refuse_below
+                )
+            };
+            return self.finish(PlanState::Failed { reason });
+        }
+        let ran = self.steps.iter().filter(|s| s.text != DONE).count();
+        if ran >= self.cfg.max_steps {
+            return self.finish(PlanState::Failed {
+                reason: format!("step budget of {} spent", self.cfg.max_steps),
+            });
+        }
+        let index = self.steps.len();
+        self.steps.push(PlanStep {
+            text: chosen.text.clone(),
+            candidates: table,
+            outcome: None,
+            goal_id: None,
+        });
+        self.state = PlanState::Executing { step: index };
+        Command::Start {
+            index,
+            text: chosen.text,
+        }
+    }
+
+    /// Records the goal id step `index` runs as.
+    pub fn set_goal(&mut self, index: usize, goal_id: &str) {
+        if let Some(s) = self.steps.get_mut(index) {
+            s.goal_id = Some(goal_id.to_string());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(text: &str, logprob: f64, tokens: usize, affordance: f64) -> CandidateInput {
+        CandidateInput {
+            text: text.into(),
+            logprob,
+            tokens,
+            affordance,
+        }
+    }
+
+    #[test]
+    fn the_score_is_normalised_likelihood_times_affordance() {
+        let t = score_table(
+            &[
+                input("pick up the red block", -2.0, 5, 1.0),
+                input("pick up the blue block", -1.0, 5, 0.0),
+                input(DONE, -3.0, 1, 1.0),
+            ],
+            Normalise::Sum,
+        );
+        let sum: f64 = t.iter().map(|c| c.llm_prob).sum();
+        assert!((sum - 1.0).abs() < 1e-12);
+        assert!(t[1].llm_prob > t[0].llm_prob);
+        // The likelier text is infeasible: the feasible one wins.
+        assert_eq!(best(&t), Some(0));
+        assert_eq!(t[1].score, 0.0);
+        // Length normalisation: "done" has one token, so its mean is its sum.
+        let m = score_table(
+            &[input("a b c d", -4.0, 4, 1.0), input(DONE, -2.0, 1, 1.0)],
+            Normalise::Mean,
+        );
+        assert_eq!(best(&m), Some(0));
+        let s = score_table(
+            &[input("a b c d", -4.0, 4, 1.0), input(DONE, -2.0, 1, 1.0)],
+            Normalise::Sum,
+        );
+        assert_eq!(best(&s), Some(1));
+    }
+
+    #[test]
+    fn bad_numbers_do_not_win() {
+        let t = score_table(
+            &[
+                input("x", f64::NAN, 1, 1.0),
+                input("y", -1.0, 1, f64::NAN),
+                input("z", -1.0, 1, 2.0),
+            ],
+            Normalise::Sum,
+        );
+        assert!(t.iter().all(|c| (0.0..=1.0).contains(&c.affordance)));
+        assert!(t[1].score == 0.0);
+    }
+
+    fn table(rows: &[(&str, f64)]) -> Vec<ScoredCandidate> {
+        rows.iter()
+            .map(|(t, s)| ScoredCandidate {
+                text: t.to_string(),
+                score: *s,
+                ..Default::default()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_plan_runs_its_steps_then_done() {
+        let (mut plan, cmd) = Plan::new(SelectConfig::default());
+        assert_eq!(cmd, Command::Score);
+        let cmd = plan
+            .handle(Event::Scored(table(&[
+                ("pick up the blue block", 0.6),
+                (DONE, 0.1),
+            ])))
+            .unwrap();
+        assert_eq!(
+            cmd,
+            Command::Start {
+                index: 0,
+                text: "pick up the blue block".into()
+            }
+        );
+        assert_eq!(plan.state(), &PlanState::Executing { step: 0 });
+        // A result while executing, not a score table.
+        assert!(plan.handle(Event::Scored(table(&[(DONE, 1.0)]))).is_err());
+        assert_eq!(
+            plan.handle(Event::StepFinished(Outcome::Succeeded))
+                .unwrap(),
+            Command::Score
+        );
+        let cmd = plan
+            .handle(Event::Scored(table(&[
+                ("place it in the green bowl", 0.5),
+                (DONE, 0.2),
+            ])))
+            .unwrap();
+        assert!(matches!(cmd, Command::Start { index: 1, .. }));
+        plan.handle(Event::StepFinished(Outcome::Succeeded))
+            .unwrap();
+        let cmd = plan
+            .handle(Event::Scored(table(&[
+                ("pick up the blue block", 0.1),
+                (DONE, 0.8),
+            ])))
+            .unwrap();
+        assert_eq!(cmd, Command::Finish(PlanState::Succeeded));
+        assert_eq!(plan.steps().len(), 3);
+        assert_eq!(plan.steps()[0].outcome, Some(Outcome::Succeeded));
+        // Nothing after the end.
+        assert!(plan.handle(Event::Cancel).is_err());
+        assert_eq!(plan.state(), &PlanState::Succeeded);
+    }
+
+    #[test]
+    fn an_infeasible_instruction_is_refused_before_anything_moves() {
+        let (mut plan, _) = Plan::new(SelectConfig::default());
+        let cmd = plan
+            .handle(Event::Scored(table(&[
+                ("pick up the red block", 0.01),
+                (DONE, 0.002),
+            ])))
+            .unwrap();
+        assert!(
+            matches!(&cmd, Command::Finish(PlanState::Failed { reason }) if reason.starts_with("refused")),
+            "{cmd:?}"
+        );
+        let (mut plan, _) = Plan::new(SelectConfig::default());
+        let cmd = plan
+            .handle(Event::Scored(table(&[
+                ("pick up the red block", 0.1),
+                (DONE, 0.9),
+            ])))
+            .unwrap();
+        assert!(matches!(cmd, Command::Finish(PlanState::Failed { .. })));
+    }
+
+    #[test]
+    fn failed_steps_are_retried_within_the_budget() {
+        let cfg = SelectConfig {
+            retries: 1,
+            ..Default::default()
+        };
+        let (mut plan, _) = Plan::new(cfg);
+        let step = table(&[("pick up the red block", 0.5), (DONE, 0.1)]);
+        plan.handle(Event::Scored(step.clone())).unwrap();
+        assert_eq!(
+            plan.handle(Event::StepFinished(Outcome::Failed)).unwrap(),
+            Command::Score
+        );
+        plan.handle(Event::Scored(step)).unwrap();
+        let cmd = plan.handle(Event::StepFinished(Outcome::Failed)).unwrap();
+        assert!(
+            matches!(cmd, Command::Finish(PlanState::Failed { .. })),
+            "{cmd:?}"
+        );
+    }
+
+    #[test]
+    fn the_step_budget_ends_a_plan_and_cancel_ends_it_at_once() {
+        let cfg = SelectConfig {
+            max_steps: 2,
+            ..Default::default()
+        };
+        let (mut plan, _) = Plan::new(cfg);
+        let step = table(&[("pick up the red block", 0.5), (DONE, 0.1)]);
+        for _ in 0..2 {
+            plan.handle(Event::Scored(step.clone())).unwrap();
+            plan.handle(Event::StepFinished(Outcome::Succeeded))
+                .unwrap();
+        }
+        let cmd = plan.handle(Event::Scored(step.clone())).unwrap();
+        assert!(
+            matches!(&cmd, Command::Finish(PlanState::Failed { reason }) if reason.contains("budget")),
+            "{cmd:?}"
+        );
+        let (mut plan, _) = Plan::new(SelectConfig::default());
+        plan.handle(Event::Scored(step)).unwrap();
+        assert_eq!(
+            plan.handle(Event::Cancel).unwrap(),
+            Command::Finish(PlanState::Cancelled)
+        );
+        assert!(plan
+            .handle(Event::StepFinished(Outcome::Succeeded))
+            .is_err());
+    }
+
+    #[test]
+    fn an_empty_table_fails_the_plan() {
+        let (mut plan, _) = Plan::new(SelectConfig::default());
+        let cmd = plan.handle(Event::Scored(Vec::new())).unwrap();
+        assert!(matches!(cmd, Command::Finish(PlanState::Failed { .. })));
+    }
+}
