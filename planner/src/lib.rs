@@ -1,5 +1,6 @@
 //! The planner: SayCan selection over skill candidates scored by a language model and
-//! the skills' affordances. So far the selection state machine ([`select`]); the
-//! language model and the planner actor are the planner issue's next steps.
+//! the skills' affordances: the language model ([`llm`]) and the selection state
+//! machine ([`select`]). The planner actor is the planner issue's next step.
 
+pub mod llm;
 pub mod select;
