@@ -3,4 +3,5 @@
 //! machine ([`select`]). The planner actor is the planner issue's next step.
 
 pub mod llm;
+pub mod prompt;
 pub mod select;

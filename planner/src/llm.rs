@@ -349,3 +349,40 @@ impl Llm {
         Ok(lp.into_iter().zip(toks.iter().map(|t| t.len())).collect())
     }
 }
+
+/// The language model with the few-shot preamble run once and kept: what a planner
+/// holds for its life.
+pub struct StepScorer {
+    llm: Llm,
+    base: Primed,
+}
+
+impl StepScorer {
+    /// Primes `llm` with `preamble`.
+    pub fn new(mut llm: Llm, preamble: &str) -> Result<StepScorer, LlmError> {
+        let tokens = llm.tokenize(preamble)?;
+        let base = llm.prime(&tokens)?;
+        Ok(StepScorer { llm, base })
+    }
+
+    /// The model.
+    pub fn llm(&self) -> &Llm {
+        &self.llm
+    }
+
+    /// (log-probability, tokens) of each candidate text as the next step of
+    /// `instruction` after `history`.
+    pub fn step(
+        &mut self,
+        instruction: &str,
+        history: &[String],
+        candidates: &[String],
+    ) -> Result<Vec<(f64, usize)>, LlmError> {
+        let prefix = crate::prompt::step_prompt(instruction, history);
+        let conts: Vec<String> = candidates
+            .iter()
+            .map(|c| crate::prompt::continuation(c))
+            .collect();
+        self.llm.score_texts(&self.base, &prefix, &conts)
+    }
+}

@@ -1,0 +1,181 @@
+//! What the language model reads: a fixed few-shot preamble, then the instruction and
+//! the steps so far; and what it chooses from: every skill's templates filled with the
+//! objects and zones of the world state, plus "done".
+//!
+//! The preamble's examples are our own sentences, not the evaluation suites'. Each
+//! candidate is scored as the continuation after "N." of the numbered step list, with a
+//! leading space (so the tokenizer splits prefix and candidate where the prompt does).
+
+use sayzen_schemas::{ArgKind, ObjectKind, SkillSpec, WorldState};
+
+use crate::select::DONE;
+
+/// Zones of the table, as `place it at the {} side` fills them.
+pub const ZONES: [&str; 5] = ["left", "right", "top", "bottom", "middle"];
+
+/// The few-shot preamble, run once and kept.
+pub const PREAMBLE: &str = "\
+A robot arm on a table does one step at a time. Each step is one of its skills.
+Human: hand me the orange block
+Robot: 1. pick up the orange block, 2. done.
+Human: set the white block down inside the black bowl
+Robot: 1. pick up the white block, 2. place it in the black bowl, 3. done.
+Human: make a tower with the pink block on the cyan block
+Robot: 1. pick up the pink block, 2. place it on the cyan block, 3. done.
+Human: the brown cube belongs on the left side
+Robot: 1. pick up the brown block, 2. place it at the left side, 3. done.
+Human: put the teal block in the violet bowl and the lime block in the gold bowl
+Robot: 1. pick up the teal block, 2. place it in the violet bowl, 3. pick up the lime block, 4. place it in the gold bowl, 5. done.
+Human: fly to the moon
+Robot: 1. done.
+";
+
+/// A candidate step: which skill runs it and its text.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Candidate {
+    /// Skill name (empty for "done").
+    pub skill: String,
+    /// The skill text, e.g. `pick up the blue block`.
+    pub text: String,
+}
+
+/// Every skill's templates filled with the objects of `state` (blocks, bowls) and the
+/// table's zones, in skill, template, object order, then "done". A template never names
+/// the held block as its own target (`place it on the red block` while holding it).
+pub fn candidates(skills: &[SkillSpec], state: &WorldState) -> Vec<Candidate> {
+    let mut out = Vec::new();
+    for s in skills {
+        for (template, arg) in s.templates.iter().zip(&s.args) {
+            let fill: Vec<String> = match arg {
+                ArgKind::Block => state
+                    .objects
+                    .iter()
+                    .filter(|o| o.kind == ObjectKind::Block)
+                    .map(|o| o.name.clone())
+                    .collect(),
+                ArgKind::Bowl => state
+                    .objects
+                    .iter()
+                    .filter(|o| o.kind == ObjectKind::Bowl)
+                    .map(|o| o.name.clone())
+                    .collect(),
+                ArgKind::Zone => ZONES.iter().map(|z| z.to_string()).collect(),
+            };
+            for f in fill {
+                let text = template.replacen("{}", &f, 1);
+                if !out.iter().any(|c: &Candidate| c.text == text) {
+                    out.push(Candidate {
+                        skill: s.name.clone(),
+                        text,
+                    });
+                }
+            }
+        }
+    }
+    out.push(Candidate {
+        skill: String::new(),
+        text: DONE.into(),
+    });
+    out
+}
+
+/// The step's prompt after the preamble: the instruction, the steps so far, and the
+/// number of the next one (`Robot: 1. pick up the red block, 2.`).
+pub fn step_prompt(instruction: &str, history: &[String]) -> String {
+    let mut p = format!("Human: {}\nRobot:", one_line(instruction));
+    for (i, h) in history.iter().enumerate() {
+        p.push_str(&format!(" {}. {},", i + 1, h));
+    }
+    p.push_str(&format!(" {}.", history.len() + 1));
+    p
+}
+
+/// A candidate as the continuation of [`step_prompt`]: with its leading space.
+pub fn continuation(text: &str) -> String {
+    format!(" {text}")
+}
+
+/// The instruction on one line, without the characters that would break the prompt's
+/// shape.
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sayzen_schemas::{ObjectState, Pose};
+
+    fn obj(name: &str, kind: ObjectKind) -> ObjectState {
+        ObjectState {
+            name: name.into(),
+            kind,
+            color: name.split(' ').next().unwrap_or_default().into(),
+            pose: Pose::default(),
+        }
+    }
+
+    #[test]
+    fn candidates_fill_every_template_and_end_with_done() {
+        let skills = vec![
+            SkillSpec {
+                name: "pick".into(),
+                templates: vec!["pick up the {}".into()],
+                args: vec![ArgKind::Block],
+                ..Default::default()
+            },
+            SkillSpec {
+                name: "place".into(),
+                templates: vec![
+                    "place it in the {}".into(),
+                    "place it on the {}".into(),
+                    "place it at the {} side".into(),
+                ],
+                args: vec![ArgKind::Bowl, ArgKind::Block, ArgKind::Zone],
+                ..Default::default()
+            },
+        ];
+        let state = WorldState {
+            objects: vec![
+                obj("red block", ObjectKind::Block),
+                obj("blue block", ObjectKind::Block),
+                obj("green bowl", ObjectKind::Bowl),
+            ],
+            ..Default::default()
+        };
+        let c = candidates(&skills, &state);
+        let texts: Vec<&str> = c.iter().map(|c| c.text.as_str()).collect();
+        assert_eq!(
+            texts,
+            vec![
+                "pick up the red block",
+                "pick up the blue block",
+                "place it in the green bowl",
+                "place it on the red block",
+                "place it on the blue block",
+                "place it at the left side",
+                "place it at the right side",
+                "place it at the top side",
+                "place it at the bottom side",
+                "place it at the middle side",
+                "done"
+            ]
+        );
+        assert_eq!(c[0].skill, "pick");
+        assert_eq!(c[2].skill, "place");
+        assert_eq!(c.last().map(|c| c.skill.as_str()), Some(""));
+    }
+
+    #[test]
+    fn the_prompt_numbers_the_steps() {
+        assert_eq!(
+            step_prompt("put the  blue block\nin the bowl", &[]),
+            "Human: put the blue block in the bowl\nRobot: 1."
+        );
+        assert_eq!(
+            step_prompt("x", &["pick up the red block".into()]),
+            "Human: x\nRobot: 1. pick up the red block, 2."
+        );
+        assert!(PREAMBLE.ends_with('\n'));
+    }
+}
