@@ -84,7 +84,7 @@ pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, St
             .to_vec()
             .map_err(|e| e.to_string())?
             .iter()
-            .map(|v| v.to_string().map(|s| s.clone()).map_err(|e| e.to_string()))
+            .map(|v| v.to_string().cloned().map_err(|e| e.to_string()))
             .collect()
     };
     let tokens = strings("tokenizer.ggml.tokens")?;
