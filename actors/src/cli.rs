@@ -82,6 +82,34 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Plan and carry out an instruction: sim, skills, planner (SayCan: the language
+    /// model's likelihood × the skills' affordances) and recorder in one process.
+    Run {
+        /// The instruction, e.g. "put the blue block in the green bowl".
+        instruction: String,
+        /// Seed of the scene layout.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// A scene as JSON (`{"objects": [...], "seed": N}`); default: three blocks and
+        /// two bowls.
+        #[arg(long)]
+        scene: Option<String>,
+        /// The language model, a llama GGUF (default: SmolLM2-135M-Instruct, fetched).
+        #[arg(long)]
+        llm: Option<String>,
+        /// Use the scripted experts as skills instead of the learned policies.
+        #[arg(long)]
+        experts: bool,
+        /// Where to write the recording (default runs/<time>.mcap).
+        #[arg(long)]
+        record: Option<String>,
+        /// Simulation speed relative to real time.
+        #[arg(long, default_value_t = 5.0)]
+        speed: f64,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Run each scripted expert over random episodes and print success rates.
     Experts {
         /// Episodes per expert.
@@ -221,6 +249,30 @@ async fn dispatch(cli: Cli) -> Result<u8> {
         } => {
             let source = skill_source(experts, policies.as_deref());
             demo(&z, &instruction, seed, source, record, speed, json).await
+        }
+        Command::Run {
+            instruction,
+            seed,
+            scene,
+            llm,
+            experts,
+            record,
+            speed,
+            json,
+        } => {
+            let source = skill_source(experts, None);
+            run(
+                &z,
+                &instruction,
+                seed,
+                scene.as_deref(),
+                llm.as_deref(),
+                source,
+                record,
+                speed,
+                json,
+            )
+            .await
         }
         Command::Experts { episodes, json } => experts(episodes, json),
         Command::Inspect { file, json } => inspect(&file, json),
@@ -759,6 +811,141 @@ async fn demo(
         }
     }
     Ok(if success { 0 } else { EXIT_FAILED })
+}
+
+/// The scene of `sayzen run` without `--scene`.
+pub fn default_run_scene(seed: u64) -> SceneSpec {
+    SceneSpec {
+        objects: [
+            "red block",
+            "blue block",
+            "yellow block",
+            "green bowl",
+            "blue bowl",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        seed,
+        poses: None,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn run(
+    z: &ZenohArgs,
+    instruction: &str,
+    seed: u64,
+    scene: Option<&str>,
+    llm: Option<&str>,
+    source: SkillSource,
+    record: Option<String>,
+    speed: f64,
+    json: bool,
+) -> Result<u8> {
+    let text = instruction.trim();
+    if text.is_empty() || text.len() > 1024 {
+        return Err(usage("the instruction must be 1 to 1024 bytes"));
+    }
+    if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
+        return Err(usage("--speed must be in (0, 1000]"));
+    }
+    let scene = match scene {
+        Some(s) => {
+            serde_json::from_str::<SceneSpec>(s).map_err(|e| usage(format!("--scene: {e}")))?
+        }
+        None => default_run_scene(seed),
+    };
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    let model = match llm {
+        Some(p) => std::path::PathBuf::from(p),
+        None => sayzen_skills::models::resolve(sayzen_skills::models::SMOLLM2.name)
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .join("SmolLM2-135M-Instruct.Q4_1.gguf"),
+    };
+    let llm = sayzen_planner::llm::Llm::load(&model).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let scorer = sayzen_planner::llm::StepScorer::new(llm, sayzen_planner::prompt::PREAMBLE)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let scorer = std::sync::Arc::new(std::sync::Mutex::new(scorer));
+    let path = record.unwrap_or_else(default_recording_path);
+    let session = z.open(Role::Host).await?;
+    let sim = SimActorConfig {
+        sim: SimConfig::default(),
+        scene: scene.clone(),
+        speed,
+        viz_every: 1,
+    };
+    let mut cfg = StackConfig::full(sim, Some(path.clone()));
+    cfg.source = source;
+    if let Some(r) = cfg.recorder.as_mut() {
+        r.info = build_info(&format!("run {instruction:?} --seed {seed}"));
+    }
+    let stack = Stack::start(&session, &keys, cfg).await?;
+    let spec = EpisodeSpec {
+        header: Header::new("run"),
+        scene: scene.clone(),
+    };
+    let plan_id = format!("plan{}", now_ns() % 1_000_000_000);
+    let outcome = async {
+        let _: WorldState =
+            bus::request(&session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
+        eprintln!("scene: {}", scene.objects.join(", "));
+        let mut print = |ev: &sayzen_schemas::PlanEvent| {
+            if json {
+                return;
+            }
+            if let sayzen_schemas::PlanEventKind::StepChosen { step } = &ev.kind {
+                let mut c = step.candidates.clone();
+                c.sort_by(|a, b| b.score.total_cmp(&a.score));
+                eprintln!("step: {}", step.text);
+                for x in c.iter().take(4) {
+                    eprintln!(
+                        "    {:<32} llm {:>7.3} (p {:.3})  affordance {:.3}  score {:.3}",
+                        x.text, x.llm_logprob, x.llm_prob, x.affordance, x.score
+                    );
+                }
+            }
+        };
+        let status = crate::planner_actor::run_plan(
+            &session,
+            &keys,
+            &scorer,
+            text,
+            &plan_id,
+            sayzen_planner::select::SelectConfig::default(),
+            &mut print,
+        )
+        .await?;
+        let state: WorldState =
+            bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
+        anyhow::Ok((status, state))
+    }
+    .await;
+    let rec = stack.stop().await?;
+    let _ = session.close().await;
+    let (status, state) = outcome?;
+    let succeeded = status.state == sayzen_schemas::PlanState::Succeeded;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "instruction": instruction,
+                "scene": scene,
+                "plan": status,
+                "held": state.held,
+                "recording": rec.as_ref().map(|s| s.path.clone()),
+            })
+        );
+    } else {
+        println!("plan {}: {:?}", status.plan_id, status.state);
+        for (i, s) in status.steps.iter().enumerate() {
+            println!("  {}. {} ({:?})", i + 1, s.text, s.outcome);
+        }
+        if let Some(s) = &rec {
+            println!("recording: {}", s.path);
+        }
+    }
+    Ok(if succeeded { EXIT_OK } else { EXIT_FAILED })
 }
 
 async fn demo_steps(

@@ -4,6 +4,7 @@
 pub mod bus;
 pub mod cli;
 pub mod net;
+pub mod planner_actor;
 pub mod recorder_actor;
 pub mod sim_actor;
 pub mod skills_actor;
