@@ -77,6 +77,8 @@ fn bad_usage_exits_2_and_writes_nothing() {
         vec!["demo", "make me a cup of coffee"],
         vec!["demo", "put the teal block in the green bowl"],
         vec!["demo", ""],
+        vec!["run", ""],
+        vec!["run", "pick it up", "--scene", "{not json"],
         vec!["inspect", "/nonexistent/file.mcap"],
         vec!["experts", "--episodes", "0"],
         vec!["--robot", "a/b", "actors"],
