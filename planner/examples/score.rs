@@ -46,6 +46,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t = Instant::now();
         let s = llm.score_texts(&base, prefix, &cands)?;
         println!("\n{prefix:?}: {} forwards, {:.3} s", llm.forwards - f0, t.elapsed().as_secs_f64());
+        // Baseline in the same process: each candidate scored from scratch, the
+        // preamble and the prefix run again for every one (one forward over the whole
+        // text, then one per candidate token after the first).
+        let t = Instant::now();
+        let mut worst = 0f64;
+        for (c, (lp, _)) in cands.iter().zip(&s) {
+            let head = llm.tokenize(&format!("{preamble}{prefix}"))?;
+            let toks = llm.tokenize(c)?;
+            let mut state = llm.prime(&head)?;
+            let mut total = 0f64;
+            for (i, &tk) in toks.iter().enumerate() {
+                total += state.next_logprob(tk) as f64;
+                if i + 1 < toks.len() {
+                    state = llm.extend(&state, &[tk])?;
+                }
+            }
+            worst = worst.max((total - lp).abs());
+        }
+        println!(
+            "  baseline (every candidate from scratch): {:.3} s; largest log-prob difference {worst:.2e}",
+            t.elapsed().as_secs_f64()
+        );
         for (c, (lp, n)) in cands.iter().zip(s) {
             println!("  {lp:8.3} ({n} tokens) {c}");
         }

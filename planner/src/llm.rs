@@ -164,6 +164,14 @@ impl Primed {
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
+
+    /// Log-probability of `token` as the next one (−∞ outside the vocabulary).
+    pub fn next_logprob(&self, token: u32) -> f32 {
+        self.next
+            .get(token as usize)
+            .copied()
+            .unwrap_or(f32::NEG_INFINITY)
+    }
 }
 
 /// A loaded language model with its tokenizer.
