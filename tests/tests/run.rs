@@ -13,7 +13,7 @@ fn run_plans_and_carries_out_a_pick_and_place() {
             "run",
             "put the blue block in the green bowl",
             "--speed",
-            "20",
+            "5",
             "--json",
             "--record",
         ])
