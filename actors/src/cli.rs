@@ -756,25 +756,19 @@ async fn demo(
     json: bool,
 ) -> Result<u8> {
     let (block, bowl) = parse_demo(instruction)?;
-    if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
-        return Err(usage("--speed must be in (0, 1000]"));
-    }
+    check_speed(speed)?;
     let keys = z.keys().map_err(|e| usage(e.to_string()))?;
     let scene = demo_scene(&block, &bowl, seed);
-    let path = record.unwrap_or_else(default_recording_path);
-    let session = z.open(Role::Host).await?;
-    let sim = SimActorConfig {
-        sim: SimConfig::default(),
-        scene: scene.clone(),
+    let (session, stack) = start_all_in_one(
+        z,
+        &keys,
+        &scene,
         speed,
-        viz_every: 1,
-    };
-    let mut cfg = StackConfig::full(sim, Some(path.clone()));
-    cfg.source = source;
-    if let Some(r) = cfg.recorder.as_mut() {
-        r.info = build_info(&format!("demo {instruction:?} --seed {seed}"));
-    }
-    let stack = Stack::start(&session, &keys, cfg).await?;
+        source,
+        record,
+        &format!("demo {instruction:?} --seed {seed}"),
+    )
+    .await?;
     let outcome = demo_steps(&session, &keys, &scene, &block, &bowl).await;
     let status = stack.stop().await?;
     let _ = session.close().await;
@@ -813,6 +807,42 @@ async fn demo(
     Ok(if success { 0 } else { EXIT_FAILED })
 }
 
+/// `--speed` must be a real-time factor in (0, 1000].
+fn check_speed(speed: f64) -> Result<()> {
+    if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
+        return Err(usage("--speed must be in (0, 1000]"));
+    }
+    Ok(())
+}
+
+/// Opens the host session and starts sim (with `scene`), skills and recorder in it, as
+/// `demo` and `run` do; `command` goes into the recording's metadata.
+async fn start_all_in_one(
+    z: &ZenohArgs,
+    keys: &Keys,
+    scene: &SceneSpec,
+    speed: f64,
+    source: SkillSource,
+    record: Option<String>,
+    command: &str,
+) -> Result<(zenoh::Session, Stack)> {
+    let path = record.unwrap_or_else(default_recording_path);
+    let session = z.open(Role::Host).await?;
+    let sim = SimActorConfig {
+        sim: SimConfig::default(),
+        scene: scene.clone(),
+        speed,
+        viz_every: 1,
+    };
+    let mut cfg = StackConfig::full(sim, Some(path));
+    cfg.source = source;
+    if let Some(r) = cfg.recorder.as_mut() {
+        r.info = build_info(command);
+    }
+    let stack = Stack::start(&session, keys, cfg).await?;
+    Ok((session, stack))
+}
+
 /// The scene of `sayzen run` without `--scene`.
 pub fn default_run_scene(seed: u64) -> SceneSpec {
     SceneSpec {
@@ -847,9 +877,7 @@ async fn run(
     if text.is_empty() || text.len() > 1024 {
         return Err(usage("the instruction must be 1 to 1024 bytes"));
     }
-    if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
-        return Err(usage("--speed must be in (0, 1000]"));
-    }
+    check_speed(speed)?;
     let scene = match scene {
         Some(s) => {
             serde_json::from_str::<SceneSpec>(s).map_err(|e| usage(format!("--scene: {e}")))?
@@ -867,20 +895,16 @@ async fn run(
     let scorer = sayzen_planner::llm::StepScorer::new(llm, sayzen_planner::prompt::PREAMBLE)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let scorer = std::sync::Arc::new(std::sync::Mutex::new(scorer));
-    let path = record.unwrap_or_else(default_recording_path);
-    let session = z.open(Role::Host).await?;
-    let sim = SimActorConfig {
-        sim: SimConfig::default(),
-        scene: scene.clone(),
+    let (session, stack) = start_all_in_one(
+        z,
+        &keys,
+        &scene,
         speed,
-        viz_every: 1,
-    };
-    let mut cfg = StackConfig::full(sim, Some(path.clone()));
-    cfg.source = source;
-    if let Some(r) = cfg.recorder.as_mut() {
-        r.info = build_info(&format!("run {instruction:?} --seed {seed}"));
-    }
-    let stack = Stack::start(&session, &keys, cfg).await?;
+        source,
+        record,
+        &format!("run {instruction:?} --seed {seed}"),
+    )
+    .await?;
     let spec = EpisodeSpec {
         header: Header::new("run"),
         scene: scene.clone(),

@@ -13,11 +13,11 @@ use anyhow::{anyhow, Result};
 use sayzen_planner::llm::StepScorer;
 use sayzen_planner::prompt::{self, Candidate};
 use sayzen_planner::select::{
-    score_table, CandidateInput, Command, Event, Plan, SelectConfig, DONE,
+    candidate_inputs, score_table, Command, Event, Plan, SelectConfig, DONE,
 };
 use sayzen_schemas::{
     encode, AffordanceReply, AffordanceRequest, Header, Keys, Outcome, PlanEvent, PlanEventKind,
-    PlanState, PlanStatus, SkillSpec, WorldState,
+    PlanStatus, SkillSpec, WorldState,
 };
 use zenoh::Session;
 
@@ -69,18 +69,13 @@ async fn score_step(
             affordance[i] = v;
         }
     }
-    for (i, c) in candidates.iter().enumerate() {
-        if c.text == DONE {
-            affordance[i] = 1.0;
-        }
-    }
     let texts: Vec<String> = candidates.iter().map(|c| c.text.clone()).collect();
     let (scorer, instruction, history) = (
         Arc::clone(scorer),
         instruction.to_string(),
         history.to_vec(),
     );
-    let scores = tokio::task::spawn_blocking(move || {
+    let (lp, texts) = tokio::task::spawn_blocking(move || {
         let mut s = scorer
             .lock()
             .map_err(|_| anyhow!("the language model lock is poisoned"))?;
@@ -89,18 +84,7 @@ async fn score_step(
             .map(|v| (v, texts))
     })
     .await??;
-    let (lp, texts) = scores;
-    let inputs: Vec<CandidateInput> = texts
-        .into_iter()
-        .zip(lp)
-        .zip(affordance)
-        .map(|((text, (logprob, tokens)), affordance)| CandidateInput {
-            text,
-            logprob,
-            tokens,
-            affordance,
-        })
-        .collect();
+    let inputs = candidate_inputs(texts, &lp, &affordance);
     Ok((score_table(&inputs, normalise), candidates))
 }
 
@@ -206,8 +190,5 @@ pub async fn run_plan(
                 });
             }
         };
-        if matches!(plan.state(), PlanState::Cancelled) && !matches!(cmd, Command::Finish(_)) {
-            cmd = Command::Finish(PlanState::Cancelled);
-        }
     }
 }

@@ -290,13 +290,17 @@ impl Llm {
 
     /// `base` followed by `tokens` (the step's own prefix), on a copy of `base`'s cache.
     pub fn extend(&mut self, base: &Primed, tokens: &[u32]) -> Result<Primed, LlmError> {
-        let mut p = base.clone();
         if tokens.is_empty() {
-            return Ok(p);
+            return Ok(base.clone());
         }
-        p.next = self.run(&mut p.model, tokens, p.len)?;
-        p.len += tokens.len();
-        Ok(p)
+        // The model (its cache) is copied; the old next-token distribution is not.
+        let mut model = base.model.clone();
+        let next = self.run(&mut model, tokens, base.len)?;
+        Ok(Primed {
+            model,
+            len: base.len + tokens.len(),
+            next,
+        })
     }
 
     /// The summed log-probability of each candidate's tokens after `prefix`.
@@ -329,10 +333,7 @@ impl Llm {
                 })?;
                 logprob[child] = logprob[node] + lp as f64;
                 if !children[child].is_empty() {
-                    let mut s = state.clone();
-                    s.next = self.run(&mut s.model, &[tok], s.len)?;
-                    s.len += 1;
-                    stack.push((child, s));
+                    stack.push((child, self.extend(&state, &[tok])?));
                 }
             }
         }

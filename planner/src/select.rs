@@ -62,6 +62,26 @@ pub struct CandidateInput {
     pub affordance: f64,
 }
 
+/// The inputs of one step's candidates, in order: their texts, the language model's
+/// (log-probability, tokens) and the skills' affordances; "done" is always feasible.
+pub fn candidate_inputs(
+    texts: Vec<String>,
+    llm: &[(f64, usize)],
+    affordance: &[f64],
+) -> Vec<CandidateInput> {
+    texts
+        .into_iter()
+        .zip(llm)
+        .zip(affordance)
+        .map(|((text, &(logprob, tokens)), &a)| CandidateInput {
+            affordance: if text == DONE { 1.0 } else { a },
+            text,
+            logprob,
+            tokens,
+        })
+        .collect()
+}
+
 /// The score table of one step, in candidate order.
 pub fn score_table(inputs: &[CandidateInput], normalise: Normalise) -> Vec<ScoredCandidate> {
     let logits: Vec<f64> = inputs
@@ -351,6 +371,18 @@ mod tests {
             Normalise::Sum,
         );
         assert_eq!(best(&s), Some(1));
+    }
+
+    #[test]
+    fn done_is_always_feasible() {
+        let i = candidate_inputs(
+            vec!["pick up the red block".into(), DONE.into()],
+            &[(-1.0, 5), (-2.0, 1)],
+            &[0.3, 0.0],
+        );
+        assert_eq!(i[0].affordance, 0.3);
+        assert_eq!(i[1].affordance, 1.0);
+        assert_eq!(i[1].tokens, 1);
     }
 
     #[test]

@@ -168,10 +168,9 @@ impl Module for Conv {
                 .broadcast_add(&self.bias.reshape((1, out, 1))?)?
                 .reshape((b, out, h, w));
         }
-        let (c, h, w) = (inp, h, w);
         let unfold = Unfold {
             b,
-            c,
+            c: inp,
             h,
             w,
             k: self.kernel,

@@ -38,6 +38,14 @@ pub enum EncoderError {
     Run(String),
 }
 
+/// So that the training and evaluation code, which speaks candle's `Result`, can use
+/// `?` on an embedding.
+impl From<EncoderError> for candle_core::Error {
+    fn from(e: EncoderError) -> Self {
+        candle_core::Error::Msg(e.to_string())
+    }
+}
+
 fn run_err(e: impl std::fmt::Display) -> EncoderError {
     EncoderError::Run(e.to_string())
 }

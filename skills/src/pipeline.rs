@@ -259,11 +259,7 @@ pub fn evaluate(
     let episodes = seeds.end.saturating_sub(seeds.start);
     let first_seed = seeds.start;
     let mut s = Success::default();
-    let mut embed = |t: &str| {
-        encoder
-            .embed(t)
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))
-    };
+    let mut embed = |t: &str| Ok(encoder.embed(t)?);
     let stage = match colours {
         Colours::Training => "evaluation (training colours)",
         Colours::HeldOut => "evaluation (held-out colours)",
@@ -312,11 +308,7 @@ fn relabel(
     stage: &str,
     progress: Progress,
 ) -> Result<Vec<crate::data::Episode>> {
-    let embed = |t: &str| {
-        encoder
-            .embed(t)
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))
-    };
+    let embed = |t: &str| Ok(encoder.embed(t)?);
     let seeds: Vec<u64> = seeds.collect();
     on_two_threads(&seeds, stage, progress, |seed| {
         Ok(
@@ -362,11 +354,7 @@ fn value_samples(
     stage: &str,
     progress: Progress,
 ) -> Result<Vec<ValueSample>> {
-    let embed = |t: &str| {
-        encoder
-            .embed(t)
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))
-    };
+    let embed = |t: &str| Ok(encoder.embed(t)?);
     let seeds: Vec<u64> = seeds.collect();
     on_two_threads(&seeds, stage, progress, |seed| {
         value::samples(policy, &embed, seed, spec.skill, colours, spec.max_ticks)
@@ -397,8 +385,7 @@ fn run_value(
     let texts: Vec<Vec<f32>> = data
         .iter()
         .map(|s| encoder.embed(&s.text))
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+        .collect::<std::result::Result<_, _>>()?;
     let t_data = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
@@ -443,9 +430,7 @@ fn run_value(
                 .collect();
         let mut p = Vec::with_capacity(samples.len());
         for s in &samples {
-            let c = encoder
-                .embed(&s.text)
-                .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+            let c = encoder.embed(&s.text)?;
             p.push(net.values(&s.frame, &[c])?[0]);
         }
         Ok(value::quality(&samples, &p))
@@ -535,8 +520,7 @@ pub fn run_joint(
         .texts
         .iter()
         .map(|t| encoder.embed(t))
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+        .collect::<std::result::Result<_, _>>()?;
     let t_data = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
@@ -575,11 +559,7 @@ pub fn run_joint(
         dagger_samples.push(data.len() - before);
         let known = data.embeddings.len();
         for t in &data.texts[known..] {
-            data.embeddings.push(
-                encoder
-                    .embed(t)
-                    .map_err(|e| candle_core::Error::Msg(e.to_string()))?,
-            );
+            data.embeddings.push(encoder.embed(t)?);
         }
         let cfg = TrainConfig {
             steps: spec.dagger_steps,

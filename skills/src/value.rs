@@ -291,9 +291,7 @@ impl ValueNet {
         for c in candidates {
             match Task::parse(c) {
                 Some(task) if Skill::of(&task) == skill => {
-                    let e = encoder
-                        .embed(c)
-                        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+                    let e = encoder.embed(c)?;
                     slots.push(Some(conds.len()));
                     conds.push(crate::runner::condition(self.config().variant, &task, &e));
                 }
