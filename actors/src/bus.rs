@@ -191,3 +191,33 @@ pub async fn publisher(session: &Session, key: String) -> Result<Publisher<'stat
         .await
         .map_err(|e| anyhow!("declare publisher {key}: {e}"))
 }
+
+/// Sends a query without a payload to `key` and decodes every reply as `R`, in order;
+/// an error reply or one that does not decode is skipped with a warning.
+pub async fn get_all<R: Message>(
+    session: &Session,
+    key: &str,
+    timeout: Duration,
+) -> Result<Vec<R>> {
+    let replies = session
+        .get(key)
+        .timeout(timeout)
+        .await
+        .map_err(|e| anyhow!("query {key}: {e}"))?;
+    let mut out = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        match reply.result() {
+            Ok(sample) => {
+                match decode::<R>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
+                    Ok(r) => out.push(r),
+                    Err(e) => tracing::warn!("{key}: {e}"),
+                }
+            }
+            Err(err) => tracing::warn!(
+                "{key}: an error reply: {}",
+                String::from_utf8_lossy(&err.payload().to_bytes())
+            ),
+        }
+    }
+    Ok(out)
+}

@@ -14,6 +14,8 @@ use serde::Serialize;
 
 use crate::bus::{self, now_ns};
 use crate::net::{Role, ZenohArgs};
+use crate::plan_cli::{self, PlannerArgs};
+use crate::planner_actor::{PlannerConfig, SharedScorer};
 use crate::recorder_actor::RecorderActorConfig;
 use crate::sim_actor::SimActorConfig;
 use crate::skills_actor::SKILLS;
@@ -38,7 +40,8 @@ pub struct Exit {
     pub message: String,
 }
 
-fn usage(message: impl Into<String>) -> anyhow::Error {
+/// An error that ends the process with the bad-usage status.
+pub fn usage(message: impl Into<String>) -> anyhow::Error {
     Exit {
         code: EXIT_USAGE,
         message: message.into(),
@@ -94,9 +97,12 @@ enum Command {
         /// two bowls.
         #[arg(long)]
         scene: Option<String>,
-        /// The language model, a llama GGUF (default: SmolLM2-135M-Instruct, fetched).
+        /// A success predicate that must hold at the end, e.g. "in(blue block, green
+        /// bowl)" (repeatable).
         #[arg(long)]
-        llm: Option<String>,
+        success: Vec<String>,
+        #[command(flatten)]
+        planner: PlannerArgs,
         /// Use the scripted experts as skills instead of the learned policies.
         #[arg(long)]
         experts: bool,
@@ -109,6 +115,62 @@ enum Command {
         /// Print one JSON document on stdout.
         #[arg(long)]
         json: bool,
+    },
+    /// Evaluate the planner on a suite (JSON Lines, one episode per line): planning and
+    /// execution success, refusals, steps and time, per category and overall.
+    Eval {
+        /// The suite file.
+        #[arg(long)]
+        suite: String,
+        /// Added to every episode's scene seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[command(flatten)]
+        planner: PlannerArgs,
+        /// Use the scripted experts as skills instead of the learned policies.
+        #[arg(long)]
+        experts: bool,
+        /// Simulation speed relative to real time.
+        #[arg(long, default_value_t = 5.0)]
+        speed: f64,
+        /// Folder to write eval.json, eval.md and eval.png into.
+        #[arg(long)]
+        out: Option<String>,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the planner actor alone.
+    Planner {
+        #[command(flatten)]
+        planner: PlannerArgs,
+    },
+    /// Send an instruction to a running planner; prints the plan id.
+    Instruct {
+        /// The instruction.
+        instruction: String,
+        /// A success predicate that must hold at the end (repeatable).
+        #[arg(long)]
+        success: Vec<String>,
+        /// Follow the plan to its end; exit status 0 only if it succeeded.
+        #[arg(long)]
+        wait: bool,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The status of one plan, or of every plan a planner knows.
+    Status {
+        /// The plan id (default: all).
+        plan: Option<String>,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Cancel a waiting or running plan.
+    Cancel {
+        /// The plan id.
+        plan: String,
     },
     /// Run each scripted expert over random episodes and print success rates.
     Experts {
@@ -254,19 +316,25 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             instruction,
             seed,
             scene,
-            llm,
+            success,
+            planner,
             experts,
             record,
             speed,
             json,
         } => {
+            let scene = match scene {
+                Some(s) => serde_json::from_str::<SceneSpec>(&s)
+                    .map_err(|e| usage(format!("--scene: {e}")))?,
+                None => default_run_scene(seed),
+            };
             let source = skill_source(experts, None);
-            run(
+            plan_cli::run(
                 &z,
                 &instruction,
-                seed,
-                scene.as_deref(),
-                llm.as_deref(),
+                scene,
+                &success,
+                &planner,
                 source,
                 record,
                 speed,
@@ -274,6 +342,37 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             )
             .await
         }
+        Command::Eval {
+            suite,
+            seed,
+            planner,
+            experts,
+            speed,
+            out,
+            json,
+        } => {
+            let source = skill_source(experts, None);
+            plan_cli::eval(
+                &z,
+                &suite,
+                seed,
+                &planner,
+                source,
+                speed,
+                out.as_deref(),
+                json,
+            )
+            .await
+        }
+        Command::Planner { planner } => plan_cli::planner(&z, &planner).await,
+        Command::Instruct {
+            instruction,
+            success,
+            wait,
+            json,
+        } => plan_cli::instruct(&z, &instruction, &success, wait, json).await,
+        Command::Status { plan, json } => plan_cli::status(&z, plan.as_deref(), json).await,
+        Command::Cancel { plan } => plan_cli::cancel(&z, &plan).await,
         Command::Experts { episodes, json } => experts(episodes, json),
         Command::Inspect { file, json } => inspect(&file, json),
         Command::Sim {
@@ -566,7 +665,8 @@ pub fn build_info(command: &str) -> BTreeMap<String, String> {
     m
 }
 
-async fn serve(z: &ZenohArgs, role: Role, cfg: StackConfig) -> Result<u8> {
+/// Runs `cfg`'s actors on a session of `role` until Ctrl-C.
+pub async fn serve(z: &ZenohArgs, role: Role, cfg: StackConfig) -> Result<u8> {
     let keys = z.keys().map_err(|e| usage(e.to_string()))?;
     let session = z.open(role).await?;
     let stack = Stack::start(&session, &keys, cfg).await?;
@@ -767,6 +867,7 @@ async fn demo(
         source,
         record,
         &format!("demo {instruction:?} --seed {seed}"),
+        None,
     )
     .await?;
     let outcome = demo_steps(&session, &keys, &scene, &block, &bowl).await;
@@ -808,16 +909,18 @@ async fn demo(
 }
 
 /// `--speed` must be a real-time factor in (0, 1000].
-fn check_speed(speed: f64) -> Result<()> {
+pub fn check_speed(speed: f64) -> Result<()> {
     if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
         return Err(usage("--speed must be in (0, 1000]"));
     }
     Ok(())
 }
 
-/// Opens the host session and starts sim (with `scene`), skills and recorder in it, as
-/// `demo` and `run` do; `command` goes into the recording's metadata.
-async fn start_all_in_one(
+/// Opens the host session and starts sim (with `scene`), skills, recorder and (when
+/// given) planner in it, as `demo`, `run` and `eval` do; `command` goes into the
+/// recording's metadata; `record: None` records to the default path.
+#[allow(clippy::too_many_arguments)]
+pub async fn start_all_in_one(
     z: &ZenohArgs,
     keys: &Keys,
     scene: &SceneSpec,
@@ -825,6 +928,7 @@ async fn start_all_in_one(
     source: SkillSource,
     record: Option<String>,
     command: &str,
+    planner: Option<(SharedScorer, PlannerConfig)>,
 ) -> Result<(zenoh::Session, Stack)> {
     let path = record.unwrap_or_else(default_recording_path);
     let session = z.open(Role::Host).await?;
@@ -836,6 +940,7 @@ async fn start_all_in_one(
     };
     let mut cfg = StackConfig::full(sim, Some(path));
     cfg.source = source;
+    cfg.planner = planner;
     if let Some(r) = cfg.recorder.as_mut() {
         r.info = build_info(command);
     }
@@ -859,117 +964,6 @@ pub fn default_run_scene(seed: u64) -> SceneSpec {
         seed,
         poses: None,
     }
-}
-
-#[allow(clippy::too_many_arguments)]
-async fn run(
-    z: &ZenohArgs,
-    instruction: &str,
-    seed: u64,
-    scene: Option<&str>,
-    llm: Option<&str>,
-    source: SkillSource,
-    record: Option<String>,
-    speed: f64,
-    json: bool,
-) -> Result<u8> {
-    let text = instruction.trim();
-    if text.is_empty() || text.len() > 1024 {
-        return Err(usage("the instruction must be 1 to 1024 bytes"));
-    }
-    check_speed(speed)?;
-    let scene = match scene {
-        Some(s) => {
-            serde_json::from_str::<SceneSpec>(s).map_err(|e| usage(format!("--scene: {e}")))?
-        }
-        None => default_run_scene(seed),
-    };
-    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
-    let model = match llm {
-        Some(p) => std::path::PathBuf::from(p),
-        None => sayzen_skills::models::resolve(sayzen_skills::models::SMOLLM2.name)
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .join("SmolLM2-135M-Instruct.Q4_1.gguf"),
-    };
-    let llm = sayzen_planner::llm::Llm::load(&model).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let scorer = sayzen_planner::llm::StepScorer::new(llm, sayzen_planner::prompt::PREAMBLE)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let scorer = std::sync::Arc::new(std::sync::Mutex::new(scorer));
-    let (session, stack) = start_all_in_one(
-        z,
-        &keys,
-        &scene,
-        speed,
-        source,
-        record,
-        &format!("run {instruction:?} --seed {seed}"),
-    )
-    .await?;
-    let spec = EpisodeSpec {
-        header: Header::new("run"),
-        scene: scene.clone(),
-    };
-    let plan_id = format!("plan{}", now_ns() % 1_000_000_000);
-    let outcome = async {
-        let _: WorldState =
-            bus::request(&session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
-        eprintln!("scene: {}", scene.objects.join(", "));
-        let mut print = |ev: &sayzen_schemas::PlanEvent| {
-            if json {
-                return;
-            }
-            if let sayzen_schemas::PlanEventKind::StepChosen { step } = &ev.kind {
-                let mut c = step.candidates.clone();
-                c.sort_by(|a, b| b.score.total_cmp(&a.score));
-                eprintln!("step: {}", step.text);
-                for x in c.iter().take(4) {
-                    eprintln!(
-                        "    {:<32} llm {:>7.3} (p {:.3})  affordance {:.3}  score {:.3}",
-                        x.text, x.llm_logprob, x.llm_prob, x.affordance, x.score
-                    );
-                }
-            }
-        };
-        let status = crate::planner_actor::run_plan(
-            &session,
-            &keys,
-            &scorer,
-            text,
-            &plan_id,
-            sayzen_planner::select::SelectConfig::default(),
-            &mut print,
-        )
-        .await?;
-        let state: WorldState =
-            bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
-        anyhow::Ok((status, state))
-    }
-    .await;
-    let rec = stack.stop().await?;
-    let _ = session.close().await;
-    let (status, state) = outcome?;
-    let succeeded = status.state == sayzen_schemas::PlanState::Succeeded;
-    if json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "instruction": instruction,
-                "scene": scene,
-                "plan": status,
-                "held": state.held,
-                "recording": rec.as_ref().map(|s| s.path.clone()),
-            })
-        );
-    } else {
-        println!("plan {}: {:?}", status.plan_id, status.state);
-        for (i, s) in status.steps.iter().enumerate() {
-            println!("  {}. {} ({:?})", i + 1, s.text, s.outcome);
-        }
-        if let Some(s) = &rec {
-            println!("recording: {}", s.path);
-        }
-    }
-    Ok(if succeeded { EXIT_OK } else { EXIT_FAILED })
 }
 
 async fn demo_steps(

@@ -3,7 +3,9 @@
 
 pub mod bus;
 pub mod cli;
+pub mod client;
 pub mod net;
+pub mod plan_cli;
 pub mod planner_actor;
 pub mod recorder_actor;
 pub mod sim_actor;

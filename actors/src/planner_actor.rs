@@ -1,27 +1,40 @@
-//! The planner's closed loop over the bus: for each step, read `sim/state` and every
-//! skill's `describe`, build the candidates, ask each skill's `affordance`, score the
-//! candidates with the language model, let the SayCan state machine choose, send the
-//! goal and wait for its result; publish every event on `planner/events`.
+//! The planner actor: takes instructions on `planner/instruct`, runs their plans one at
+//! a time (there is one robot), answers `planner/plans/<plan>` (and `planner/plans/*`)
+//! and `planner/cancel`, and publishes every event, with each step's full score table,
+//! on `planner/events`.
 //!
-//! The logic (candidates, prompt, scoring, selection) lives in `sayzen-planner`; this
-//! module only receives, calls and publishes.
+//! A plan's closed loop: read `sim/state` and every skill's `describe`, build the
+//! candidates, ask each skill's `affordance`, score the candidates with the language
+//! model, let the SayCan state machine choose, send the goal and wait for its result.
+//! Before the first step, the look-ahead plays the plan forward symbolically and may
+//! refuse. When the plan ends with "done" and the instruction carried success
+//! predicates, they are checked on the sim's state.
+//!
+//! The logic (candidates, prompt, scoring, look-ahead, selection) lives in
+//! `sayzen-planner`; this module only receives, calls and publishes.
 
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use sayzen_planner::llm::StepScorer;
+use sayzen_planner::lookahead::{look_ahead, LookaheadConfig};
 use sayzen_planner::prompt::{self, Candidate};
 use sayzen_planner::select::{
     candidate_inputs, score_table, Command, Event, Plan, SelectConfig, DONE,
 };
+use sayzen_planner::symbolic::Symbolic;
 use sayzen_schemas::{
-    encode, AffordanceReply, AffordanceRequest, Header, Keys, Outcome, PlanEvent, PlanEventKind,
-    PlanStatus, SkillSpec, WorldState,
+    encode, AffordanceReply, AffordanceRequest, CancelRequest, Header, InstructReply, Instruction,
+    Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, ScoredCandidate, SkillSpec,
+    Stamper, WorldState,
 };
+use sayzen_sim::predicates::Predicate;
+use tokio::sync::{mpsc, watch, Notify};
 use zenoh::Session;
 
-use crate::bus;
+use crate::bus::{self, now_ns, Counters};
 use crate::cli::send_goal;
 
 /// The skills a planner asks by default.
@@ -30,20 +43,67 @@ pub const SKILLS: [&str; 2] = ["pick", "place"];
 /// How long a planner waits for one bus answer.
 const ASK: Duration = Duration::from_secs(10);
 
-/// Scores every candidate of one step: the language model's log-likelihood (on the
-/// blocking pool) and each skill's affordance (over the bus).
-async fn score_step(
-    session: &Session,
-    keys: &Keys,
-    scorer: &Arc<Mutex<StepScorer>>,
+/// Most plans kept for `status` (the oldest ended ones are forgotten first).
+pub const KEEP_PLANS: usize = 1000;
+
+/// Most plans waiting to run.
+pub const MAX_QUEUED: usize = 64;
+
+/// How a planner plans.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannerConfig {
+    /// SayCan selection.
+    pub select: SelectConfig,
+    /// The look-ahead before the first step (`None`: no look-ahead).
+    pub lookahead: Option<LookaheadConfig>,
+    /// Ask the skills' affordances (false: the language model alone, every affordance 1).
+    pub affordances: bool,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig {
+            select: SelectConfig::default(),
+            lookahead: Some(LookaheadConfig::default()),
+            affordances: true,
+        }
+    }
+}
+
+/// The language model, shared with the blocking pool.
+pub type SharedScorer = Arc<Mutex<StepScorer>>;
+
+/// Scores `texts` after `history` on the blocking pool.
+async fn llm_scores(
+    scorer: &SharedScorer,
     instruction: &str,
     history: &[String],
+    texts: &[String],
+) -> Result<Vec<sayzen_planner::llm::CandidateLp>> {
+    let (scorer, instruction, history, texts) = (
+        Arc::clone(scorer),
+        instruction.to_string(),
+        history.to_vec(),
+        texts.to_vec(),
+    );
+    tokio::task::spawn_blocking(move || {
+        let mut s = scorer
+            .lock()
+            .map_err(|_| anyhow!("the language model lock is poisoned"))?;
+        s.step(&instruction, &history, &texts)
+            .map_err(|e| anyhow!("{e}"))
+    })
+    .await?
+}
+
+/// Each candidate's affordance from the skill that would run it (1 for "done").
+async fn affordances(
+    session: &Session,
+    keys: &Keys,
     skills: &[SkillSpec],
-    normalise: sayzen_planner::select::Normalise,
-) -> Result<(Vec<sayzen_schemas::ScoredCandidate>, Vec<Candidate>)> {
-    let state: WorldState = bus::get(session, &keys.sim_state(), ASK).await?;
-    let candidates: Vec<Candidate> = prompt::candidates(skills, &state);
-    let mut affordance = vec![0.0; candidates.len()];
+    candidates: &[Candidate],
+) -> Result<Vec<f64>> {
+    let mut affordance = vec![1.0; candidates.len()];
     for s in skills {
         let idx: Vec<usize> = (0..candidates.len())
             .filter(|&i| candidates[i].skill == s.name)
@@ -69,74 +129,132 @@ async fn score_step(
             affordance[i] = v;
         }
     }
-    let texts: Vec<String> = candidates.iter().map(|c| c.text.clone()).collect();
-    let (scorer, instruction, history) = (
-        Arc::clone(scorer),
-        instruction.to_string(),
-        history.to_vec(),
-    );
-    let (lp, texts) = tokio::task::spawn_blocking(move || {
-        let mut s = scorer
-            .lock()
-            .map_err(|_| anyhow!("the language model lock is poisoned"))?;
-        s.step(&instruction, &history, &texts)
-            .map_err(|e| anyhow!("{e}"))
-            .map(|v| (v, texts))
-    })
-    .await??;
-    let inputs = candidate_inputs(texts, &lp, &affordance);
-    Ok((score_table(&inputs, normalise), candidates))
+    Ok(affordance)
 }
 
-/// Runs one plan to its end; `on_event` sees every event (it is also published).
+/// One plan's inputs and what it reports.
+pub struct PlanRequest<'a> {
+    /// The plan's id.
+    pub plan_id: &'a str,
+    /// The instruction.
+    pub instruction: &'a str,
+    /// Success predicates checked when it ends with "done".
+    pub success: &'a [Predicate],
+    /// Turns true when a user cancels it.
+    pub cancel: watch::Receiver<bool>,
+    /// Numbers the events on `planner/events`.
+    pub stamper: &'a mut Stamper,
+}
+
+/// Runs one plan to its end. `on_update` sees the plan's status after every change and
+/// `on_event` every event (each is also published on `planner/events`).
 pub async fn run_plan(
     session: &Session,
     keys: &Keys,
-    scorer: &Arc<Mutex<StepScorer>>,
-    instruction: &str,
-    plan_id: &str,
-    cfg: SelectConfig,
+    scorer: &SharedScorer,
+    cfg: &PlannerConfig,
+    mut req: PlanRequest<'_>,
+    on_update: &mut (dyn FnMut(&PlanStatus) + Send),
     on_event: &mut (dyn FnMut(&PlanEvent) + Send),
 ) -> Result<PlanStatus> {
-    let events = session
-        .declare_publisher(keys.planner_events())
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
+    let events = bus::publisher(session, keys.planner_events()).await?;
+    let (plan_id, instruction) = (req.plan_id, req.instruction);
     let mut skills = Vec::new();
     for s in SKILLS {
         let spec: SkillSpec = bus::get(session, &keys.skill_describe(s), ASK).await?;
         skills.push(spec);
     }
+    let status = |plan: &Plan, state: PlanState| PlanStatus {
+        header: Header::new("planner"),
+        plan_id: plan_id.to_string(),
+        instruction: instruction.to_string(),
+        state,
+        steps: plan.steps().to_vec(),
+    };
+    let stamper = &mut *req.stamper;
     let mut emit = |kind: PlanEventKind| {
         let ev = PlanEvent {
-            header: Header::new("planner"),
+            header: stamper.next(0, now_ns()).with_plan(plan_id),
             plan_id: plan_id.to_string(),
             kind,
         };
         on_event(&ev);
         encode(&ev)
     };
-    let normalise = cfg.normalise;
-    let (mut plan, mut cmd) = Plan::new(cfg);
+    let (mut plan, mut cmd) = Plan::new(cfg.select.clone());
+    on_update(&status(&plan, PlanState::Planning));
     let mut history: Vec<String> = Vec::new();
     let mut last: Vec<Candidate> = Vec::new();
+    let mut looked_ahead = false;
     loop {
+        if *req.cancel.borrow() && !plan.is_done() && !matches!(cmd, Command::Finish(_)) {
+            cmd = plan.handle(Event::Cancel)?;
+        }
         cmd = match cmd {
             Command::Score => {
-                let (table, candidates) = score_step(
-                    session,
-                    keys,
-                    scorer,
-                    instruction,
-                    &history,
-                    &skills,
-                    normalise,
-                )
-                .await?;
-                last = candidates;
-                plan.handle(Event::Scored(table))?
+                let state: WorldState = bus::get(session, &keys.sim_state(), ASK).await?;
+                let candidates = prompt::candidates(&skills, &state);
+                let texts: Vec<String> = candidates.iter().map(|c| c.text.clone()).collect();
+                let refusal = match (&cfg.lookahead, looked_ahead) {
+                    (Some(la), false) => {
+                        looked_ahead = true;
+                        let ahead = {
+                            let (scorer, la, texts) =
+                                (Arc::clone(scorer), la.clone(), texts.clone());
+                            let (instruction, table) =
+                                (instruction.to_string(), Symbolic::from_state(&state));
+                            tokio::task::spawn_blocking(move || {
+                                let mut s = scorer
+                                    .lock()
+                                    .map_err(|_| anyhow!("the language model lock is poisoned"))?;
+                                look_ahead(&table, &texts, &la, |h, t| s.step(&instruction, h, t))
+                                    .map_err(|e| anyhow!("{e}"))
+                            })
+                            .await??
+                        };
+                        tracing::info!(
+                            "plan {plan_id}: look-ahead {:?}{}",
+                            ahead
+                                .steps
+                                .iter()
+                                .map(|s| s.text.as_str())
+                                .collect::<Vec<_>>(),
+                            ahead
+                                .refusal
+                                .as_deref()
+                                .map(|r| format!(": {r}"))
+                                .unwrap_or_default()
+                        );
+                        ahead.refusal
+                    }
+                    _ => None,
+                };
+                match refusal {
+                    Some(reason) => plan.handle(Event::Refuse(reason))?,
+                    None => {
+                        let afford = if cfg.affordances {
+                            affordances(session, keys, &skills, &candidates).await?
+                        } else {
+                            vec![1.0; candidates.len()]
+                        };
+                        let lp = llm_scores(scorer, instruction, &history, &texts).await?;
+                        let mut inputs = candidate_inputs(texts, &lp, &afford);
+                        // Whether to refuse is the look-ahead's call: once it has let
+                        // the plan go ahead, "done" is no first step.
+                        if cfg.lookahead.is_some() && plan.steps().is_empty() {
+                            for c in inputs.iter_mut().filter(|c| c.text == DONE) {
+                                c.affordance = 0.0;
+                            }
+                        }
+                        last = candidates;
+                        let table: Vec<ScoredCandidate> =
+                            score_table(&inputs, cfg.select.normalise);
+                        plan.handle(Event::Scored(table))?
+                    }
+                }
             }
             Command::Start { index, text } => {
+                on_update(&status(&plan, PlanState::Executing { step: index }));
                 if let Some(step) = plan.steps().get(index) {
                     let _ = events
                         .put(emit(PlanEventKind::StepChosen { step: step.clone() }))
@@ -155,11 +273,20 @@ pub async fn run_plan(
                         goal_id: goal_id.clone(),
                     }))
                     .await;
-                let outcome = match send_goal(session, keys, &skill, plan_id, index, &text).await {
-                    Ok(r) => r.outcome,
-                    Err(e) => {
-                        tracing::warn!("step {index} `{text}`: {e}");
-                        Outcome::Failed
+                let outcome = tokio::select! {
+                    r = send_goal(session, keys, &skill, plan_id, index, &text) => match r {
+                        Ok(r) => r.outcome,
+                        Err(e) => {
+                            tracing::warn!("step {index} `{text}`: {e}");
+                            Outcome::Failed
+                        }
+                    },
+                    _ = async { let _ = req.cancel.wait_for(|c| *c).await; } => {
+                        let cancel = CancelRequest { header: Header::new("planner"), id: goal_id.clone() };
+                        if let Err(e) = bus::request::<_, CancelRequest>(session, &keys.skill_cancel(&skill), &cancel, ASK).await {
+                            tracing::warn!("cancel goal {goal_id}: {e}");
+                        }
+                        Outcome::Cancelled
                     }
                 };
                 let _ = events
@@ -170,25 +297,294 @@ pub async fn run_plan(
                 }
                 plan.handle(Event::StepFinished(outcome))?
             }
-            Command::Finish(state) => {
+            Command::Finish(mut state) => {
                 if let Some(step) = plan.steps().last().filter(|s| s.text == DONE) {
                     let _ = events
                         .put(emit(PlanEventKind::StepChosen { step: step.clone() }))
                         .await;
                 }
-                let _ = events
-                    .put(emit(PlanEventKind::PlanDone {
-                        state: state.clone(),
-                    }))
-                    .await;
-                return Ok(PlanStatus {
-                    header: Header::new("planner"),
-                    plan_id: plan_id.to_string(),
-                    instruction: instruction.to_string(),
-                    state,
-                    steps: plan.steps().to_vec(),
-                });
+                if state == PlanState::Succeeded && !req.success.is_empty() {
+                    // Let the last placed block settle before judging.
+                    tokio::time::sleep(Duration::from_millis(500)).await;
+                    let world: WorldState = bus::get(session, &keys.sim_state(), ASK).await?;
+                    let unmet: Vec<String> = req
+                        .success
+                        .iter()
+                        .filter(|p| !p.holds(&world))
+                        .map(|p| p.to_string())
+                        .collect();
+                    if !unmet.is_empty() {
+                        state = PlanState::Failed {
+                            reason: format!(
+                                "the plan ended with done, but {} does not hold",
+                                unmet.join(", ")
+                            ),
+                        };
+                    }
+                }
+                // The book first: a client that sees the event then asks for the status
+                // must find the end.
+                let s = status(&plan, state.clone());
+                on_update(&s);
+                let _ = events.put(emit(PlanEventKind::PlanDone { state })).await;
+                return Ok(s);
             }
         };
     }
+}
+
+/// Checks an instruction as it arrives: its text, its predicates.
+pub fn check_instruction(ins: &Instruction) -> std::result::Result<Vec<Predicate>, String> {
+    let n = ins.text.trim().len();
+    if n == 0 {
+        return Err("the instruction is empty".into());
+    }
+    if n > 1024 {
+        return Err(format!("the instruction is {n} bytes; at most 1024"));
+    }
+    ins.success
+        .iter()
+        .map(|p| Predicate::parse(p).map_err(|e| e.to_string()))
+        .collect()
+}
+
+struct Queued {
+    plan_id: String,
+    instruction: String,
+    success: Vec<Predicate>,
+}
+
+/// What the planner knows: every plan's status, the queue, the running plan's cancel.
+#[derive(Default)]
+struct Book {
+    plans: BTreeMap<String, PlanStatus>,
+    order: VecDeque<String>,
+    queue: VecDeque<Queued>,
+    running: Option<(String, watch::Sender<bool>)>,
+    next: u64,
+}
+
+impl Book {
+    fn put(&mut self, s: PlanStatus) {
+        if !self.plans.contains_key(&s.plan_id) {
+            self.order.push_back(s.plan_id.clone());
+        }
+        self.plans.insert(s.plan_id.clone(), s);
+        while self.order.len() > KEEP_PLANS {
+            // Forget the oldest plan that has ended.
+            let ended = self.order.iter().position(|id| {
+                self.plans.get(id).is_some_and(|p| {
+                    matches!(
+                        p.state,
+                        PlanState::Succeeded | PlanState::Failed { .. } | PlanState::Cancelled
+                    )
+                })
+            });
+            match ended {
+                Some(i) => {
+                    if let Some(id) = self.order.remove(i) {
+                        self.plans.remove(&id);
+                    }
+                }
+                None => break,
+            }
+        }
+    }
+}
+
+/// Runs the planner actor on `session` until `shutdown` turns true.
+pub async fn serve(
+    session: Session,
+    keys: Keys,
+    scorer: SharedScorer,
+    cfg: PlannerConfig,
+    mut shutdown: watch::Receiver<bool>,
+    ready: Option<tokio::sync::oneshot::Sender<()>>,
+) -> Result<()> {
+    let z = |e: zenoh::Error| anyhow!("{e}");
+    let zid = session.zid().to_string();
+    let _token = session
+        .liveliness()
+        .declare_token(keys.alive("planner", &zid))
+        .await
+        .map_err(z)?;
+    let instruct_q = session
+        .declare_queryable(keys.planner_instruct())
+        .await
+        .map_err(z)?;
+    let plans_q = session
+        .declare_queryable(keys.planner_plan("**"))
+        .await
+        .map_err(z)?;
+    let cancel_q = session
+        .declare_queryable(keys.planner_cancel())
+        .await
+        .map_err(z)?;
+    let status_q = session
+        .declare_queryable(keys.actor_status("planner"))
+        .await
+        .map_err(z)?;
+    let book = Arc::new(Mutex::new(Book::default()));
+    let wake = Arc::new(Notify::new());
+    // Plan ids are unique across restarts of this planner: the session id, then a count.
+    let stem: String = zid.chars().take(6).collect();
+
+    // The runner: one plan at a time, in order.
+    let (done_tx, mut done_rx) = mpsc::channel::<()>(1);
+    let mut stamper = Stamper::new("planner");
+    let runner = {
+        let (session, keys, book, wake, mut shutdown) = (
+            session.clone(),
+            keys.clone(),
+            Arc::clone(&book),
+            Arc::clone(&wake),
+            shutdown.clone(),
+        );
+        tokio::spawn(async move {
+            loop {
+                let next = book.lock().ok().and_then(|mut b| {
+                    let q = b.queue.pop_front()?;
+                    let (tx, rx) = watch::channel(false);
+                    b.running = Some((q.plan_id.clone(), tx));
+                    Some((q, rx))
+                });
+                let Some((q, cancel)) = next else {
+                    tokio::select! {
+                        _ = wake.notified() => continue,
+                        _ = shutdown.changed() => break,
+                    }
+                };
+                let mut update = |s: &PlanStatus| {
+                    if let Ok(mut b) = book.lock() {
+                        b.put(s.clone());
+                    }
+                };
+                let req = PlanRequest {
+                    plan_id: &q.plan_id,
+                    instruction: &q.instruction,
+                    success: &q.success,
+                    cancel,
+                    stamper: &mut stamper,
+                };
+                let mut quiet = |_: &PlanEvent| {};
+                let r = tokio::select! {
+                    r = run_plan(&session, &keys, &scorer, &cfg, req, &mut update, &mut quiet) => r,
+                    _ = shutdown.changed() => Err(anyhow!("the planner stopped")),
+                };
+                if let Err(e) = r {
+                    tracing::warn!("plan {}: {e:#}", q.plan_id);
+                    let failed = PlanEvent {
+                        header: stamper.next(0, now_ns()).with_plan(&q.plan_id),
+                        plan_id: q.plan_id.clone(),
+                        kind: PlanEventKind::PlanDone {
+                            state: PlanState::Failed {
+                                reason: format!("{e:#}"),
+                            },
+                        },
+                    };
+                    if let Ok(mut b) = book.lock() {
+                        if let Some(mut s) = b.plans.get(&q.plan_id).cloned() {
+                            s.state = PlanState::Failed {
+                                reason: format!("{e:#}"),
+                            };
+                            b.put(s);
+                        }
+                    }
+                    let _ = bus::put(&session, &keys.planner_events(), &failed).await;
+                }
+                if let Ok(mut b) = book.lock() {
+                    b.running = None;
+                }
+            }
+            drop(done_tx);
+        })
+    };
+
+    if let Some(tx) = ready {
+        let _ = tx.send(());
+    }
+    tracing::info!("planner ready");
+    let mut counters = Counters::new("planner");
+    loop {
+        tokio::select! {
+            _ = shutdown.changed() => break,
+            Ok(q) = instruct_q.recv_async() => {
+                let Some(ins) = bus::decode_query::<Instruction>(&q, &mut counters).await else { continue };
+                let preds = match check_instruction(&ins) {
+                    Ok(p) => p,
+                    Err(e) => { bus::reply_error(&q, "bad_instruction", &e).await; continue; }
+                };
+                let accepted = book.lock().ok().and_then(|mut b| {
+                    if b.queue.len() >= MAX_QUEUED { return None; }
+                    b.next += 1;
+                    let plan_id = format!("p{stem}-{}", b.next);
+                    b.put(PlanStatus {
+                        header: Header::new("planner"),
+                        plan_id: plan_id.clone(),
+                        instruction: ins.text.trim().to_string(),
+                        state: PlanState::Accepted,
+                        steps: Vec::new(),
+                    });
+                    b.queue.push_back(Queued { plan_id: plan_id.clone(), instruction: ins.text.trim().to_string(), success: preds });
+                    Some(plan_id)
+                });
+                match accepted {
+                    Some(plan_id) => {
+                        wake.notify_one();
+                        tracing::info!("plan {plan_id}: `{}`", ins.text.trim());
+                        bus::reply(&q, &InstructReply { header: Header::new("planner"), plan_id: Some(plan_id), reason: None }).await;
+                    }
+                    None => bus::reply_error(&q, "busy", &format!("{MAX_QUEUED} plans are already waiting")).await,
+                }
+            }
+            Ok(q) = plans_q.recv_async() => {
+                counters.handled(q.key_expr().as_str());
+                let prefix = keys.planner_plan("");
+                let want = q.key_expr().as_str().strip_prefix(&prefix).unwrap_or("").to_string();
+                let found: Vec<PlanStatus> = book.lock().map(|b| {
+                    if want.contains('*') {
+                        b.order.iter().filter_map(|id| b.plans.get(id).cloned()).collect()
+                    } else {
+                        b.plans.get(&want).cloned().into_iter().collect()
+                    }
+                }).unwrap_or_default();
+                if found.is_empty() && !want.contains('*') {
+                    bus::reply_error(&q, "unknown_plan", &format!("no plan `{want}`")).await;
+                }
+                for s in found {
+                    if let Err(e) = q.reply(keys.planner_plan(&s.plan_id), encode(&s)).await {
+                        tracing::warn!("reply plan {}: {e}", s.plan_id);
+                    }
+                }
+            }
+            Ok(q) = cancel_q.recv_async() => {
+                let Some(req) = bus::decode_query::<CancelRequest>(&q, &mut counters).await else { continue };
+                let result = book.lock().map_err(|_| "the planner's book is poisoned".to_string()).and_then(|mut b| {
+                    if let Some((id, tx)) = &b.running {
+                        if *id == req.id { let _ = tx.send(true); return Ok(()); }
+                    }
+                    if let Some(i) = b.queue.iter().position(|x| x.plan_id == req.id) {
+                        b.queue.remove(i);
+                        if let Some(mut s) = b.plans.get(&req.id).cloned() {
+                            s.state = PlanState::Cancelled;
+                            b.put(s);
+                        }
+                        return Ok(());
+                    }
+                    match b.plans.get(&req.id) {
+                        Some(p) => Err(format!("plan `{}` has already ended ({:?})", req.id, p.state)),
+                        None => Err(format!("no plan `{}`", req.id)),
+                    }
+                });
+                match result {
+                    Ok(()) => bus::reply(&q, &req).await,
+                    Err(e) => bus::reply_error(&q, "unknown_plan", &e).await,
+                }
+            }
+            Ok(q) = status_q.recv_async() => bus::reply(&q, &counters.status()).await,
+        }
+    }
+    let _ = runner.await;
+    let _ = done_rx.recv().await;
+    Ok(())
 }

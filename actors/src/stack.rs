@@ -8,6 +8,7 @@ use tokio::sync::{oneshot, watch};
 use tokio::task::JoinHandle;
 use zenoh::Session;
 
+use crate::planner_actor::{self, PlannerConfig, SharedScorer};
 use crate::recorder_actor::{self, RecorderActorConfig};
 use crate::sim_actor::{self, SimActorConfig};
 use crate::skills_actor::{self, Driver, SKILLS};
@@ -78,7 +79,7 @@ pub struct Stack {
 }
 
 /// Which actors a stack runs.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Default)]
 pub struct StackConfig {
     /// The sim, if any.
     pub sim: Option<SimActorConfig>,
@@ -88,6 +89,20 @@ pub struct StackConfig {
     pub source: SkillSource,
     /// The recorder, if any.
     pub recorder: Option<RecorderActorConfig>,
+    /// The planner, if any: its language model and settings.
+    pub planner: Option<(SharedScorer, PlannerConfig)>,
+}
+
+impl std::fmt::Debug for StackConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StackConfig")
+            .field("sim", &self.sim)
+            .field("skills", &self.skills)
+            .field("source", &self.source)
+            .field("recorder", &self.recorder)
+            .field("planner", &self.planner.as_ref().map(|(_, c)| c))
+            .finish()
+    }
 }
 
 impl StackConfig {
@@ -102,6 +117,7 @@ impl StackConfig {
                 topics: None,
                 info: BTreeMap::new(),
             }),
+            planner: None,
         }
     }
 }
@@ -138,6 +154,21 @@ impl Stack {
                     keys.clone(),
                     skill,
                     driver,
+                    rx.clone(),
+                    Some(tx),
+                )),
+            ));
+        }
+        if let Some((scorer, pc)) = cfg.planner {
+            let (tx, ready) = oneshot::channel();
+            readies.push(ready);
+            actors.push((
+                "planner".to_string(),
+                tokio::spawn(planner_actor::serve(
+                    session.clone(),
+                    keys.clone(),
+                    scorer,
+                    pc,
                     rx.clone(),
                     Some(tx),
                 )),

@@ -3,5 +3,9 @@
 //! machine ([`select`]). The planner actor is the planner issue's next step.
 
 pub mod llm;
+pub mod lookahead;
+pub mod model;
 pub mod prompt;
 pub mod select;
+pub mod suite;
+pub mod symbolic;

@@ -14,8 +14,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use candle_core::quantized::gguf_file;
-use candle_core::{Device, Tensor};
-use candle_transformers::models::quantized_llama::ModelWeights;
+
+use crate::model::{Cache, Weights};
 use tokenizers::decoders::byte_level::ByteLevel as ByteLevelDecoder;
 use tokenizers::models::bpe::BPE;
 use tokenizers::pre_tokenizers::byte_level::ByteLevel;
@@ -61,6 +61,24 @@ pub enum LlmError {
 
 /// A text's tokens.
 pub type Tokens = Vec<u32>;
+
+/// One candidate continuation as the model scores it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CandidateLp {
+    /// Summed log-probability of its tokens.
+    pub logprob: f64,
+    /// How many tokens it has.
+    pub tokens: usize,
+    /// The largest gap, over its tokens, between the log-probability of the model's own
+    /// most likely token and of the candidate's (0 when the model would have written
+    /// every token of it itself).
+    pub worst_gap: f64,
+    /// Log-probability of the candidate under decoding constrained to the candidates:
+    /// at each of its tokens, the model's probability renormalised over the tokens that
+    /// some candidate continues with there (the candidates' trie). Over all candidates
+    /// these sum to 1.
+    pub constrained: f64,
+}
 
 /// A byte-level BPE tokenizer from a GGUF's `tokenizer.ggml.*` metadata (`gpt2` model;
 /// the `smollm` pre-tokenizer: digits one by one, then GPT-2's split).
@@ -147,7 +165,7 @@ pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, St
 /// A primed model: the KV cache after some tokens, and the distribution of the next.
 #[derive(Clone)]
 pub struct Primed {
-    model: ModelWeights,
+    cache: Cache,
     /// Tokens in the cache.
     len: usize,
     /// Log-probabilities of the next token, (vocab,).
@@ -176,20 +194,17 @@ impl Primed {
 
 /// A loaded language model with its tokenizer.
 pub struct Llm {
-    model: ModelWeights,
+    weights: Weights,
     tokenizer: Tokenizer,
     context: usize,
-    device: Device,
     /// Forward passes run so far (each over one or more tokens).
     pub forwards: u64,
     /// The file's name, for reports.
     pub name: String,
 }
 
-fn log_softmax(logits: &Tensor) -> candle_core::Result<Vec<f32>> {
-    let v = logits.squeeze(0)?.to_dtype(candle_core::DType::F32)?;
-    candle_nn::ops::log_softmax(&v, 0)?.to_vec1::<f32>()
-}
+/// Most trie nodes run in one batch; larger candidate sets are scored in groups.
+pub const MAX_BATCH_NODES: usize = 768;
 
 impl Llm {
     /// Loads a llama-architecture GGUF; its tokenizer comes from its own metadata.
@@ -222,15 +237,20 @@ impl Llm {
             .and_then(|v| v.to_u32().ok())
             .unwrap_or(2048) as usize;
         let tokenizer = tokenizer_from_gguf(&content).map_err(&format)?;
-        let device = Device::Cpu;
-        let model = ModelWeights::from_gguf(content, &mut file, &device)
+        let context = context.clamp(1, 8192);
+        let weights = Weights::from_gguf(&content, &mut file, context)
             .map_err(|e| format(format!("weights: {e}")))?;
+        if weights.vocab != tokenizer.get_vocab_size(true) {
+            return Err(format(format!(
+                "{} embeddings for {} tokens",
+                weights.vocab,
+                tokenizer.get_vocab_size(true)
+            )));
+        }
         Ok(Llm {
-            model,
+            weights,
             tokenizer,
-            // candle's llama precomputes rotary tables for 4096 positions.
-            context: context.min(4096),
-            device,
+            context,
             forwards: 0,
             name: path
                 .file_name()
@@ -255,22 +275,17 @@ impl Llm {
             .map_err(|e| LlmError::Tokenize(e.to_string()))
     }
 
-    fn run(
-        &mut self,
-        model: &mut ModelWeights,
-        tokens: &[u32],
-        at: usize,
-    ) -> Result<Vec<f32>, LlmError> {
+    fn run(&mut self, cache: &Cache, tokens: &[u32]) -> Result<(Cache, Vec<f32>), LlmError> {
+        let at = cache.len;
         if at + tokens.len() > self.context {
             return Err(LlmError::TooLong {
                 tokens: at + tokens.len(),
                 context: self.context,
             });
         }
-        let x = Tensor::new(tokens, &self.device)?.unsqueeze(0)?;
-        let logits = model.forward(&x, at)?;
+        let out = self.weights.extend(cache, tokens)?;
         self.forwards += 1;
-        Ok(log_softmax(&logits)?)
+        Ok(out)
     }
 
     /// Runs `tokens` from an empty cache (a fixed preamble, kept for the process's life).
@@ -278,12 +293,10 @@ impl Llm {
         if tokens.is_empty() {
             return Err(LlmError::Tokenize("an empty preamble".into()));
         }
-        let mut model = self.model.clone();
-        model.clear_kv_cache();
-        let next = self.run(&mut model, tokens, 0)?;
+        let (cache, next) = self.run(&self.weights.empty(), tokens)?;
         Ok(Primed {
-            model,
-            len: tokens.len(),
+            len: cache.len,
+            cache,
             next,
         })
     }
@@ -293,69 +306,215 @@ impl Llm {
         if tokens.is_empty() {
             return Ok(base.clone());
         }
-        // The model (its cache) is copied; the old next-token distribution is not.
-        let mut model = base.model.clone();
-        let next = self.run(&mut model, tokens, base.len)?;
+        let (cache, next) = self.run(&base.cache, tokens)?;
         Ok(Primed {
-            model,
-            len: base.len + tokens.len(),
+            len: cache.len,
+            cache,
             next,
         })
     }
 
     /// The summed log-probability of each candidate's tokens after `prefix`.
     pub fn score(&mut self, prefix: &Primed, candidates: &[Tokens]) -> Result<Vec<f64>, LlmError> {
-        // A trie of the candidates' tokens: node → children by token, and where each
-        // candidate ends.
-        let mut children: Vec<BTreeMap<u32, usize>> = vec![BTreeMap::new()];
-        let mut ends: Vec<usize> = Vec::with_capacity(candidates.len());
-        for c in candidates {
-            if c.is_empty() {
-                return Err(LlmError::Tokenize("an empty candidate".into()));
-            }
-            let mut node = 0;
-            for &t in c {
-                let next = children.len();
-                node = *children[node].entry(t).or_insert(next);
-                if node == next {
-                    children.push(BTreeMap::new());
-                }
-            }
-            ends.push(node);
-        }
-        // Depth first: (node, state whose `next` is the distribution after the node).
-        let mut logprob = vec![0f64; children.len()];
-        let mut stack: Vec<(usize, Primed)> = vec![(0, prefix.clone())];
-        while let Some((node, state)) = stack.pop() {
-            for (&tok, &child) in &children[node] {
-                let lp = state.next.get(tok as usize).copied().ok_or_else(|| {
-                    LlmError::Tokenize(format!("token {tok} is outside the vocabulary"))
-                })?;
-                logprob[child] = logprob[node] + lp as f64;
-                if !children[child].is_empty() {
-                    stack.push((child, self.extend(&state, &[tok])?));
-                }
-            }
-        }
-        Ok(ends.into_iter().map(|n| logprob[n]).collect())
+        Ok(self
+            .score_detailed(prefix, candidates)?
+            .into_iter()
+            .map(|c| c.logprob)
+            .collect())
     }
 
-    /// Scores `candidates` (texts) after `prefix` text on `base`: (log-probability, tokens)
-    /// per candidate.
+    /// Each candidate's log-likelihood after `prefix`, with how far its least likely
+    /// token falls below the model's own choice there: the candidates' trie run as one
+    /// batch (tree attention; [`Weights::tree`]), in groups of at most
+    /// [`MAX_BATCH_NODES`] nodes.
+    pub fn score_detailed(
+        &mut self,
+        prefix: &Primed,
+        candidates: &[Tokens],
+    ) -> Result<Vec<CandidateLp>, LlmError> {
+        let mut out = Vec::with_capacity(candidates.len());
+        let mut start = 0;
+        while start < candidates.len() {
+            // The largest group from `start` whose tokens fit a batch (at least one).
+            let mut end = start;
+            let mut tokens = 0;
+            while end < candidates.len()
+                && (end == start || tokens + candidates[end].len() <= MAX_BATCH_NODES)
+            {
+                tokens += candidates[end].len();
+                end += 1;
+            }
+            out.extend(self.score_group(prefix, &candidates[start..end])?);
+            start = end;
+        }
+        Ok(out)
+    }
+
+    fn score_group(
+        &mut self,
+        prefix: &Primed,
+        candidates: &[Tokens],
+    ) -> Result<Vec<CandidateLp>, LlmError> {
+        let trie = Trie::new(candidates)?;
+        let longest = candidates.iter().map(|c| c.len()).max().unwrap_or(0);
+        if prefix.len + longest > self.context {
+            return Err(LlmError::TooLong {
+                tokens: prefix.len + longest,
+                context: self.context,
+            });
+        }
+        // The nodes that have children are run (a leaf's distribution is not needed);
+        // node ids are in creation order, so parents come first.
+        let inner: Vec<usize> = (1..trie.children.len())
+            .filter(|&n| !trie.children[n].is_empty())
+            .collect();
+        let mut row = vec![usize::MAX; trie.children.len()];
+        for (r, &n) in inner.iter().enumerate() {
+            row[n] = r;
+        }
+        let tokens: Vec<u32> = inner.iter().map(|&n| trie.token[n]).collect();
+        let parent: Vec<Option<usize>> = inner
+            .iter()
+            .map(|&n| Some(trie.parent[n]).filter(|&p| p != 0).map(|p| row[p]))
+            .collect();
+        let dists = if inner.is_empty() {
+            Vec::new()
+        } else {
+            self.forwards += 1;
+            self.weights.tree(&prefix.cache, &tokens, &parent)?
+        };
+        let dist = |n: usize| -> &[f32] {
+            if n == 0 {
+                &prefix.next
+            } else {
+                &dists[row[n]]
+            }
+        };
+        Ok(trie.walk(candidates, dist))
+    }
+
+    /// The same scores as [`Llm::score_detailed`], one forward per trie node, depth
+    /// first, copying the cache at branches: the method this replaced, kept to measure
+    /// against.
+    pub fn score_sequential(
+        &mut self,
+        prefix: &Primed,
+        candidates: &[Tokens],
+    ) -> Result<Vec<CandidateLp>, LlmError> {
+        let trie = Trie::new(candidates)?;
+        let mut dists: Vec<Vec<f32>> = vec![Vec::new(); trie.children.len()];
+        dists[0] = prefix.next.clone();
+        let mut stack: Vec<(usize, Primed)> = vec![(0, prefix.clone())];
+        while let Some((node, state)) = stack.pop() {
+            for (&tok, &child) in &trie.children[node] {
+                if !trie.children[child].is_empty() {
+                    let next = self.extend(&state, &[tok])?;
+                    dists[child] = next.next.clone();
+                    stack.push((child, next));
+                }
+            }
+        }
+        Ok(trie.walk(candidates, |n| &dists[n]))
+    }
+
+    /// Scores `candidates` (texts) after `prefix` text on `base`.
     pub fn score_texts(
         &mut self,
         base: &Primed,
         prefix: &str,
         candidates: &[String],
-    ) -> Result<Vec<(f64, usize)>, LlmError> {
+    ) -> Result<Vec<CandidateLp>, LlmError> {
         let p = self.tokenize(prefix)?;
         let state = self.extend(base, &p)?;
         let toks: Vec<Tokens> = candidates
             .iter()
             .map(|c| self.tokenize(c))
             .collect::<Result<_, _>>()?;
-        let lp = self.score(&state, &toks)?;
-        Ok(lp.into_iter().zip(toks.iter().map(|t| t.len())).collect())
+        self.score_detailed(&state, &toks)
+    }
+}
+
+/// The candidates' tokens as a prefix tree: node 0 is the prefix.
+struct Trie {
+    children: Vec<BTreeMap<u32, usize>>,
+    parent: Vec<usize>,
+    token: Vec<u32>,
+    ends: Vec<usize>,
+}
+
+impl Trie {
+    fn new(candidates: &[Tokens]) -> Result<Trie, LlmError> {
+        let mut t = Trie {
+            children: vec![BTreeMap::new()],
+            parent: vec![0],
+            token: vec![0],
+            ends: Vec::with_capacity(candidates.len()),
+        };
+        for c in candidates {
+            if c.is_empty() {
+                return Err(LlmError::Tokenize("an empty candidate".into()));
+            }
+            let mut node = 0;
+            for &tok in c {
+                let next = t.children.len();
+                let child = *t.children[node].entry(tok).or_insert(next);
+                if child == next {
+                    t.children.push(BTreeMap::new());
+                    t.parent.push(node);
+                    t.token.push(tok);
+                }
+                node = child;
+            }
+            t.ends.push(node);
+        }
+        Ok(t)
+    }
+
+    /// Each candidate's scores, given the next-token distribution after each node that
+    /// has children.
+    fn walk<'a>(
+        &self,
+        candidates: &[Tokens],
+        dist: impl Fn(usize) -> &'a [f32],
+    ) -> Vec<CandidateLp> {
+        let n = self.children.len();
+        let (mut logprob, mut gap, mut constrained) = (vec![0f64; n], vec![0f64; n], vec![0f64; n]);
+        // Per parent: the model's best token, and the log of the mass of the tokens the
+        // candidates continue with.
+        let mut top = vec![f32::NEG_INFINITY; n];
+        let mut mass = vec![f64::NEG_INFINITY; n];
+        let lp_of = |d: &[f32], t: u32| d.get(t as usize).copied().unwrap_or(f32::NEG_INFINITY);
+        for p in 0..n {
+            if self.children[p].is_empty() {
+                continue;
+            }
+            let d = dist(p);
+            top[p] = d.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let lps: Vec<f64> = self.children[p]
+                .keys()
+                .map(|&t| lp_of(d, t) as f64)
+                .collect();
+            let m = lps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            mass[p] = m + lps.iter().map(|l| (l - m).exp()).sum::<f64>().ln();
+        }
+        // Node ids are in creation order: a parent is always scored before its child.
+        for k in 1..n {
+            let p = self.parent[k];
+            let lp = lp_of(dist(p), self.token[k]);
+            logprob[k] = logprob[p] + lp as f64;
+            gap[k] = gap[p].max((top[p] - lp) as f64);
+            constrained[k] = constrained[p] + lp as f64 - mass[p];
+        }
+        self.ends
+            .iter()
+            .zip(candidates)
+            .map(|(&n, c)| CandidateLp {
+                logprob: logprob[n],
+                tokens: c.len(),
+                worst_gap: gap[n],
+                constrained: constrained[n],
+            })
+            .collect()
     }
 }
 
@@ -379,14 +538,14 @@ impl StepScorer {
         &self.llm
     }
 
-    /// (log-probability, tokens) of each candidate text as the next step of
-    /// `instruction` after `history`.
+    /// The log-likelihood of each candidate text as the next step of `instruction` after
+    /// `history`.
     pub fn step(
         &mut self,
         instruction: &str,
         history: &[String],
         candidates: &[String],
-    ) -> Result<Vec<(f64, usize)>, LlmError> {
+    ) -> Result<Vec<CandidateLp>, LlmError> {
         let prefix = crate::prompt::step_prompt(instruction, history);
         let conts: Vec<String> = candidates
             .iter()

@@ -13,6 +13,8 @@
 
 use sayzen_schemas::{Outcome, PlanState, PlanStep, ScoredCandidate};
 
+use crate::llm::CandidateLp;
+
 /// The candidate that ends a plan.
 pub const DONE: &str = "done";
 
@@ -23,6 +25,10 @@ pub enum Normalise {
     Sum,
     /// Softmax of each candidate's mean token log-probability (length-normalised).
     Mean,
+    /// The probability of decoding constrained to the candidates: at each token, the
+    /// model's distribution renormalised over the tokens some candidate continues with
+    /// ([`CandidateLp::constrained`]).
+    Trie,
 }
 
 /// Selection settings.
@@ -41,7 +47,7 @@ pub struct SelectConfig {
 impl Default for SelectConfig {
     fn default() -> Self {
         SelectConfig {
-            normalise: Normalise::Mean,
+            normalise: Normalise::Trie,
             max_steps: 8,
             retries: 2,
             refuse_below: 0.05,
@@ -58,6 +64,8 @@ pub struct CandidateInput {
     pub logprob: f64,
     /// How many tokens it has (at least 1).
     pub tokens: usize,
+    /// Log-probability under decoding constrained to the candidates.
+    pub constrained: f64,
     /// Affordance in `[0, 1]` (1 for [`DONE`]).
     pub affordance: f64,
 }
@@ -66,18 +74,19 @@ pub struct CandidateInput {
 /// (log-probability, tokens) and the skills' affordances; "done" is always feasible.
 pub fn candidate_inputs(
     texts: Vec<String>,
-    llm: &[(f64, usize)],
+    llm: &[CandidateLp],
     affordance: &[f64],
 ) -> Vec<CandidateInput> {
     texts
         .into_iter()
         .zip(llm)
         .zip(affordance)
-        .map(|((text, &(logprob, tokens)), &a)| CandidateInput {
+        .map(|((text, lp), &a)| CandidateInput {
             affordance: if text == DONE { 1.0 } else { a },
             text,
-            logprob,
-            tokens,
+            logprob: lp.logprob,
+            tokens: lp.tokens,
+            constrained: lp.constrained,
         })
         .collect()
 }
@@ -89,6 +98,7 @@ pub fn score_table(inputs: &[CandidateInput], normalise: Normalise) -> Vec<Score
         .map(|c| match normalise {
             Normalise::Sum => c.logprob,
             Normalise::Mean => c.logprob / c.tokens.max(1) as f64,
+            Normalise::Trie => c.constrained,
         })
         .collect();
     let max = logits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -139,6 +149,9 @@ pub enum Event {
     StepFinished(Outcome),
     /// A user cancelled the plan.
     Cancel,
+    /// The look-ahead found the plan cannot be carried out: refuse before anything moves
+    /// (only before the first step).
+    Refuse(String),
 }
 
 /// What the actor is to do next.
@@ -218,6 +231,7 @@ impl Plan {
                 Event::Scored(_) => "a score table".into(),
                 Event::StepFinished(o) => format!("a step result ({o:?})"),
                 Event::Cancel => "a cancel".into(),
+                Event::Refuse(_) => "a refusal".into(),
             },
         }
     }
@@ -230,6 +244,9 @@ impl Plan {
         }
         match (event, self.state.clone()) {
             (Event::Cancel, _) => Ok(self.finish(PlanState::Cancelled)),
+            (Event::Refuse(reason), PlanState::Planning) if self.steps.is_empty() => {
+                Ok(self.finish(PlanState::Failed { reason }))
+            }
             (Event::Scored(table), PlanState::Planning) => Ok(self.choose(table)),
             (Event::StepFinished(outcome), PlanState::Executing { step }) => {
                 if let Some(s) = self.steps.get_mut(step) {
@@ -340,6 +357,7 @@ mod tests {
             text: text.into(),
             logprob,
             tokens,
+            constrained: logprob,
             affordance,
         }
     }
@@ -374,10 +392,48 @@ mod tests {
     }
 
     #[test]
+    fn a_refusal_ends_the_plan_only_before_the_first_step() {
+        let (mut plan, _) = Plan::new(SelectConfig::default());
+        let cmd = plan.handle(Event::Refuse("no".into())).unwrap();
+        assert_eq!(
+            cmd,
+            Command::Finish(PlanState::Failed {
+                reason: "no".into()
+            })
+        );
+        let (mut plan, _) = Plan::new(SelectConfig::default());
+        let table = score_table(
+            &[
+                input("pick up the red block", -1.0, 5, 1.0),
+                input(DONE, -3.0, 1, 1.0),
+            ],
+            Normalise::Sum,
+        );
+        plan.handle(Event::Scored(table)).unwrap();
+        assert!(plan.handle(Event::Refuse("late".into())).is_err());
+        plan.handle(Event::StepFinished(Outcome::Succeeded))
+            .unwrap();
+        assert!(plan.handle(Event::Refuse("late".into())).is_err());
+    }
+
+    #[test]
     fn done_is_always_feasible() {
         let i = candidate_inputs(
             vec!["pick up the red block".into(), DONE.into()],
-            &[(-1.0, 5), (-2.0, 1)],
+            &[
+                CandidateLp {
+                    logprob: -1.0,
+                    tokens: 5,
+                    worst_gap: 0.0,
+                    constrained: -0.5,
+                },
+                CandidateLp {
+                    logprob: -2.0,
+                    tokens: 1,
+                    worst_gap: 0.0,
+                    constrained: -1.0,
+                },
+            ],
             &[0.3, 0.0],
         );
         assert_eq!(i[0].affordance, 0.3);

@@ -33,6 +33,12 @@ impl Header {
             ..Header::default()
         }
     }
+
+    /// The same header, belonging to plan `plan`.
+    pub fn with_plan(mut self, plan: impl Into<String>) -> Self {
+        self.plan = Some(plan.into());
+        self
+    }
 }
 
 /// Hands out headers for one publisher: increasing sequence numbers, the given tick and time.

@@ -28,6 +28,16 @@ impl Canvas {
             px: vec![255; W * H * 3],
         }
     }
+    fn write(&self, path: &Path) -> std::io::Result<()> {
+        let file = std::fs::File::create(path)?;
+        let mut enc = png::Encoder::new(BufWriter::new(file), W as u32, H as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().map_err(std::io::Error::other)?;
+        w.write_image_data(&self.px)
+            .map_err(std::io::Error::other)?;
+        Ok(())
+    }
     fn dot(&mut self, x: i64, y: i64, c: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as usize) < W && (y as usize) < H {
             let i = (y as usize * W + x as usize) * 3;
@@ -107,11 +117,44 @@ pub fn write_png(
             }
         }
     }
-    let file = std::fs::File::create(path)?;
-    let mut enc = png::Encoder::new(BufWriter::new(file), W as u32, H as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut w = enc.write_header().map_err(std::io::Error::other)?;
-    w.write_image_data(&c.px).map_err(std::io::Error::other)?;
-    Ok(())
+    c.write(path)
+}
+
+/// A grouped bar chart of shares in `[0, 1]`: `groups` groups along x, one bar per
+/// series in each (colour, one value per group), gridlines at 0, 50% and 100%. The
+/// groups and series are named in the report beside the file.
+pub fn write_bars_png(
+    path: &Path,
+    groups: usize,
+    series: &[([u8; 3], Vec<f64>)],
+) -> std::io::Result<()> {
+    let mut c = Canvas::new();
+    let (x0, x1) = (MARGIN as i64, (W - MARGIN) as i64);
+    let (ytop, ybot) = (MARGIN as i64, (H - MARGIN) as i64);
+    for k in 0..=2 {
+        let y = ybot - (ybot - ytop) * k / 2;
+        c.line((x0, y), (x1, y), [200, 200, 200]);
+    }
+    let groups = groups.max(1) as i64;
+    let group_w = (x1 - x0) / groups;
+    let bars = series.len().max(1) as i64;
+    let bar_w = (group_w * 3 / 4 / bars).max(1);
+    for g in 0..groups {
+        for (b, (rgb, values)) in series.iter().enumerate() {
+            let v = values.get(g as usize).copied().unwrap_or(0.0);
+            let v = if v.is_finite() {
+                v.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let h = ((ybot - ytop) as f64 * v) as i64;
+            let left = x0 + g * group_w + group_w / 8 + b as i64 * bar_w;
+            for x in left..left + bar_w - 1 {
+                c.line((x, ybot), (x, ybot - h), *rgb);
+            }
+        }
+    }
+    c.line((x0, ybot), (x1, ybot), [90, 90, 90]);
+    c.line((x0, ybot), (x0, ytop), [90, 90, 90]);
+    c.write(path)
 }

@@ -1,26 +1,64 @@
 //! `sayzen run` as a user runs it: the language model plans, the learned skills act,
 //! over zenoh in one process; every step was chosen by the score table it reports.
 
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use sayzen_tests::{free_port, sayzen_bin, temp_dir};
 
 #[test]
 fn run_plans_and_carries_out_a_pick_and_place() {
     let dir = temp_dir("run");
-    let out = Command::new(sayzen_bin())
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    // Real time, so that a second process has the time to look at the running plan.
+    let child = Command::new(sayzen_bin())
         .args([
             "run",
             "put the blue block in the green bowl",
+            "--success",
+            "in(blue block, green bowl)",
             "--speed",
-            "5",
+            "1",
             "--json",
             "--record",
         ])
         .arg(dir.join("run.mcap"))
-        .args(["-l", &format!("tcp/127.0.0.1:{}", free_port())])
-        .output()
-        .expect("run sayzen run");
+        .args(["-l", &endpoint])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start sayzen run");
+    // `sayzen status --json` in a second process, as a client of the first, until it
+    // lists the plan (bounded: about a minute).
+    let mut seen: Option<serde_json::Value> = None;
+    for _ in 0..120 {
+        std::thread::sleep(Duration::from_millis(500));
+        let st = Command::new(sayzen_bin())
+            .args(["status", "--json", "-e", &endpoint])
+            .output()
+            .expect("run sayzen status");
+        if !st.status.success() {
+            continue;
+        }
+        let v: serde_json::Value =
+            serde_json::from_slice(&st.stdout).expect("status prints one JSON document");
+        if let Some(p) = v["plans"].as_array().and_then(|p| p.first()) {
+            seen = Some(p.clone());
+            break;
+        }
+    }
+    let out = child.wait_with_output().expect("wait for sayzen run");
+    let seen = seen.expect("sayzen status listed the running plan");
+    assert_eq!(seen["instruction"], "put the blue block in the green bowl");
+    let state = seen["state"]["state"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    assert!(
+        ["accepted", "planning", "executing", "succeeded"].contains(&state.as_str()),
+        "{seen}"
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -31,7 +69,13 @@ fn run_plans_and_carries_out_a_pick_and_place() {
     let report: serde_json::Value = serde_json::from_str(&stdout).expect("one JSON document");
     assert_eq!(report["plan"]["state"]["state"], "succeeded");
     let steps = report["plan"]["steps"].as_array().expect("steps");
-    let texts: Vec<&str> = steps.iter().filter_map(|s| s["text"].as_str()).collect();
+    // A failed step may be retried (the skills act against the sim's real-time clock);
+    // the steps that succeeded, then "done", are the plan.
+    let texts: Vec<&str> = steps
+        .iter()
+        .filter(|s| s["outcome"] == "succeeded" || s["text"] == "done")
+        .filter_map(|s| s["text"].as_str())
+        .collect();
     assert_eq!(
         texts,
         [
@@ -53,5 +97,15 @@ fn run_plans_and_carries_out_a_pick_and_place() {
         assert_eq!(best["text"], s["text"]);
         assert!(table.len() > 5, "every template filled: {}", table.len());
     }
-    assert!(dir.join("run.mcap").exists());
+    // The recording holds the planner's events, score tables included.
+    let inspect = Command::new(sayzen_bin())
+        .args(["inspect", "--json"])
+        .arg(dir.join("run.mcap"))
+        .output()
+        .expect("run sayzen inspect");
+    let info: serde_json::Value = serde_json::from_slice(&inspect.stdout).expect("inspect JSON");
+    let text = info.to_string();
+    assert!(text.contains("planner/events"), "{text}");
+    let plan_id = report["plan"]["plan_id"].as_str().expect("plan id");
+    assert_eq!(seen["plan_id"], plan_id);
 }

@@ -1,0 +1,102 @@
+//! Talking to a planner over the bus, from any process: instruct, follow a plan's
+//! events to its end, read plans' status, cancel. What `sayzen run`, `eval`,
+//! `instruct`, `status` and `cancel` use.
+
+use std::time::Duration;
+
+use anyhow::{anyhow, bail, Result};
+use sayzen_schemas::{
+    decode, CancelRequest, Header, InstructReply, Instruction, Keys, PlanEvent, PlanEventKind,
+    PlanStatus,
+};
+use zenoh::Session;
+
+use crate::bus;
+
+/// How long a client waits for the planner to answer a query.
+pub const ASK: Duration = Duration::from_secs(5);
+
+/// A plan that shows no event for this long is given up on (a skill goal times out
+/// well before).
+pub const SILENCE: Duration = Duration::from_secs(300);
+
+/// Sends an instruction; returns the plan id the planner gave it.
+pub async fn instruct(
+    session: &Session,
+    keys: &Keys,
+    text: &str,
+    success: &[String],
+) -> Result<String> {
+    let ins = Instruction {
+        header: Header::new("cli"),
+        text: text.to_string(),
+        success: success.to_vec(),
+    };
+    let reply: InstructReply = bus::request(session, &keys.planner_instruct(), &ins, ASK).await?;
+    match (reply.plan_id, reply.reason) {
+        (Some(id), _) => Ok(id),
+        (None, reason) => bail!(
+            "the planner refused the instruction: {}",
+            reason.unwrap_or_default()
+        ),
+    }
+}
+
+/// Sends an instruction and follows its events to the plan's end; `on_event` sees each
+/// of them. Returns the plan's final status.
+pub async fn instruct_and_follow(
+    session: &Session,
+    keys: &Keys,
+    text: &str,
+    success: &[String],
+    on_event: &mut (dyn FnMut(&PlanEvent) + Send),
+) -> Result<PlanStatus> {
+    // Subscribe first, so that no event of the plan is missed.
+    let events = session
+        .declare_subscriber(keys.planner_events())
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let plan_id = instruct(session, keys, text, success).await?;
+    loop {
+        let sample = tokio::time::timeout(SILENCE, events.recv_async())
+            .await
+            .map_err(|_| {
+                anyhow!(
+                    "plan {plan_id}: no event for {} s; is the planner alive?",
+                    SILENCE.as_secs()
+                )
+            })?
+            .map_err(|e| anyhow!("{e}"))?;
+        let Ok(ev) = decode::<PlanEvent>(sample.key_expr().as_str(), &sample.payload().to_bytes())
+        else {
+            continue;
+        };
+        if ev.plan_id != plan_id {
+            continue;
+        }
+        on_event(&ev);
+        if matches!(ev.kind, PlanEventKind::PlanDone { .. }) {
+            return status(session, keys, &plan_id).await;
+        }
+    }
+}
+
+/// The status of one plan.
+pub async fn status(session: &Session, keys: &Keys, plan_id: &str) -> Result<PlanStatus> {
+    bus::get(session, &keys.planner_plan(plan_id), ASK).await
+}
+
+/// Every plan the planners on the bus know, in the order they were accepted.
+pub async fn list(session: &Session, keys: &Keys) -> Result<Vec<PlanStatus>> {
+    bus::get_all(session, &keys.planner_plan("*"), ASK).await
+}
+
+/// Cancels a plan (waiting or running).
+pub async fn cancel(session: &Session, keys: &Keys, plan_id: &str) -> Result<()> {
+    let req = CancelRequest {
+        header: Header::new("cli"),
+        id: plan_id.to_string(),
+    };
+    let _: CancelRequest = bus::request(session, &keys.planner_cancel(), &req, ASK).await?;
+    Ok(())
+}

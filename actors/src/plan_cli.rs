@@ -1,0 +1,528 @@
+//! The planning commands: `run` (everything in one process), `eval` (a suite),
+//! `planner` (the actor alone) and the clients `instruct`, `status`, `cancel`.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Result};
+use sayzen_planner::llm::{Llm, StepScorer};
+use sayzen_planner::lookahead::LookaheadConfig;
+use sayzen_planner::prompt::PREAMBLE;
+use sayzen_planner::select::{Normalise, SelectConfig, DONE};
+use sayzen_planner::suite::{self, EpisodeResult};
+use sayzen_schemas::{
+    EpisodeSpec, Header, Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, SceneSpec,
+    WorldState,
+};
+use sayzen_sim::Predicate;
+
+use crate::bus;
+use crate::cli::{usage, EXIT_FAILED, EXIT_OK};
+use crate::client;
+use crate::net::{Role, ZenohArgs};
+use crate::planner_actor::{PlannerConfig, SharedScorer};
+use crate::stack::{SkillSource, Stack, StackConfig};
+
+/// The planner's flags, shared by `run`, `eval` and `planner`.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct PlannerArgs {
+    /// The language model, a llama GGUF (default: SmolLM2-135M-Instruct, fetched).
+    #[arg(long)]
+    pub llm: Option<String>,
+    /// How the language model's log-likelihoods become a distribution over candidates:
+    /// `mean` (softmax of per-token means), `sum` (softmax of sums) or `trie` (decoding
+    /// constrained to the candidates).
+    #[arg(long, default_value = "trie")]
+    pub normalise: String,
+    /// The language model alone: every affordance 1 and no look-ahead (a baseline).
+    #[arg(long)]
+    pub llm_only: bool,
+    /// No look-ahead before the first step (refuse only when "done" comes first).
+    #[arg(long)]
+    pub no_lookahead: bool,
+}
+
+impl PlannerArgs {
+    /// The planner settings these flags ask for.
+    pub fn config(&self) -> Result<PlannerConfig> {
+        let normalise = match self.normalise.as_str() {
+            "mean" => Normalise::Mean,
+            "sum" => Normalise::Sum,
+            "trie" => Normalise::Trie,
+            other => return Err(usage(format!("--normalise `{other}`: mean, sum or trie"))),
+        };
+        let lookahead = (!self.llm_only && !self.no_lookahead).then(|| LookaheadConfig {
+            normalise,
+            ..Default::default()
+        });
+        Ok(PlannerConfig {
+            select: SelectConfig {
+                normalise,
+                ..Default::default()
+            },
+            lookahead,
+            affordances: !self.llm_only,
+        })
+    }
+
+    /// Loads the language model and runs the preamble.
+    pub fn scorer(&self) -> Result<(SharedScorer, String)> {
+        let path = match &self.llm {
+            Some(p) => std::path::PathBuf::from(p),
+            None => sayzen_skills::models::resolve(sayzen_skills::models::SMOLLM2.name)
+                .map_err(|e| anyhow!("{e}"))?
+                .join("SmolLM2-135M-Instruct.Q4_1.gguf"),
+        };
+        let llm = Llm::load(&path).map_err(|e| anyhow!("{e}"))?;
+        let name = llm.name.clone();
+        let scorer = StepScorer::new(llm, PREAMBLE).map_err(|e| anyhow!("{e}"))?;
+        Ok((Arc::new(Mutex::new(scorer)), name))
+    }
+}
+
+/// Checks an instruction from the command line.
+fn check_text(instruction: &str) -> Result<&str> {
+    let text = instruction.trim();
+    if text.is_empty() || text.len() > 1024 {
+        return Err(usage("the instruction must be 1 to 1024 bytes"));
+    }
+    Ok(text)
+}
+
+fn check_predicates(success: &[String]) -> Result<()> {
+    for p in success {
+        Predicate::parse(p).map_err(|e| usage(format!("--success: {e}")))?;
+    }
+    Ok(())
+}
+
+/// Prints a plan's events as they come: each chosen step with its top candidates.
+pub fn print_event(ev: &PlanEvent) {
+    match &ev.kind {
+        PlanEventKind::StepChosen { step } => {
+            let mut c = step.candidates.clone();
+            c.sort_by(|a, b| b.score.total_cmp(&a.score));
+            eprintln!("step: {}", step.text);
+            for x in c.iter().take(4) {
+                eprintln!(
+                    "    {:<32} llm {:>7.3} (p {:.3})  affordance {:.3}  score {:.3}",
+                    x.text, x.llm_logprob, x.llm_prob, x.affordance, x.score
+                );
+            }
+        }
+        PlanEventKind::StepFinished { index, outcome } => {
+            eprintln!("step {}: {outcome:?}", index + 1)
+        }
+        PlanEventKind::PlanDone { state } => eprintln!("plan {}: {state:?}", ev.plan_id),
+        PlanEventKind::StepStarted { .. } => {}
+    }
+}
+
+/// Starts sim, skills, planner and recorder in one process.
+#[allow(clippy::too_many_arguments)]
+async fn start_stack(
+    z: &ZenohArgs,
+    keys: &Keys,
+    scene: &SceneSpec,
+    speed: f64,
+    source: SkillSource,
+    planner: &PlannerArgs,
+    record: Option<String>,
+    command: &str,
+) -> Result<(zenoh::Session, Stack)> {
+    let cfg = planner.config()?;
+    let (scorer, _) = planner.scorer()?;
+    crate::cli::start_all_in_one(
+        z,
+        keys,
+        scene,
+        speed,
+        source,
+        record,
+        command,
+        Some((scorer, cfg)),
+    )
+    .await
+}
+
+async fn reset(session: &zenoh::Session, keys: &Keys, scene: &SceneSpec) -> Result<WorldState> {
+    let spec = EpisodeSpec {
+        header: Header::new("cli"),
+        scene: scene.clone(),
+    };
+    bus::request(session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await
+}
+
+/// `sayzen run`.
+#[allow(clippy::too_many_arguments)]
+pub async fn run(
+    z: &ZenohArgs,
+    instruction: &str,
+    scene: SceneSpec,
+    success: &[String],
+    planner: &PlannerArgs,
+    source: SkillSource,
+    record: Option<String>,
+    speed: f64,
+    json: bool,
+) -> Result<u8> {
+    let text = check_text(instruction)?;
+    check_predicates(success)?;
+    crate::cli::check_speed(speed)?;
+    planner.config()?;
+    sayzen_sim::scene::layout(&scene).map_err(|e| usage(format!("--scene: {e}")))?;
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    let (session, stack) = start_stack(
+        z,
+        &keys,
+        &scene,
+        speed,
+        source,
+        planner,
+        record,
+        &format!("run {instruction:?}"),
+    )
+    .await?;
+    let outcome = async {
+        reset(&session, &keys, &scene).await?;
+        eprintln!("scene: {}", scene.objects.join(", "));
+        let mut print = |ev: &PlanEvent| {
+            if !json {
+                print_event(ev)
+            }
+        };
+        let status =
+            client::instruct_and_follow(&session, &keys, text, success, &mut print).await?;
+        let state: WorldState =
+            bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
+        anyhow::Ok((status, state))
+    }
+    .await;
+    let rec = stack.stop().await?;
+    let _ = session.close().await;
+    let (status, state) = outcome?;
+    let succeeded = status.state == PlanState::Succeeded;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "instruction": instruction,
+                "scene": scene,
+                "success": success,
+                "plan": status,
+                "held": state.held,
+                "recording": rec.as_ref().map(|s| s.path.clone()),
+            })
+        );
+    } else {
+        println!("plan {}: {:?}", status.plan_id, status.state);
+        for (i, s) in status.steps.iter().enumerate() {
+            println!("  {}. {} ({:?})", i + 1, s.text, s.outcome);
+        }
+        if let Some(s) = &rec {
+            println!("recording: {}", s.path);
+        }
+    }
+    Ok(if succeeded { EXIT_OK } else { EXIT_FAILED })
+}
+
+/// The steps of a plan that ran to success, then "done" if it ended with it.
+pub fn planned_steps(status: &PlanStatus) -> Vec<String> {
+    status
+        .steps
+        .iter()
+        .filter(|s| s.outcome == Some(Outcome::Succeeded) || s.text == DONE)
+        .map(|s| s.text.clone())
+        .collect()
+}
+
+/// One episode's result from its plan's end and the world's.
+pub fn judge(
+    ep: &suite::Episode,
+    status: &PlanStatus,
+    world: &WorldState,
+    seconds: f64,
+) -> EpisodeResult {
+    let planned = planned_steps(status);
+    let ran = status.steps.iter().filter(|s| s.goal_id.is_some()).count();
+    let refused = ran == 0
+        && matches!(&status.state, PlanState::Failed { reason } if reason.starts_with("refused"));
+    let preds = ep.predicates().unwrap_or_default();
+    let execution_success = if ep.expects_refusal() {
+        ran == 0
+    } else {
+        status.state == PlanState::Succeeded && preds.iter().all(|p| p.holds(world))
+    };
+    EpisodeResult {
+        id: ep.id.clone(),
+        category: ep.category.clone(),
+        planning_success: ep.planning_success(&planned, ran > 0),
+        planned,
+        refused,
+        execution_success,
+        refusal_correct: refused == ep.expects_refusal(),
+        steps: ran,
+        seconds,
+        end: match &status.state {
+            PlanState::Failed { reason } => format!("failed: {reason}"),
+            s => format!("{s:?}").to_lowercase(),
+        },
+    }
+}
+
+/// `sayzen eval`.
+#[allow(clippy::too_many_arguments)]
+pub async fn eval(
+    z: &ZenohArgs,
+    suite_path: &str,
+    seed: u64,
+    planner: &PlannerArgs,
+    source: SkillSource,
+    speed: f64,
+    out: Option<&str>,
+    json: bool,
+) -> Result<u8> {
+    let episodes = suite::load(suite_path).map_err(|e| usage(e.to_string()))?;
+    crate::cli::check_speed(speed)?;
+    let cfg = planner.config()?;
+    let scene_of = |ep: &suite::Episode| SceneSpec {
+        seed: ep.scene.seed.wrapping_add(seed),
+        ..ep.scene.clone()
+    };
+    for ep in &episodes {
+        sayzen_sim::scene::layout(&scene_of(ep))
+            .map_err(|e| usage(format!("{suite_path}: episode {}: {e}", ep.id)))?;
+    }
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    let (scorer, model) = planner.scorer()?;
+    let (session, stack) = crate::cli::start_all_in_one(
+        z,
+        &keys,
+        &scene_of(&episodes[0]),
+        speed,
+        source,
+        None,
+        &format!("eval {suite_path}"),
+        Some((scorer, cfg.clone())),
+    )
+    .await?;
+    let outcome = async {
+        let mut results = Vec::new();
+        for ep in &episodes {
+            reset(&session, &keys, &scene_of(ep)).await?;
+            let t = Instant::now();
+            let status = client::instruct_and_follow(
+                &session,
+                &keys,
+                &ep.instruction,
+                &ep.success,
+                &mut |_| {},
+            )
+            .await?;
+            let world: WorldState =
+                bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
+            let r = judge(ep, &status, &world, t.elapsed().as_secs_f64());
+            eprintln!(
+                "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
+                r.id,
+                r.planning_success,
+                r.execution_success,
+                r.seconds,
+                r.planned.join(", "),
+                r.end
+            );
+            results.push(r);
+        }
+        anyhow::Ok(results)
+    }
+    .await;
+    stack.stop().await?;
+    let _ = session.close().await;
+    let results = outcome?;
+    let overall = suite::summarise(&results);
+    let categories: serde_json::Map<String, serde_json::Value> = suite::categories(&results)
+        .into_iter()
+        .map(|c| {
+            let s = suite::summarise(results.iter().filter(|r| r.category == c));
+            (c, serde_json::to_value(s).unwrap_or_default())
+        })
+        .collect();
+    let mode = if cfg.affordances {
+        "llm × affordance"
+    } else {
+        "llm only"
+    };
+    let report = serde_json::json!({
+        "suite": suite_path,
+        "model": model,
+        "mode": mode,
+        "normalise": planner.normalise,
+        "lookahead": cfg.lookahead.is_some(),
+        "seed": seed,
+        "overall": overall,
+        "categories": categories,
+        "episodes": results,
+    });
+    let md = suite::markdown(&results);
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir)?;
+        let dir = std::path::Path::new(dir);
+        std::fs::write(
+            dir.join("eval.json"),
+            serde_json::to_string_pretty(&report)?,
+        )?;
+        std::fs::write(
+            dir.join("eval.md"),
+            format!(
+                "{suite_path}, {model}, {mode}, normalise {}\n\n{md}",
+                planner.normalise
+            ),
+        )?;
+        let cats = suite::categories(&results);
+        let rate = |f: fn(&EpisodeResult) -> bool| -> Vec<f64> {
+            cats.iter()
+                .map(|c| {
+                    let r: Vec<&EpisodeResult> =
+                        results.iter().filter(|r| &r.category == c).collect();
+                    r.iter().filter(|e| f(e)).count() as f64 / r.len().max(1) as f64
+                })
+                .collect()
+        };
+        sayzen_skills::plot::write_bars_png(
+            &dir.join("eval.png"),
+            cats.len(),
+            &[
+                ([60, 110, 200], rate(|e| e.planning_success)),
+                ([230, 140, 40], rate(|e| e.execution_success)),
+            ],
+        )?;
+    }
+    if json {
+        println!("{report}");
+    } else {
+        println!("{md}");
+    }
+    Ok(EXIT_OK)
+}
+
+/// `sayzen planner`: the planner actor alone.
+pub async fn planner(z: &ZenohArgs, planner: &PlannerArgs) -> Result<u8> {
+    let cfg = planner.config()?;
+    let (scorer, _) = planner.scorer()?;
+    crate::cli::serve(
+        z,
+        Role::Member,
+        StackConfig {
+            planner: Some((scorer, cfg)),
+            ..Default::default()
+        },
+    )
+    .await
+}
+
+/// `sayzen instruct`.
+pub async fn instruct(
+    z: &ZenohArgs,
+    instruction: &str,
+    success: &[String],
+    wait: bool,
+    json: bool,
+) -> Result<u8> {
+    let text = check_text(instruction)?;
+    check_predicates(success)?;
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    let session = z.open(Role::Client).await?;
+    let r = async {
+        if wait {
+            let mut print = |ev: &PlanEvent| {
+                if !json {
+                    print_event(ev)
+                }
+            };
+            let s = client::instruct_and_follow(&session, &keys, text, success, &mut print).await?;
+            let code = if s.state == PlanState::Succeeded {
+                EXIT_OK
+            } else {
+                EXIT_FAILED
+            };
+            if json {
+                println!("{}", serde_json::to_string(&s)?);
+            } else {
+                println!("plan {}: {:?}", s.plan_id, s.state);
+            }
+            anyhow::Ok(code)
+        } else {
+            let id = client::instruct(&session, &keys, text, success).await?;
+            if json {
+                println!("{}", serde_json::json!({ "plan_id": id }));
+            } else {
+                println!("{id}");
+            }
+            Ok(EXIT_OK)
+        }
+    }
+    .await;
+    let _ = session.close().await;
+    r
+}
+
+/// `sayzen status`.
+pub async fn status(z: &ZenohArgs, plan: Option<&str>, json: bool) -> Result<u8> {
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    if let Some(p) = plan {
+        sayzen_schemas::keys::check_chunk(p).map_err(|e| usage(format!("plan id: {e}")))?;
+    }
+    let session = z.open(Role::Client).await?;
+    let r = async {
+        let plans = match plan {
+            Some(p) => vec![client::status(&session, &keys, p).await.map_err(|e| {
+                if e.to_string().contains("(unknown_plan)") {
+                    usage(e.to_string())
+                } else {
+                    e
+                }
+            })?],
+            None => client::list(&session, &keys).await?,
+        };
+        if json {
+            if plan.is_some() {
+                println!("{}", serde_json::to_string(&plans[0])?);
+            } else {
+                println!("{}", serde_json::json!({ "plans": plans }));
+            }
+        } else if plans.is_empty() {
+            println!("no plans");
+        } else {
+            for s in &plans {
+                println!("{}  {:?}  {}", s.plan_id, s.state, s.instruction);
+                if plan.is_some() {
+                    for (i, st) in s.steps.iter().enumerate() {
+                        println!("  {}. {} ({:?})", i + 1, st.text, st.outcome);
+                    }
+                }
+            }
+        }
+        anyhow::Ok(EXIT_OK)
+    }
+    .await;
+    let _ = session.close().await;
+    r
+}
+
+/// `sayzen cancel`.
+pub async fn cancel(z: &ZenohArgs, plan: &str) -> Result<u8> {
+    let keys = z.keys().map_err(|e| usage(e.to_string()))?;
+    sayzen_schemas::keys::check_chunk(plan).map_err(|e| usage(format!("plan id: {e}")))?;
+    let session = z.open(Role::Client).await?;
+    let r = client::cancel(&session, &keys, plan).await;
+    let _ = session.close().await;
+    r.map_err(|e| {
+        if e.to_string().contains("(unknown_plan)") {
+            usage(e.to_string())
+        } else {
+            e
+        }
+    })?;
+    println!("cancelled {plan}");
+    Ok(EXIT_OK)
+}

@@ -1,0 +1,343 @@
+//! A llama-architecture transformer for scoring: the GGUF's weights dequantised once to
+//! f32 (SmolLM2-135M: 540 MB), run through candle's f32 matrix products, with two
+//! forwards:
+//! - [`Weights::extend`]: tokens appended causally to a KV cache (the preamble, a step's
+//!   prefix);
+//! - [`Weights::tree`]: many continuations at once, as one flattened prefix tree after
+//!   a cache. Each node attends to the cache, its ancestors and itself (a tree attention
+//!   mask) at the position of its depth, so a forward over every internal node of the
+//!   candidates' trie gives every candidate's next-token distributions in one batch.
+//!
+//! Why not candle's `quantized_llama`: it runs one sequence with a causal mask, so a
+//! trie costs one forward per node; and its quantised products, chosen at compile time,
+//! are slow without `-C target-cpu=native`, while candle's f32 products (the `gemm`
+//! crate) pick their SIMD kernels at run time.
+
+use candle_core::quantized::gguf_file;
+use candle_core::{DType, Device, Tensor, D};
+
+/// One transformer block's weights; the matrices are stored `(in, out)`, contiguous, so
+/// that `x · W` needs no transposed copy.
+#[derive(Clone, Debug)]
+struct Layer {
+    attn_norm: Tensor,
+    wq: Tensor,
+    wk: Tensor,
+    wv: Tensor,
+    wo: Tensor,
+    ffn_norm: Tensor,
+    gate: Tensor,
+    up: Tensor,
+    down: Tensor,
+}
+
+/// The model's weights and shape.
+#[derive(Clone, Debug)]
+pub struct Weights {
+    embed: Tensor,
+    output: Tensor,
+    norm: Tensor,
+    layers: Vec<Layer>,
+    n_head: usize,
+    n_kv: usize,
+    head_dim: usize,
+    eps: f32,
+    neox: bool,
+    cos: Tensor,
+    sin: Tensor,
+    /// Positions the rotary tables cover.
+    pub max_positions: usize,
+    /// Vocabulary size.
+    pub vocab: usize,
+}
+
+/// The keys and values of the tokens run so far, per layer: `(1, n_kv, len, head_dim)`.
+/// Cloning shares the tensors.
+#[derive(Clone, Debug, Default)]
+pub struct Cache {
+    k: Vec<Tensor>,
+    v: Vec<Tensor>,
+    /// Tokens in it.
+    pub len: usize,
+}
+
+fn md<'a>(c: &'a gguf_file::Content, k: &str) -> candle_core::Result<&'a gguf_file::Value> {
+    c.metadata
+        .get(k)
+        .ok_or_else(|| candle_core::Error::Msg(format!("no `{k}` in the metadata")))
+}
+
+impl Weights {
+    /// Reads and dequantises a llama GGUF's weights.
+    pub fn from_gguf<R: std::io::Read + std::io::Seek>(
+        content: &gguf_file::Content,
+        reader: &mut R,
+        max_positions: usize,
+    ) -> candle_core::Result<Weights> {
+        let dev = Device::Cpu;
+        let n_head = md(content, "llama.attention.head_count")?.to_u32()? as usize;
+        let n_kv = md(content, "llama.attention.head_count_kv")?.to_u32()? as usize;
+        let n_layer = md(content, "llama.block_count")?.to_u32()? as usize;
+        let d = md(content, "llama.embedding_length")?.to_u32()? as usize;
+        let rope_dim = md(content, "llama.rope.dimension_count")?.to_u32()? as usize;
+        let eps = md(content, "llama.attention.layer_norm_rms_epsilon")?.to_f32()?;
+        let base = md(content, "llama.rope.freq_base")
+            .and_then(|v| v.to_f32())
+            .unwrap_or(10_000.0);
+        if n_head == 0 || n_kv == 0 || !n_head.is_multiple_of(n_kv) || !d.is_multiple_of(n_head) {
+            candle_core::bail!("unusable head counts: {n_head} heads, {n_kv} key/value heads");
+        }
+        let head_dim = d / n_head;
+        if rope_dim != head_dim {
+            candle_core::bail!(
+                "partial rotary embeddings ({rope_dim} of {head_dim}) are not supported"
+            );
+        }
+        let mut t = |name: &str, transpose: bool| -> candle_core::Result<Tensor> {
+            let w = content.tensor(reader, name, &dev)?.dequantize(&dev)?;
+            // GGUF matrices are (out, in); those multiplied are stored (in, out).
+            if transpose {
+                w.t()?.contiguous()
+            } else {
+                Ok(w)
+            }
+        };
+        let embed = t("token_embd.weight", false)?;
+        let output = match content.tensor_infos.contains_key("output.weight") {
+            true => t("output.weight", true)?,
+            // Tied: the embedding, transposed.
+            false => embed.t()?.contiguous()?,
+        };
+        let norm = t("output_norm.weight", false)?;
+        let mut layers = Vec::with_capacity(n_layer);
+        for i in 0..n_layer {
+            let p = |s: &str| format!("blk.{i}.{s}.weight");
+            layers.push(Layer {
+                attn_norm: t(&p("attn_norm"), false)?,
+                wq: t(&p("attn_q"), true)?,
+                wk: t(&p("attn_k"), true)?,
+                wv: t(&p("attn_v"), true)?,
+                wo: t(&p("attn_output"), true)?,
+                ffn_norm: t(&p("ffn_norm"), false)?,
+                gate: t(&p("ffn_gate"), true)?,
+                up: t(&p("ffn_up"), true)?,
+                down: t(&p("ffn_down"), true)?,
+            });
+        }
+        let vocab = embed.dim(0)?;
+        let theta: Vec<f32> = (0..head_dim)
+            .step_by(2)
+            .map(|i| 1.0 / base.powf(i as f32 / head_dim as f32))
+            .collect();
+        let theta = Tensor::new(theta.as_slice(), &dev)?.reshape((1, head_dim / 2))?;
+        let pos = Tensor::arange(0u32, max_positions as u32, &dev)?
+            .to_dtype(DType::F32)?
+            .reshape((max_positions, 1))?;
+        let angles = pos.broadcast_mul(&theta)?;
+        Ok(Weights {
+            embed,
+            output,
+            norm,
+            layers,
+            n_head,
+            n_kv,
+            head_dim,
+            eps: eps as f32,
+            // llama GGUFs store Q and K permuted for interleaved pairs.
+            neox: false,
+            cos: angles.cos()?,
+            sin: angles.sin()?,
+            max_positions,
+            vocab,
+        })
+    }
+
+    /// An empty cache.
+    pub fn empty(&self) -> Cache {
+        Cache::default()
+    }
+
+    fn rope(&self, x: &Tensor, positions: &Tensor) -> candle_core::Result<Tensor> {
+        let cos = self.cos.index_select(positions, 0)?;
+        let sin = self.sin.index_select(positions, 0)?;
+        let x = x.contiguous()?;
+        if self.neox {
+            candle_nn::rotary_emb::rope(&x, &cos, &sin)
+        } else {
+            candle_nn::rotary_emb::rope_i(&x, &cos, &sin)
+        }
+    }
+
+    /// Runs `tokens` at `positions` after `cache`; `mask` is `(m, cache.len + m)`,
+    /// 0 where attention is allowed and −∞ where not. Returns the final hidden states
+    /// `(m, d)` and the new tokens' keys and values per layer.
+    fn forward(
+        &self,
+        cache: &Cache,
+        tokens: &[u32],
+        positions: &[u32],
+        mask: &Tensor,
+    ) -> candle_core::Result<(Tensor, Vec<Tensor>, Vec<Tensor>)> {
+        let dev = Device::Cpu;
+        let m = tokens.len();
+        let ids = Tensor::new(tokens, &dev)?;
+        let pos = Tensor::new(positions, &dev)?;
+        let mut x = self.embed.index_select(&ids, 0)?;
+        let (mut ks, mut vs) = (Vec::new(), Vec::new());
+        let scale = 1.0 / (self.head_dim as f64).sqrt();
+        let rep = self.n_head / self.n_kv;
+        for (i, l) in self.layers.iter().enumerate() {
+            let h = candle_nn::ops::rms_norm(&x, &l.attn_norm, self.eps)?;
+            let q = h.matmul(&l.wq)?;
+            let k = h.matmul(&l.wk)?;
+            let v = h.matmul(&l.wv)?;
+            let q = q
+                .reshape((1, m, self.n_head, self.head_dim))?
+                .transpose(1, 2)?;
+            let k = k
+                .reshape((1, m, self.n_kv, self.head_dim))?
+                .transpose(1, 2)?;
+            let v = v
+                .reshape((1, m, self.n_kv, self.head_dim))?
+                .transpose(1, 2)?
+                .contiguous()?;
+            let q = self.rope(&q, &pos)?;
+            let k = self.rope(&k, &pos)?;
+            let (k_all, v_all) = match (cache.k.get(i), cache.v.get(i)) {
+                (Some(kc), Some(vc)) => (Tensor::cat(&[kc, &k], 2)?, Tensor::cat(&[vc, &v], 2)?),
+                _ => (k.clone(), v.clone()),
+            };
+            ks.push(k);
+            vs.push(v);
+            let t = k_all.dim(2)?;
+            // Grouped-query attention: each key/value head serves `rep` query heads.
+            let k_all = k_all
+                .unsqueeze(2)?
+                .expand((1, self.n_kv, rep, t, self.head_dim))?
+                .reshape((1, self.n_head, t, self.head_dim))?;
+            let v_all = v_all
+                .unsqueeze(2)?
+                .expand((1, self.n_kv, rep, t, self.head_dim))?
+                .reshape((1, self.n_head, t, self.head_dim))?;
+            let att = (q.matmul(&k_all.t()?)? * scale)?.broadcast_add(mask)?;
+            let att = candle_nn::ops::softmax_last_dim(&att)?;
+            let y = att.matmul(&v_all)?;
+            let y = y
+                .transpose(1, 2)?
+                .reshape((m, self.n_head * self.head_dim))?;
+            x = (x + y.matmul(&l.wo)?)?;
+            let h = candle_nn::ops::rms_norm(&x, &l.ffn_norm, self.eps)?;
+            let g = candle_nn::ops::silu(&h.matmul(&l.gate)?)?;
+            let u = h.matmul(&l.up)?;
+            x = (x + (g * u)?.matmul(&l.down)?)?;
+        }
+        let x = candle_nn::ops::rms_norm(&x, &self.norm, self.eps)?;
+        Ok((x, ks, vs))
+    }
+
+    /// Log-probabilities of the next token after each of `rows` of `hidden`, `(rows, vocab)`.
+    fn log_probs(&self, hidden: &Tensor, rows: &[u32]) -> candle_core::Result<Vec<Vec<f32>>> {
+        if rows.is_empty() {
+            return Ok(Vec::new());
+        }
+        let idx = Tensor::new(rows, &Device::Cpu)?;
+        let h = hidden.index_select(&idx, 0)?;
+        let logits = h.matmul(&self.output)?;
+        candle_nn::ops::log_softmax(&logits, D::Minus1)?.to_vec2::<f32>()
+    }
+
+    fn check_positions(&self, last: usize) -> candle_core::Result<()> {
+        if last >= self.max_positions {
+            candle_core::bail!(
+                "position {last} is past the model's {} positions",
+                self.max_positions
+            );
+        }
+        Ok(())
+    }
+
+    /// Appends `tokens` to `cache` causally; returns the longer cache and the
+    /// log-probabilities of the token after the last one.
+    pub fn extend(&self, cache: &Cache, tokens: &[u32]) -> candle_core::Result<(Cache, Vec<f32>)> {
+        let m = tokens.len();
+        if m == 0 {
+            candle_core::bail!("no tokens to run");
+        }
+        let t0 = cache.len;
+        self.check_positions(t0 + m - 1)?;
+        let positions: Vec<u32> = (t0..t0 + m).map(|p| p as u32).collect();
+        let mut mask = vec![0f32; m * (t0 + m)];
+        for i in 0..m {
+            for j in i + 1..m {
+                mask[i * (t0 + m) + t0 + j] = f32::NEG_INFINITY;
+            }
+        }
+        let mask = Tensor::from_vec(mask, (m, t0 + m), &Device::Cpu)?;
+        let (hidden, ks, vs) = self.forward(cache, tokens, &positions, &mask)?;
+        let cat = |old: &[Tensor], new: Vec<Tensor>| -> candle_core::Result<Vec<Tensor>> {
+            if old.is_empty() {
+                return Ok(new);
+            }
+            old.iter()
+                .zip(new)
+                .map(|(o, n)| Tensor::cat(&[o, &n], 2))
+                .collect()
+        };
+        let next = self
+            .log_probs(&hidden, &[m as u32 - 1])?
+            .pop()
+            .unwrap_or_default();
+        Ok((
+            Cache {
+                k: cat(&cache.k, ks)?,
+                v: cat(&cache.v, vs)?,
+                len: t0 + m,
+            },
+            next,
+        ))
+    }
+
+    /// Runs a prefix tree after `cache`: node `i` is token `tokens[i]` whose parent is
+    /// `parent[i]` (`None`: it follows the cache directly; parents come before their
+    /// children). Returns, for each node, the log-probabilities of the token after it.
+    pub fn tree(
+        &self,
+        cache: &Cache,
+        tokens: &[u32],
+        parent: &[Option<usize>],
+    ) -> candle_core::Result<Vec<Vec<f32>>> {
+        let m = tokens.len();
+        if m == 0 {
+            return Ok(Vec::new());
+        }
+        if parent.len() != m {
+            candle_core::bail!("{} parents for {m} nodes", parent.len());
+        }
+        let t0 = cache.len;
+        let mut depth = vec![0usize; m];
+        let mut mask = vec![f32::NEG_INFINITY; m * (t0 + m)];
+        for i in 0..m {
+            let row = &mut mask[i * (t0 + m)..(i + 1) * (t0 + m)];
+            row[..t0].fill(0.0);
+            row[t0 + i] = 0.0;
+            let mut p = parent[i];
+            if let Some(q) = p {
+                if q >= i {
+                    candle_core::bail!("node {i}'s parent {q} does not come before it");
+                }
+                depth[i] = depth[q] + 1;
+            }
+            while let Some(q) = p {
+                row[t0 + q] = 0.0;
+                p = parent[q];
+            }
+        }
+        let last = t0 + depth.iter().copied().max().unwrap_or(0);
+        self.check_positions(last)?;
+        let positions: Vec<u32> = depth.iter().map(|d| (t0 + d) as u32).collect();
+        let mask = Tensor::from_vec(mask, (m, t0 + m), &Device::Cpu)?;
+        let (hidden, _, _) = self.forward(cache, tokens, &positions, &mask)?;
+        let rows: Vec<u32> = (0..m as u32).collect();
+        self.log_probs(&hidden, &rows)
+    }
+}

@@ -1,0 +1,358 @@
+//! Evaluation suites (JSON Lines, DESIGN.md): one episode per line, and how a plan is
+//! judged against it symbolically.
+
+use sayzen_schemas::SceneSpec;
+use sayzen_sim::predicates::Predicate;
+use serde::{Deserialize, Serialize};
+
+use crate::select::DONE;
+use crate::symbolic::Symbolic;
+
+/// One episode of a suite.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Episode {
+    /// Its id, unique in the suite.
+    pub id: String,
+    /// `seen`, `paraphrase`, `novel-combination`, `category`, `multi-step`, `spatial`,
+    /// `infeasible`, or another.
+    pub category: String,
+    /// The instruction.
+    pub instruction: String,
+    /// What is on the table.
+    pub scene: SceneSpec,
+    /// Predicates that must hold when the plan ends.
+    #[serde(default)]
+    pub success: Vec<String>,
+    /// `refuse` when the right answer is to refuse.
+    #[serde(default)]
+    pub expect: Option<String>,
+}
+
+impl Episode {
+    /// Whether the right answer is to refuse.
+    pub fn expects_refusal(&self) -> bool {
+        self.expect.as_deref() == Some("refuse")
+    }
+
+    /// Its predicates, parsed.
+    pub fn predicates(&self) -> Result<Vec<Predicate>, String> {
+        self.success
+            .iter()
+            .map(|p| Predicate::parse(p).map_err(|e| e.to_string()))
+            .collect()
+    }
+
+    /// Planning success: for a refusal episode, that no skill ran; otherwise that the
+    /// steps chosen (in order, "done" last), applied to the starting scene, make every
+    /// predicate true. A step that failed when carried out is in `chosen` only if it was
+    /// retried and succeeded, so `chosen` lists the steps that ran to success, then
+    /// "done".
+    pub fn planning_success(&self, chosen: &[String], skills_ran: bool) -> bool {
+        if self.expects_refusal() {
+            return !skills_ran;
+        }
+        let Ok(preds) = self.predicates() else {
+            return false;
+        };
+        if chosen.last().map(String::as_str) != Some(DONE) {
+            return false;
+        }
+        let mut table = Symbolic::new(&self.scene.objects);
+        for s in chosen {
+            if table.apply(s).is_err() {
+                return false;
+            }
+        }
+        preds.iter().all(|p| table.holds(p))
+    }
+}
+
+/// Why a suite cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum SuiteError {
+    /// The file cannot be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A line is not an episode.
+    #[error("{path}:{line}: {reason}")]
+    Line {
+        /// The file.
+        path: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// Most episodes a suite may hold.
+pub const MAX_EPISODES: usize = 10_000;
+
+/// Parses a suite: one JSON episode per non-blank line, ids unique, predicates valid,
+/// instructions of 1 to 1024 bytes.
+pub fn parse(path: &str, text: &str) -> Result<Vec<Episode>, SuiteError> {
+    let mut out: Vec<Episode> = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let bad = |reason: String| SuiteError::Line {
+            path: path.to_string(),
+            line: i + 1,
+            reason,
+        };
+        if line.trim().is_empty() {
+            continue;
+        }
+        let ep: Episode = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
+        let n = ep.instruction.trim().len();
+        if n == 0 || n > 1024 {
+            return Err(bad("the instruction must be 1 to 1024 bytes".into()));
+        }
+        if ep.scene.objects.is_empty() {
+            return Err(bad("the scene has no objects".into()));
+        }
+        ep.predicates().map_err(&bad)?;
+        if out.iter().any(|e| e.id == ep.id) {
+            return Err(bad(format!("id `{}` appears twice", ep.id)));
+        }
+        if out.len() >= MAX_EPISODES {
+            return Err(bad(format!("more than {MAX_EPISODES} episodes")));
+        }
+        out.push(ep);
+    }
+    if out.is_empty() {
+        return Err(SuiteError::Line {
+            path: path.to_string(),
+            line: 0,
+            reason: "no episodes".into(),
+        });
+    }
+    Ok(out)
+}
+
+/// Reads and parses a suite file.
+pub fn load(path: &str) -> Result<Vec<Episode>, SuiteError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SuiteError::Io {
+        path: path.to_string(),
+        source,
+    })?;
+    parse(path, &text)
+}
+
+/// How one episode went.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeResult {
+    /// The episode's id.
+    pub id: String,
+    /// Its category.
+    pub category: String,
+    /// The steps that ran to success, then "done" if the plan ended with it.
+    pub planned: Vec<String>,
+    /// Whether the planner refused (before any skill ran).
+    pub refused: bool,
+    /// The chosen steps make every predicate true on the symbolic table (for a refusal
+    /// episode: nothing ran).
+    pub planning_success: bool,
+    /// The predicates hold in the simulated world at the end (for a refusal episode:
+    /// nothing ran).
+    pub execution_success: bool,
+    /// Whether refusing (or not) was right.
+    pub refusal_correct: bool,
+    /// Skill steps run, failed ones included.
+    pub steps: usize,
+    /// Wall time of the episode.
+    pub seconds: f64,
+    /// How the plan ended, in words.
+    pub end: String,
+}
+
+/// Rates over a set of episodes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Episodes.
+    pub episodes: usize,
+    /// Share with planning success.
+    pub planning_success: f64,
+    /// Share with execution success.
+    pub execution_success: f64,
+    /// Share whose refusal decision was right.
+    pub refusal_accuracy: f64,
+    /// Mean skill steps run.
+    pub mean_steps: f64,
+    /// Mean wall time.
+    pub mean_seconds: f64,
+}
+
+/// The rates of `results` (zeros for none).
+pub fn summarise<'a>(results: impl IntoIterator<Item = &'a EpisodeResult>) -> Summary {
+    let r: Vec<&EpisodeResult> = results.into_iter().collect();
+    let n = r.len();
+    let share = |f: &dyn Fn(&EpisodeResult) -> bool| {
+        if n == 0 {
+            0.0
+        } else {
+            r.iter().filter(|e| f(e)).count() as f64 / n as f64
+        }
+    };
+    let mean = |f: &dyn Fn(&EpisodeResult) -> f64| {
+        if n == 0 {
+            0.0
+        } else {
+            r.iter().map(|e| f(e)).sum::<f64>() / n as f64
+        }
+    };
+    Summary {
+        episodes: n,
+        planning_success: share(&|e| e.planning_success),
+        execution_success: share(&|e| e.execution_success),
+        refusal_accuracy: share(&|e| e.refusal_correct),
+        mean_steps: mean(&|e| e.steps as f64),
+        mean_seconds: mean(&|e| e.seconds),
+    }
+}
+
+/// The categories of `results` in the generalisation ladder's order, others after.
+pub fn categories(results: &[EpisodeResult]) -> Vec<String> {
+    const LADDER: [&str; 7] = [
+        "seen",
+        "paraphrase",
+        "novel-combination",
+        "category",
+        "multi-step",
+        "spatial",
+        "infeasible",
+    ];
+    let mut out: Vec<String> = LADDER
+        .iter()
+        .filter(|c| results.iter().any(|r| r.category == **c))
+        .map(|c| c.to_string())
+        .collect();
+    for r in results {
+        if !out.contains(&r.category) {
+            out.push(r.category.clone());
+        }
+    }
+    out
+}
+
+/// A markdown table: one row per category, then overall.
+pub fn markdown(results: &[EpisodeResult]) -> String {
+    let mut md = String::from(
+        "| category | episodes | planning success | execution success | refusal accuracy | mean steps | mean s |\n|---|---|---|---|---|---|---|\n",
+    );
+    let row = |name: &str, s: &Summary| {
+        format!(
+            "| {name} | {} | {:.0}% | {:.0}% | {:.0}% | {:.1} | {:.1} |\n",
+            s.episodes,
+            100.0 * s.planning_success,
+            100.0 * s.execution_success,
+            100.0 * s.refusal_accuracy,
+            s.mean_steps,
+            s.mean_seconds
+        )
+    };
+    for c in categories(results) {
+        md.push_str(&row(
+            &c,
+            &summarise(results.iter().filter(|r| r.category == c)),
+        ));
+    }
+    md.push_str(&row("**overall**", &summarise(results)));
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LINE: &str = r#"{"id": "a", "category": "seen", "instruction": "put the red block in the green bowl", "scene": {"objects": ["red block", "green bowl"], "seed": 1}, "success": ["in(red block, green bowl)"]}"#;
+
+    fn steps(s: &[&str]) -> Vec<String> {
+        s.iter().map(|x| x.to_string()).collect()
+    }
+
+    #[test]
+    fn a_plan_is_judged_on_the_symbolic_table() {
+        let ep = &parse("s", LINE).unwrap()[0];
+        assert!(ep.planning_success(
+            &steps(&["pick up the red block", "place it in the green bowl", DONE]),
+            true
+        ));
+        // Not ended with done; the wrong bowl; an infeasible step.
+        assert!(!ep.planning_success(
+            &steps(&["pick up the red block", "place it in the green bowl"]),
+            true
+        ));
+        assert!(!ep.planning_success(&steps(&["pick up the red block", DONE]), true));
+        assert!(!ep.planning_success(&steps(&["place it in the green bowl", DONE]), true));
+    }
+
+    #[test]
+    fn a_refusal_succeeds_when_nothing_ran() {
+        let line = LINE.replace(
+            r#""success": ["in(red block, green bowl)"]"#,
+            r#""success": [], "expect": "refuse""#,
+        );
+        let ep = &parse("s", &line).unwrap()[0];
+        assert!(ep.expects_refusal());
+        assert!(ep.planning_success(&steps(&[DONE]), false));
+        assert!(!ep.planning_success(&steps(&["pick up the red block", DONE]), true));
+    }
+
+    fn result(category: &str, planned: bool, executed: bool) -> EpisodeResult {
+        EpisodeResult {
+            id: category.into(),
+            category: category.into(),
+            planned: Vec::new(),
+            refused: false,
+            planning_success: planned,
+            execution_success: executed,
+            refusal_correct: true,
+            steps: 2,
+            seconds: 1.0,
+            end: String::new(),
+        }
+    }
+
+    #[test]
+    fn summaries_count_shares_per_category() {
+        let r = vec![
+            result("paraphrase", true, false),
+            result("seen", true, true),
+            result("seen", false, false),
+            result("zzz", true, true),
+        ];
+        let s = summarise(&r);
+        assert_eq!(s.episodes, 4);
+        assert_eq!(s.planning_success, 0.75);
+        assert_eq!(s.execution_success, 0.5);
+        assert_eq!(categories(&r), ["seen", "paraphrase", "zzz"]);
+        let md = markdown(&r);
+        assert!(md.contains("| seen | 2 | 50% | 50% |"), "{md}");
+        assert!(md.contains("| **overall** | 4 | 75% | 50% |"), "{md}");
+        assert_eq!(summarise(&[]).planning_success, 0.0);
+    }
+
+    #[test]
+    fn bad_suites_say_where() {
+        for (text, want) in [
+            ("{", ":1:"),
+            ("", "no episodes"),
+            (&format!("{LINE}\n{LINE}"), "twice"),
+            (
+                &LINE.replace("in(red block, green bowl)", "in(x)"),
+                "two arguments",
+            ),
+            (
+                &LINE.replace("put the red block in the green bowl", " "),
+                "1 to 1024",
+            ),
+        ] {
+            let e = parse("s.jsonl", text).unwrap_err().to_string();
+            assert!(e.contains(want), "{e} lacks {want}");
+        }
+    }
+}

@@ -1,0 +1,305 @@
+//! The table as symbols: which block is held, which rests in which bowl, on which block
+//! or in which zone. Skill steps (`pick up the red block`, `place it in the green bowl`)
+//! apply to it, and success predicates are evaluated on it.
+//!
+//! Two uses: `eval`'s planning success (the chosen steps, applied to the starting scene,
+//! make every predicate true), and the planner's look-ahead before it moves anything
+//! (is every step of the plan the language model has in mind one the skills can do?).
+//! It reads only the step texts our skills' templates make; it never reads an
+//! instruction.
+
+use std::collections::BTreeMap;
+
+use sayzen_schemas::{ObjectKind, WorldState};
+use sayzen_sim::predicates::{Predicate, Zone};
+
+use crate::select::DONE;
+
+/// A step as the skills' templates spell it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Step {
+    /// `pick up the {block}`.
+    Pick(String),
+    /// `place it in the {bowl}`.
+    PlaceIn(String),
+    /// `place it on the {block}`.
+    PlaceOn(String),
+    /// `place it at the {zone} side`.
+    PlaceAt(Zone),
+    /// `done`.
+    Done,
+}
+
+impl Step {
+    /// Reads a skill text; `None` for a text no template makes.
+    pub fn parse(text: &str) -> Option<Step> {
+        let t = text.trim();
+        if t == DONE {
+            return Some(Step::Done);
+        }
+        if let Some(b) = t.strip_prefix("pick up the ") {
+            return Some(Step::Pick(b.to_string()));
+        }
+        if let Some(b) = t.strip_prefix("place it in the ") {
+            return Some(Step::PlaceIn(b.to_string()));
+        }
+        if let Some(z) = t
+            .strip_prefix("place it at the ")
+            .and_then(|z| z.strip_suffix(" side"))
+        {
+            return Zone::parse(z).map(Step::PlaceAt);
+        }
+        t.strip_prefix("place it on the ")
+            .map(|b| Step::PlaceOn(b.to_string()))
+    }
+}
+
+/// Where an object rests.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Rest {
+    /// On the table, where it started.
+    Table,
+    /// Inside a bowl.
+    In(String),
+    /// On top of a block.
+    On(String),
+    /// On the table, in a zone it was placed in.
+    At(Zone),
+}
+
+/// The symbolic table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Symbolic {
+    kinds: BTreeMap<String, ObjectKind>,
+    rest: BTreeMap<String, Rest>,
+    held: Option<String>,
+}
+
+/// Why a step cannot apply.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("`{step}`: {reason}")]
+pub struct Infeasible {
+    /// The step text.
+    pub step: String,
+    /// Why not.
+    pub reason: String,
+}
+
+impl Symbolic {
+    /// A table with `objects` (`red block`, `green bowl`: the kind is the last word),
+    /// everything resting where it started, nothing held.
+    pub fn new(objects: &[String]) -> Symbolic {
+        let kinds = objects
+            .iter()
+            .map(|o| {
+                let kind = if o.ends_with("bowl") {
+                    ObjectKind::Bowl
+                } else {
+                    ObjectKind::Block
+                };
+                (o.clone(), kind)
+            })
+            .collect();
+        let rest = objects.iter().map(|o| (o.clone(), Rest::Table)).collect();
+        Symbolic {
+            kinds,
+            rest,
+            held: None,
+        }
+    }
+
+    /// The table of a world state: its objects, and which one the gripper holds.
+    pub fn from_state(state: &WorldState) -> Symbolic {
+        let names: Vec<String> = state.objects.iter().map(|o| o.name.clone()).collect();
+        let mut s = Symbolic::new(&names);
+        for o in &state.objects {
+            s.kinds.insert(o.name.clone(), o.kind);
+        }
+        if let Some(h) = state.held.as_ref().filter(|h| s.kinds.contains_key(*h)) {
+            s.rest.remove(h);
+            s.held = Some(h.clone());
+        }
+        s
+    }
+
+    /// The held block, if any.
+    pub fn held(&self) -> Option<&str> {
+        self.held.as_deref()
+    }
+
+    fn kind(&self, name: &str) -> Option<ObjectKind> {
+        self.kinds.get(name).copied()
+    }
+
+    /// Whether nothing rests on `block`.
+    fn clear(&self, block: &str) -> bool {
+        !self
+            .rest
+            .values()
+            .any(|r| matches!(r, Rest::On(b) if b == block))
+    }
+
+    /// Why `step` cannot apply now, or `Ok` with what it is.
+    pub fn check(&self, text: &str) -> Result<Step, Infeasible> {
+        let no = |reason: &str| Infeasible {
+            step: text.to_string(),
+            reason: reason.to_string(),
+        };
+        let step = Step::parse(text).ok_or_else(|| no("no skill template makes this text"))?;
+        match &step {
+            Step::Done => {}
+            Step::Pick(b) => {
+                if self.kind(b) != Some(ObjectKind::Block) {
+                    return Err(no("no such block on the table"));
+                }
+                if self.held.is_some() {
+                    return Err(no("the gripper already holds a block"));
+                }
+                if !self.clear(b) {
+                    return Err(no("another block rests on it"));
+                }
+            }
+            Step::PlaceIn(_) | Step::PlaceOn(_) | Step::PlaceAt(_) if self.held.is_none() => {
+                return Err(no("the gripper holds nothing"));
+            }
+            Step::PlaceIn(b) => {
+                if self.kind(b) != Some(ObjectKind::Bowl) {
+                    return Err(no("no such bowl on the table"));
+                }
+            }
+            Step::PlaceOn(b) => {
+                if self.kind(b) != Some(ObjectKind::Block) {
+                    return Err(no("no such block on the table"));
+                }
+                if self.held.as_deref() == Some(b.as_str()) {
+                    return Err(no("that is the held block"));
+                }
+                if !self.clear(b) {
+                    return Err(no("another block rests on it"));
+                }
+            }
+            Step::PlaceAt(_) => {}
+        }
+        Ok(step)
+    }
+
+    /// Applies `text`: a pick makes the block held, a place puts the held block where it
+    /// says. An infeasible step changes nothing.
+    pub fn apply(&mut self, text: &str) -> Result<(), Infeasible> {
+        let step = self.check(text)?;
+        match step {
+            Step::Done => {}
+            Step::Pick(b) => {
+                self.rest.remove(&b);
+                self.held = Some(b);
+            }
+            Step::PlaceIn(_) | Step::PlaceOn(_) | Step::PlaceAt(_) => {
+                if let Some(h) = self.held.take() {
+                    let r = match step {
+                        Step::PlaceIn(b) => Rest::In(b),
+                        Step::PlaceOn(b) => Rest::On(b),
+                        Step::PlaceAt(z) => Rest::At(z),
+                        _ => Rest::Table,
+                    };
+                    self.rest.insert(h, r);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether `p` holds. `at` holds only for a block placed in that zone (where a
+    /// block started is not known symbolically).
+    pub fn holds(&self, p: &Predicate) -> bool {
+        let rest = |a: &str| self.rest.get(a);
+        match p {
+            Predicate::In(a, b) => rest(a) == Some(&Rest::In(b.clone())),
+            Predicate::On(a, b) => rest(a) == Some(&Rest::On(b.clone())),
+            Predicate::Held(a) => self.held.as_deref() == Some(a.as_str()),
+            Predicate::At(a, z) => rest(a) == Some(&Rest::At(*z)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table() -> Symbolic {
+        Symbolic::new(&["red block".into(), "blue block".into(), "green bowl".into()])
+    }
+
+    fn pred(s: &str) -> Predicate {
+        Predicate::parse(s).unwrap()
+    }
+
+    #[test]
+    fn steps_parse_from_the_templates() {
+        assert_eq!(
+            Step::parse("pick up the red block"),
+            Some(Step::Pick("red block".into()))
+        );
+        assert_eq!(
+            Step::parse("place it at the left side"),
+            Some(Step::PlaceAt(Zone::Left))
+        );
+        assert_eq!(Step::parse("place it at the moon side"), None);
+        assert_eq!(Step::parse("done"), Some(Step::Done));
+        assert_eq!(Step::parse("make coffee"), None);
+    }
+
+    #[test]
+    fn a_pick_and_a_place_make_the_predicates_true() {
+        let mut t = table();
+        assert!(!t.holds(&pred("in(red block, green bowl)")));
+        t.apply("pick up the red block").unwrap();
+        assert!(t.holds(&pred("held(red block)")));
+        t.apply("place it in the green bowl").unwrap();
+        assert!(t.holds(&pred("in(red block, green bowl)")));
+        assert!(!t.holds(&pred("held(red block)")));
+        t.apply("pick up the blue block").unwrap();
+        t.apply("place it at the left side").unwrap();
+        assert!(t.holds(&pred("at(blue block, left)")));
+        assert!(!t.holds(&pred("at(blue block, right)")));
+    }
+
+    #[test]
+    fn infeasible_steps_change_nothing() {
+        let mut t = table();
+        let before = t.clone();
+        for s in [
+            "place it in the green bowl",
+            "pick up the purple block",
+            "pick up the green bowl",
+            "fly",
+        ] {
+            assert!(t.apply(s).is_err(), "{s}");
+            assert_eq!(t, before);
+        }
+        t.apply("pick up the red block").unwrap();
+        assert!(t.apply("pick up the blue block").is_err());
+        assert!(t.apply("place it on the red block").is_err());
+        assert!(t.apply("place it in the red bowl").is_err());
+        t.apply("place it on the blue block").unwrap();
+        assert!(t.holds(&pred("on(red block, blue block)")));
+        // The blue block is covered now.
+        assert!(t.apply("pick up the blue block").is_err());
+    }
+
+    #[test]
+    fn a_held_block_in_the_state_is_held() {
+        let state = WorldState {
+            objects: vec![sayzen_schemas::ObjectState {
+                name: "red block".into(),
+                kind: ObjectKind::Block,
+                color: "red".into(),
+                pose: Default::default(),
+            }],
+            held: Some("red block".into()),
+            ..Default::default()
+        };
+        let t = Symbolic::from_state(&state);
+        assert_eq!(t.held(), Some("red block"));
+        assert!(t.check("place it at the middle side").is_ok());
+    }
+}
