@@ -8,11 +8,10 @@ use anyhow::{anyhow, Result};
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::LookaheadConfig;
 use sayzen_planner::prompt::PREAMBLE;
-use sayzen_planner::select::{Normalise, SelectConfig, DONE};
-use sayzen_planner::suite::{self, EpisodeResult};
+use sayzen_planner::select::{Normalise, SelectConfig};
+use sayzen_planner::suite;
 use sayzen_schemas::{
-    EpisodeSpec, Header, Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, SceneSpec,
-    WorldState,
+    EpisodeSpec, Header, Keys, PlanEvent, PlanEventKind, PlanState, SceneSpec, WorldState,
 };
 use sayzen_sim::Predicate;
 
@@ -82,11 +81,7 @@ impl PlannerArgs {
 
 /// Checks an instruction from the command line.
 fn check_text(instruction: &str) -> Result<&str> {
-    let text = instruction.trim();
-    if text.is_empty() || text.len() > 1024 {
-        return Err(usage("the instruction must be 1 to 1024 bytes"));
-    }
-    Ok(text)
+    sayzen_planner::prompt::check_instruction(instruction).map_err(usage)
 }
 
 fn check_predicates(success: &[String]) -> Result<()> {
@@ -226,50 +221,6 @@ pub async fn run(
     Ok(if succeeded { EXIT_OK } else { EXIT_FAILED })
 }
 
-/// The steps of a plan that ran to success, then "done" if it ended with it.
-pub fn planned_steps(status: &PlanStatus) -> Vec<String> {
-    status
-        .steps
-        .iter()
-        .filter(|s| s.outcome == Some(Outcome::Succeeded) || s.text == DONE)
-        .map(|s| s.text.clone())
-        .collect()
-}
-
-/// One episode's result from its plan's end and the world's.
-pub fn judge(
-    ep: &suite::Episode,
-    status: &PlanStatus,
-    world: &WorldState,
-    seconds: f64,
-) -> EpisodeResult {
-    let planned = planned_steps(status);
-    let ran = status.steps.iter().filter(|s| s.goal_id.is_some()).count();
-    let refused = ran == 0
-        && matches!(&status.state, PlanState::Failed { reason } if reason.starts_with("refused"));
-    let preds = ep.predicates().unwrap_or_default();
-    let execution_success = if ep.expects_refusal() {
-        ran == 0
-    } else {
-        status.state == PlanState::Succeeded && preds.iter().all(|p| p.holds(world))
-    };
-    EpisodeResult {
-        id: ep.id.clone(),
-        category: ep.category.clone(),
-        planning_success: ep.planning_success(&planned, ran > 0),
-        planned,
-        refused,
-        execution_success,
-        refusal_correct: refused == ep.expects_refusal(),
-        steps: ran,
-        seconds,
-        end: match &status.state {
-            PlanState::Failed { reason } => format!("failed: {reason}"),
-            s => format!("{s:?}").to_lowercase(),
-        },
-    }
-}
-
 /// `sayzen eval`.
 #[allow(clippy::too_many_arguments)]
 pub async fn eval(
@@ -321,7 +272,7 @@ pub async fn eval(
             .await?;
             let world: WorldState =
                 bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
-            let r = judge(ep, &status, &world, t.elapsed().as_secs_f64());
+            let r = ep.judge(&status, &world, t.elapsed().as_secs_f64());
             eprintln!(
                 "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
                 r.id,
@@ -340,12 +291,10 @@ pub async fn eval(
     let _ = session.close().await;
     let results = outcome?;
     let overall = suite::summarise(&results);
-    let categories: serde_json::Map<String, serde_json::Value> = suite::categories(&results)
-        .into_iter()
-        .map(|c| {
-            let s = suite::summarise(results.iter().filter(|r| r.category == c));
-            (c, serde_json::to_value(s).unwrap_or_default())
-        })
+    let per_category = suite::by_category(&results);
+    let categories: serde_json::Map<String, serde_json::Value> = per_category
+        .iter()
+        .map(|(c, s)| (c.clone(), serde_json::to_value(s).unwrap_or_default()))
         .collect();
     let mode = if cfg.affordances {
         "llm × affordance"
@@ -378,22 +327,13 @@ pub async fn eval(
                 planner.normalise
             ),
         )?;
-        let cats = suite::categories(&results);
-        let rate = |f: fn(&EpisodeResult) -> bool| -> Vec<f64> {
-            cats.iter()
-                .map(|c| {
-                    let r: Vec<&EpisodeResult> =
-                        results.iter().filter(|r| &r.category == c).collect();
-                    r.iter().filter(|e| f(e)).count() as f64 / r.len().max(1) as f64
-                })
-                .collect()
-        };
+        let rate = |f: fn(&suite::Summary) -> f64| per_category.iter().map(|(_, s)| f(s)).collect();
         sayzen_skills::plot::write_bars_png(
             &dir.join("eval.png"),
-            cats.len(),
+            per_category.len(),
             &[
-                ([60, 110, 200], rate(|e| e.planning_success)),
-                ([230, 140, 40], rate(|e| e.execution_success)),
+                ([60, 110, 200], rate(|s| s.planning_success)),
+                ([230, 140, 40], rate(|s| s.execution_success)),
             ],
         )?;
     }

@@ -22,7 +22,7 @@ use sayzen_planner::llm::StepScorer;
 use sayzen_planner::lookahead::{look_ahead, LookaheadConfig};
 use sayzen_planner::prompt::{self, Candidate};
 use sayzen_planner::select::{
-    candidate_inputs, score_table, Command, Event, Plan, SelectConfig, DONE,
+    candidate_inputs, rule_out_done, score_table, Command, Event, Plan, SelectConfig, DONE,
 };
 use sayzen_planner::symbolic::Symbolic;
 use sayzen_schemas::{
@@ -31,7 +31,7 @@ use sayzen_schemas::{
     Stamper, WorldState,
 };
 use sayzen_sim::predicates::Predicate;
-use tokio::sync::{mpsc, watch, Notify};
+use tokio::sync::{watch, Notify};
 use zenoh::Session;
 
 use crate::bus::{self, now_ns, Counters};
@@ -73,6 +73,23 @@ impl Default for PlannerConfig {
 /// The language model, shared with the blocking pool.
 pub type SharedScorer = Arc<Mutex<StepScorer>>;
 
+/// Runs `f` on the language model, on the blocking pool.
+async fn with_scorer<T: Send + 'static>(
+    scorer: &SharedScorer,
+    f: impl FnOnce(&mut StepScorer) -> std::result::Result<T, sayzen_planner::llm::LlmError>
+        + Send
+        + 'static,
+) -> Result<T> {
+    let scorer = Arc::clone(scorer);
+    tokio::task::spawn_blocking(move || {
+        let mut s = scorer
+            .lock()
+            .map_err(|_| anyhow!("the language model lock is poisoned"))?;
+        f(&mut s).map_err(|e| anyhow!("{e}"))
+    })
+    .await?
+}
+
 /// Scores `texts` after `history` on the blocking pool.
 async fn llm_scores(
     scorer: &SharedScorer,
@@ -80,20 +97,8 @@ async fn llm_scores(
     history: &[String],
     texts: &[String],
 ) -> Result<Vec<sayzen_planner::llm::CandidateLp>> {
-    let (scorer, instruction, history, texts) = (
-        Arc::clone(scorer),
-        instruction.to_string(),
-        history.to_vec(),
-        texts.to_vec(),
-    );
-    tokio::task::spawn_blocking(move || {
-        let mut s = scorer
-            .lock()
-            .map_err(|_| anyhow!("the language model lock is poisoned"))?;
-        s.step(&instruction, &history, &texts)
-            .map_err(|e| anyhow!("{e}"))
-    })
-    .await?
+    let (instruction, history, texts) = (instruction.to_string(), history.to_vec(), texts.to_vec());
+    with_scorer(scorer, move |s| s.step(&instruction, &history, &texts)).await
 }
 
 /// Each candidate's affordance from the skill that would run it (1 for "done").
@@ -198,20 +203,13 @@ pub async fn run_plan(
                 let refusal = match (&cfg.lookahead, looked_ahead) {
                     (Some(la), false) => {
                         looked_ahead = true;
-                        let ahead = {
-                            let (scorer, la, texts) =
-                                (Arc::clone(scorer), la.clone(), texts.clone());
-                            let (instruction, table) =
-                                (instruction.to_string(), Symbolic::from_state(&state));
-                            tokio::task::spawn_blocking(move || {
-                                let mut s = scorer
-                                    .lock()
-                                    .map_err(|_| anyhow!("the language model lock is poisoned"))?;
-                                look_ahead(&table, &texts, &la, |h, t| s.step(&instruction, h, t))
-                                    .map_err(|e| anyhow!("{e}"))
-                            })
-                            .await??
-                        };
+                        let (la, texts) = (la.clone(), texts.clone());
+                        let (instruction, table) =
+                            (instruction.to_string(), Symbolic::from_state(&state));
+                        let ahead = with_scorer(scorer, move |s| {
+                            look_ahead(&table, &texts, &la, |h, t| s.step(&instruction, h, t))
+                        })
+                        .await?;
                         tracing::info!(
                             "plan {plan_id}: look-ahead {:?}{}",
                             ahead
@@ -239,12 +237,8 @@ pub async fn run_plan(
                         };
                         let lp = llm_scores(scorer, instruction, &history, &texts).await?;
                         let mut inputs = candidate_inputs(texts, &lp, &afford);
-                        // Whether to refuse is the look-ahead's call: once it has let
-                        // the plan go ahead, "done" is no first step.
                         if cfg.lookahead.is_some() && plan.steps().is_empty() {
-                            for c in inputs.iter_mut().filter(|c| c.text == DONE) {
-                                c.affordance = 0.0;
-                            }
+                            rule_out_done(&mut inputs);
                         }
                         last = candidates;
                         let table: Vec<ScoredCandidate> =
@@ -335,13 +329,7 @@ pub async fn run_plan(
 
 /// Checks an instruction as it arrives: its text, its predicates.
 pub fn check_instruction(ins: &Instruction) -> std::result::Result<Vec<Predicate>, String> {
-    let n = ins.text.trim().len();
-    if n == 0 {
-        return Err("the instruction is empty".into());
-    }
-    if n > 1024 {
-        return Err(format!("the instruction is {n} bytes; at most 1024"));
-    }
+    prompt::check_instruction(&ins.text)?;
     ins.success
         .iter()
         .map(|p| Predicate::parse(p).map_err(|e| e.to_string()))
@@ -430,7 +418,6 @@ pub async fn serve(
     let stem: String = zid.chars().take(6).collect();
 
     // The runner: one plan at a time, in order.
-    let (done_tx, mut done_rx) = mpsc::channel::<()>(1);
     let mut stamper = Stamper::new("planner");
     let runner = {
         let (session, keys, book, wake, mut shutdown) = (
@@ -496,7 +483,6 @@ pub async fn serve(
                     b.running = None;
                 }
             }
-            drop(done_tx);
         })
     };
 
@@ -585,6 +571,5 @@ pub async fn serve(
         }
     }
     let _ = runner.await;
-    let _ = done_rx.recv().await;
     Ok(())
 }

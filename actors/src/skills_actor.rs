@@ -13,9 +13,9 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use sayzen_schemas::{
-    decode, encode, Action, AffordanceReply, AffordanceRequest, ArgKind, CancelRequest, GoalReply,
-    Header, Keys, ObjectKind, Observation, Outcome, SkillFeedback, SkillGoal, SkillResult,
-    SkillSpec, Stamper, WorldState,
+    decode, encode, Action, AffordanceReply, AffordanceRequest, CancelRequest, GoalReply, Header,
+    Keys, ObjectKind, Observation, Outcome, SkillFeedback, SkillGoal, SkillResult, SkillSpec,
+    Stamper, WorldState,
 };
 use sayzen_sim::experts::{Expert, Step, Task};
 use sayzen_skills::encoder::Encoder;
@@ -48,24 +48,8 @@ pub enum Driver {
     },
 }
 
-/// The language templates of a skill.
-pub fn spec(skill: &str) -> Option<(Vec<String>, Vec<ArgKind>)> {
-    let t = |v: &[(&str, ArgKind)]| {
-        (
-            v.iter().map(|(s, _)| s.to_string()).collect(),
-            v.iter().map(|(_, a)| *a).collect(),
-        )
-    };
-    match skill {
-        "pick" => Some(t(&[("pick up the {}", ArgKind::Block)])),
-        "place" => Some(t(&[
-            ("place it in the {}", ArgKind::Bowl),
-            ("place it on the {}", ArgKind::Block),
-            ("place it at the {} side", ArgKind::Zone),
-        ])),
-        _ => None,
-    }
-}
+/// The language templates of a skill (`sayzen_sim::experts::templates`).
+pub use sayzen_sim::experts::templates as spec;
 
 fn skill_of(task: &Task) -> &'static str {
     match task {

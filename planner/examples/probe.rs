@@ -8,7 +8,7 @@ use sayzen_planner::lookahead::{look_ahead, LookaheadConfig};
 use sayzen_planner::prompt::{self, PREAMBLE};
 use sayzen_planner::select::Normalise;
 use sayzen_planner::symbolic::Symbolic;
-use sayzen_schemas::{ArgKind, ObjectKind, ObjectState, SkillSpec, WorldState};
+use sayzen_schemas::{ObjectKind, ObjectState, SkillSpec, WorldState};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -21,24 +21,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         _ => Normalise::Mean,
     };
     let mut scorer = StepScorer::new(Llm::load(std::path::Path::new(model))?, PREAMBLE)?;
-    let skills = vec![
-        SkillSpec {
-            name: "pick".into(),
-            templates: vec!["pick up the {}".into()],
-            args: vec![ArgKind::Block],
-            ..Default::default()
-        },
-        SkillSpec {
-            name: "place".into(),
-            templates: vec![
-                "place it in the {}".into(),
-                "place it on the {}".into(),
-                "place it at the {} side".into(),
-            ],
-            args: vec![ArgKind::Bowl, ArgKind::Block, ArgKind::Zone],
-            ..Default::default()
-        },
-    ];
+    // The skills' own templates, as the skill actors describe them.
+    let skills: Vec<SkillSpec> = ["pick", "place"]
+        .iter()
+        .filter_map(|name| {
+            let (templates, args) = sayzen_sim::experts::templates(name)?;
+            Some(SkillSpec {
+                name: name.to_string(),
+                templates,
+                args,
+                ..Default::default()
+            })
+        })
+        .collect();
     let cfg = LookaheadConfig {
         normalise,
         refuse_gap: f64::INFINITY,

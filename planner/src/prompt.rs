@@ -30,6 +30,22 @@ Human: fly to the moon
 Robot: 1. done.
 ";
 
+/// The longest instruction a planner takes, in bytes.
+pub const MAX_INSTRUCTION: usize = 1024;
+
+/// The instruction without surrounding blanks, or why it cannot be planned (empty, or
+/// longer than [`MAX_INSTRUCTION`]).
+pub fn check_instruction(text: &str) -> Result<&str, String> {
+    let t = text.trim();
+    if t.is_empty() || t.len() > MAX_INSTRUCTION {
+        return Err(format!(
+            "the instruction must be 1 to {MAX_INSTRUCTION} bytes (it is {})",
+            t.len()
+        ));
+    }
+    Ok(t)
+}
+
 /// A candidate step: which skill runs it and its text.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Candidate {
@@ -164,6 +180,13 @@ mod tests {
         assert_eq!(c[0].skill, "pick");
         assert_eq!(c[2].skill, "place");
         assert_eq!(c.last().map(|c| c.skill.as_str()), Some(""));
+    }
+
+    #[test]
+    fn instructions_are_trimmed_and_bounded() {
+        assert_eq!(check_instruction("  lift it \n"), Ok("lift it"));
+        assert!(check_instruction(" \t").is_err());
+        assert!(check_instruction(&"a".repeat(MAX_INSTRUCTION + 1)).is_err());
     }
 
     #[test]

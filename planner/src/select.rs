@@ -91,6 +91,15 @@ pub fn candidate_inputs(
         .collect()
 }
 
+/// Rules "done" out of a step (affordance 0). Whether to refuse an instruction is the
+/// look-ahead's call ([`crate::lookahead`]): once it has let a plan go ahead, "done" is
+/// no first step.
+pub fn rule_out_done(inputs: &mut [CandidateInput]) {
+    for c in inputs.iter_mut().filter(|c| c.text == DONE) {
+        c.affordance = 0.0;
+    }
+}
+
 /// The score table of one step, in candidate order.
 pub fn score_table(inputs: &[CandidateInput], normalise: Normalise) -> Vec<ScoredCandidate> {
     let logits: Vec<f64> = inputs
@@ -414,6 +423,17 @@ mod tests {
         plan.handle(Event::StepFinished(Outcome::Succeeded))
             .unwrap();
         assert!(plan.handle(Event::Refuse("late".into())).is_err());
+    }
+
+    #[test]
+    fn done_can_be_ruled_out() {
+        let mut i = vec![
+            input("pick up the red block", -3.0, 5, 1.0),
+            input(DONE, -1.0, 1, 1.0),
+        ];
+        rule_out_done(&mut i);
+        assert_eq!(i[0].affordance, 1.0);
+        assert_eq!(best(&score_table(&i, Normalise::Sum)), Some(0));
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! Evaluation suites (JSON Lines, DESIGN.md): one episode per line, and how a plan is
 //! judged against it symbolically.
 
-use sayzen_schemas::SceneSpec;
+use sayzen_schemas::{Outcome, PlanState, PlanStatus, SceneSpec, WorldState};
 use sayzen_sim::predicates::Predicate;
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +42,35 @@ impl Episode {
             .collect()
     }
 
+    /// How the episode went, from its plan's final status and the world at the end.
+    pub fn judge(&self, status: &PlanStatus, world: &WorldState, seconds: f64) -> EpisodeResult {
+        let planned = planned_steps(status);
+        let ran = status.steps.iter().filter(|s| s.goal_id.is_some()).count();
+        let refused = ran == 0
+            && matches!(&status.state, PlanState::Failed { reason } if reason.starts_with("refused"));
+        let preds = self.predicates().unwrap_or_default();
+        let execution_success = if self.expects_refusal() {
+            ran == 0
+        } else {
+            status.state == PlanState::Succeeded && preds.iter().all(|p| p.holds(world))
+        };
+        EpisodeResult {
+            id: self.id.clone(),
+            category: self.category.clone(),
+            planning_success: self.planning_success(&planned, ran > 0),
+            planned,
+            refused,
+            execution_success,
+            refusal_correct: refused == self.expects_refusal(),
+            steps: ran,
+            seconds,
+            end: match &status.state {
+                PlanState::Failed { reason } => format!("failed: {reason}"),
+                s => format!("{s:?}").to_lowercase(),
+            },
+        }
+    }
+
     /// Planning success: for a refusal episode, that no skill ran; otherwise that the
     /// steps chosen (in order, "done" last), applied to the starting scene, make every
     /// predicate true. A step that failed when carried out is in `chosen` only if it was
@@ -65,6 +94,16 @@ impl Episode {
         }
         preds.iter().all(|p| table.holds(p))
     }
+}
+
+/// The steps of a plan that ran to success, then "done" if it ended with it.
+pub fn planned_steps(status: &PlanStatus) -> Vec<String> {
+    status
+        .steps
+        .iter()
+        .filter(|s| s.outcome == Some(Outcome::Succeeded) || s.text == DONE)
+        .map(|s| s.text.clone())
+        .collect()
 }
 
 /// Why a suite cannot be read.
@@ -107,10 +146,7 @@ pub fn parse(path: &str, text: &str) -> Result<Vec<Episode>, SuiteError> {
             continue;
         }
         let ep: Episode = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
-        let n = ep.instruction.trim().len();
-        if n == 0 || n > 1024 {
-            return Err(bad("the instruction must be 1 to 1024 bytes".into()));
-        }
+        crate::prompt::check_instruction(&ep.instruction).map_err(&bad)?;
         if ep.scene.objects.is_empty() {
             return Err(bad("the scene has no objects".into()));
         }
@@ -238,6 +274,17 @@ pub fn categories(results: &[EpisodeResult]) -> Vec<String> {
     out
 }
 
+/// The summary of each category, in [`categories`]' order.
+pub fn by_category(results: &[EpisodeResult]) -> Vec<(String, Summary)> {
+    categories(results)
+        .into_iter()
+        .map(|c| {
+            let s = summarise(results.iter().filter(|r| r.category == c));
+            (c, s)
+        })
+        .collect()
+}
+
 /// A markdown table: one row per category, then overall.
 pub fn markdown(results: &[EpisodeResult]) -> String {
     let mut md = String::from(
@@ -254,11 +301,8 @@ pub fn markdown(results: &[EpisodeResult]) -> String {
             s.mean_seconds
         )
     };
-    for c in categories(results) {
-        md.push_str(&row(
-            &c,
-            &summarise(results.iter().filter(|r| r.category == c)),
-        ));
+    for (c, s) in by_category(results) {
+        md.push_str(&row(&c, &s));
     }
     md.push_str(&row("**overall**", &summarise(results)));
     md

@@ -11,46 +11,28 @@
 use std::collections::BTreeMap;
 
 use sayzen_schemas::{ObjectKind, WorldState};
+use sayzen_sim::experts::Task;
 use sayzen_sim::predicates::{Predicate, Zone};
 
 use crate::select::DONE;
 
-/// A step as the skills' templates spell it.
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// A step: a skill task (`sayzen_sim`'s [`Task`], which reads the skills' own texts),
+/// or "done".
+#[derive(Clone, Debug, PartialEq)]
 pub enum Step {
-    /// `pick up the {block}`.
-    Pick(String),
-    /// `place it in the {bowl}`.
-    PlaceIn(String),
-    /// `place it on the {block}`.
-    PlaceOn(String),
-    /// `place it at the {zone} side`.
-    PlaceAt(Zone),
+    /// A skill's task.
+    Task(Task),
     /// `done`.
     Done,
 }
 
 impl Step {
-    /// Reads a skill text; `None` for a text no template makes.
+    /// Reads a skill text or "done"; `None` for a text no template makes.
     pub fn parse(text: &str) -> Option<Step> {
-        let t = text.trim();
-        if t == DONE {
+        if text.trim() == DONE {
             return Some(Step::Done);
         }
-        if let Some(b) = t.strip_prefix("pick up the ") {
-            return Some(Step::Pick(b.to_string()));
-        }
-        if let Some(b) = t.strip_prefix("place it in the ") {
-            return Some(Step::PlaceIn(b.to_string()));
-        }
-        if let Some(z) = t
-            .strip_prefix("place it at the ")
-            .and_then(|z| z.strip_suffix(" side"))
-        {
-            return Zone::parse(z).map(Step::PlaceAt);
-        }
-        t.strip_prefix("place it on the ")
-            .map(|b| Step::PlaceOn(b.to_string()))
+        Task::parse(text).map(Step::Task)
     }
 }
 
@@ -146,9 +128,11 @@ impl Symbolic {
             reason: reason.to_string(),
         };
         let step = Step::parse(text).ok_or_else(|| no("no skill template makes this text"))?;
-        match &step {
-            Step::Done => {}
-            Step::Pick(b) => {
+        let Step::Task(task) = &step else {
+            return Ok(step);
+        };
+        match task {
+            Task::Pick(b) => {
                 if self.kind(b) != Some(ObjectKind::Block) {
                     return Err(no("no such block on the table"));
                 }
@@ -159,15 +143,15 @@ impl Symbolic {
                     return Err(no("another block rests on it"));
                 }
             }
-            Step::PlaceIn(_) | Step::PlaceOn(_) | Step::PlaceAt(_) if self.held.is_none() => {
+            Task::PlaceIn(_) | Task::PlaceOn(_) | Task::PlaceAt(_) if self.held.is_none() => {
                 return Err(no("the gripper holds nothing"));
             }
-            Step::PlaceIn(b) => {
+            Task::PlaceIn(b) => {
                 if self.kind(b) != Some(ObjectKind::Bowl) {
                     return Err(no("no such bowl on the table"));
                 }
             }
-            Step::PlaceOn(b) => {
+            Task::PlaceOn(b) => {
                 if self.kind(b) != Some(ObjectKind::Block) {
                     return Err(no("no such block on the table"));
                 }
@@ -178,7 +162,7 @@ impl Symbolic {
                     return Err(no("another block rests on it"));
                 }
             }
-            Step::PlaceAt(_) => {}
+            Task::PlaceAt(_) => {}
         }
         Ok(step)
     }
@@ -186,24 +170,20 @@ impl Symbolic {
     /// Applies `text`: a pick makes the block held, a place puts the held block where it
     /// says. An infeasible step changes nothing.
     pub fn apply(&mut self, text: &str) -> Result<(), Infeasible> {
-        let step = self.check(text)?;
-        match step {
-            Step::Done => {}
-            Step::Pick(b) => {
+        let rest = match self.check(text)? {
+            Step::Done => return Ok(()),
+            Step::Task(Task::Pick(b)) => {
                 self.rest.remove(&b);
                 self.held = Some(b);
+                return Ok(());
             }
-            Step::PlaceIn(_) | Step::PlaceOn(_) | Step::PlaceAt(_) => {
-                if let Some(h) = self.held.take() {
-                    let r = match step {
-                        Step::PlaceIn(b) => Rest::In(b),
-                        Step::PlaceOn(b) => Rest::On(b),
-                        Step::PlaceAt(z) => Rest::At(z),
-                        _ => Rest::Table,
-                    };
-                    self.rest.insert(h, r);
-                }
-            }
+            Step::Task(Task::PlaceIn(b)) => Rest::In(b),
+            Step::Task(Task::PlaceOn(b)) => Rest::On(b),
+            Step::Task(Task::PlaceAt(z)) => Rest::At(z),
+        };
+        // `check` made sure a block is held.
+        if let Some(h) = self.held.take() {
+            self.rest.insert(h, rest);
         }
         Ok(())
     }
@@ -237,11 +217,11 @@ mod tests {
     fn steps_parse_from_the_templates() {
         assert_eq!(
             Step::parse("pick up the red block"),
-            Some(Step::Pick("red block".into()))
+            Some(Step::Task(Task::Pick("red block".into())))
         );
         assert_eq!(
             Step::parse("place it at the left side"),
-            Some(Step::PlaceAt(Zone::Left))
+            Some(Step::Task(Task::PlaceAt(Zone::Left)))
         );
         assert_eq!(Step::parse("place it at the moon side"), None);
         assert_eq!(Step::parse("done"), Some(Step::Done));

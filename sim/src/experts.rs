@@ -5,7 +5,7 @@
 use nalgebra::Vector3;
 use rand::{seq::SliceRandom, Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sayzen_schemas::{Action, Header, ObjectKind, SceneSpec, WorldState};
+use sayzen_schemas::{Action, ArgKind, Header, ObjectKind, SceneSpec, WorldState};
 
 use crate::convert::msg_to_pose;
 use crate::predicates::{Predicate, Zone, ZONES};
@@ -19,6 +19,26 @@ const TRAVEL_Z: f64 = 0.15;
 const APPROACH_TOLERANCE: f64 = 0.012;
 /// Tick budget of one expert run.
 pub const TICK_BUDGET: u32 = 150;
+
+/// The language templates of a skill, with each one's argument kind: what
+/// [`Task::parse`] reads and [`Task::text`] writes. `None` for an unknown skill.
+pub fn templates(skill: &str) -> Option<(Vec<String>, Vec<ArgKind>)> {
+    let t = |v: &[(&str, ArgKind)]| {
+        (
+            v.iter().map(|(s, _)| s.to_string()).collect(),
+            v.iter().map(|(_, a)| *a).collect(),
+        )
+    };
+    match skill {
+        "pick" => Some(t(&[("pick up the {}", ArgKind::Block)])),
+        "place" => Some(t(&[
+            ("place it in the {}", ArgKind::Bowl),
+            ("place it on the {}", ArgKind::Block),
+            ("place it at the {} side", ArgKind::Zone),
+        ])),
+        _ => None,
+    }
+}
 
 /// What an expert is asked to do.
 #[derive(Clone, Debug, PartialEq)]
