@@ -973,10 +973,7 @@ async fn demo_steps(
     block: &str,
     bowl: &str,
 ) -> Result<(Vec<StepReport>, bool)> {
-    let spec = EpisodeSpec {
-        header: Header::new("demo"),
-        scene: scene.clone(),
-    };
+    let spec = EpisodeSpec::request(Header::new("demo"), scene.clone());
     let _: WorldState =
         bus::request(session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
     eprintln!("scene: {}", scene.objects.join(", "));

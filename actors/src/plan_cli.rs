@@ -11,7 +11,7 @@ use sayzen_planner::prompt::PREAMBLE;
 use sayzen_planner::select::{Normalise, SelectConfig};
 use sayzen_planner::suite;
 use sayzen_schemas::{
-    EpisodeSpec, Header, Keys, PlanEvent, PlanEventKind, PlanState, SceneSpec, WorldState,
+    EpisodeSpec, Header, Keys, PlanEvent, ScoringInfo, PlanEventKind, PlanState, SceneSpec, WorldState,
 };
 use sayzen_sim::Predicate;
 
@@ -61,21 +61,35 @@ impl PlannerArgs {
             },
             lookahead,
             affordances: !self.llm_only,
+            scoring: ScoringInfo {
+                normalise: self.normalise.clone(),
+                affordances: !self.llm_only,
+                ..Default::default()
+            },
         })
     }
 
-    /// Loads the language model and runs the preamble.
-    pub fn scorer(&self) -> Result<(SharedScorer, String)> {
-        let path = match &self.llm {
+    /// The language model file these flags name.
+    pub fn model_path(&self) -> Result<std::path::PathBuf> {
+        Ok(match &self.llm {
             Some(p) => std::path::PathBuf::from(p),
             None => sayzen_skills::models::resolve(sayzen_skills::models::SMOLLM2.name)
                 .map_err(|e| anyhow!("{e}"))?
                 .join("SmolLM2-135M-Instruct.Q4_1.gguf"),
-        };
+        })
+    }
+
+    /// Loads the language model, runs the preamble, and returns it with the planner
+    /// settings (which name the model by its content hash).
+    pub fn load(&self) -> Result<(SharedScorer, PlannerConfig)> {
+        let mut cfg = self.config()?;
+        let path = self.model_path()?;
         let llm = Llm::load(&path).map_err(|e| anyhow!("{e}"))?;
-        let name = llm.name.clone();
+        cfg.scoring.model = llm.name.clone();
+        cfg.scoring.model_sha256 =
+            sayzen_skills::models::sha256_file(&path).map_err(|e| anyhow!("{e}"))?;
         let scorer = StepScorer::new(llm, PREAMBLE).map_err(|e| anyhow!("{e}"))?;
-        Ok((Arc::new(Mutex::new(scorer)), name))
+        Ok((Arc::new(Mutex::new(scorer)), cfg))
     }
 }
 
@@ -94,7 +108,7 @@ fn check_predicates(success: &[String]) -> Result<()> {
 /// Prints a plan's events as they come: each chosen step with its top candidates.
 pub fn print_event(ev: &PlanEvent) {
     match &ev.kind {
-        PlanEventKind::StepChosen { step } => {
+        PlanEventKind::StepChosen { step, .. } => {
             let mut c = step.candidates.clone();
             c.sort_by(|a, b| b.score.total_cmp(&a.score));
             eprintln!("step: {}", step.text);
@@ -109,7 +123,7 @@ pub fn print_event(ev: &PlanEvent) {
             eprintln!("step {}: {outcome:?}", index + 1)
         }
         PlanEventKind::PlanDone { state } => eprintln!("plan {}: {state:?}", ev.plan_id),
-        PlanEventKind::StepStarted { .. } => {}
+        PlanEventKind::StepStarted { .. } | PlanEventKind::PlanStarted { .. } => {}
     }
 }
 
@@ -125,8 +139,7 @@ async fn start_stack(
     record: Option<String>,
     command: &str,
 ) -> Result<(zenoh::Session, Stack)> {
-    let cfg = planner.config()?;
-    let (scorer, _) = planner.scorer()?;
+    let (scorer, cfg) = planner.load()?;
     crate::cli::start_all_in_one(
         z,
         keys,
@@ -141,10 +154,7 @@ async fn start_stack(
 }
 
 async fn reset(session: &zenoh::Session, keys: &Keys, scene: &SceneSpec) -> Result<WorldState> {
-    let spec = EpisodeSpec {
-        header: Header::new("cli"),
-        scene: scene.clone(),
-    };
+    let spec = EpisodeSpec::request(Header::new("cli"), scene.clone());
     bus::request(session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await
 }
 
@@ -235,7 +245,7 @@ pub async fn eval(
 ) -> Result<u8> {
     let episodes = suite::load(suite_path).map_err(|e| usage(e.to_string()))?;
     crate::cli::check_speed(speed)?;
-    let cfg = planner.config()?;
+    planner.config()?;
     let scene_of = |ep: &suite::Episode| SceneSpec {
         seed: ep.scene.seed.wrapping_add(seed),
         ..ep.scene.clone()
@@ -245,7 +255,8 @@ pub async fn eval(
             .map_err(|e| usage(format!("{suite_path}: episode {}: {e}", ep.id)))?;
     }
     let keys = z.keys().map_err(|e| usage(e.to_string()))?;
-    let (scorer, model) = planner.scorer()?;
+    let (scorer, cfg) = planner.load()?;
+    let model = cfg.scoring.model.clone();
     let (session, stack) = crate::cli::start_all_in_one(
         z,
         &keys,
@@ -347,8 +358,7 @@ pub async fn eval(
 
 /// `sayzen planner`: the planner actor alone.
 pub async fn planner(z: &ZenohArgs, planner: &PlannerArgs) -> Result<u8> {
-    let cfg = planner.config()?;
-    let (scorer, _) = planner.scorer()?;
+    let (scorer, cfg) = planner.load()?;
     crate::cli::serve(
         z,
         Role::Member,

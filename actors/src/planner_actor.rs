@@ -27,7 +27,7 @@ use sayzen_planner::select::{
 use sayzen_planner::symbolic::Symbolic;
 use sayzen_schemas::{
     encode, AffordanceReply, AffordanceRequest, CancelRequest, Header, InstructReply, Instruction,
-    Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, ScoredCandidate, SkillSpec,
+    Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, ScoredCandidate, ScoringInfo, SkillSpec,
     Stamper, WorldState,
 };
 use sayzen_sim::predicates::Predicate;
@@ -58,6 +58,8 @@ pub struct PlannerConfig {
     pub lookahead: Option<LookaheadConfig>,
     /// Ask the skills' affordances (false: the language model alone, every affordance 1).
     pub affordances: bool,
+    /// The model and settings, as `planner/events` reports them for `sayzen verify`.
+    pub scoring: ScoringInfo,
 }
 
 impl Default for PlannerConfig {
@@ -66,6 +68,11 @@ impl Default for PlannerConfig {
             select: SelectConfig::default(),
             lookahead: Some(LookaheadConfig::default()),
             affordances: true,
+            scoring: ScoringInfo {
+                normalise: "trie".into(),
+                affordances: true,
+                ..Default::default()
+            },
         }
     }
 }
@@ -188,7 +195,15 @@ pub async fn run_plan(
     };
     let (mut plan, mut cmd) = Plan::new(cfg.select.clone());
     on_update(&status(&plan, PlanState::Planning));
+    let _ = events
+        .put(emit(PlanEventKind::PlanStarted {
+            instruction: instruction.to_string(),
+            scoring: cfg.scoring.clone(),
+        }))
+        .await;
     let mut history: Vec<String> = Vec::new();
+    // What each step's table was scored after, for its StepChosen event.
+    let mut scored_after: (Vec<String>, bool) = (Vec::new(), false);
     let mut last: Vec<Candidate> = Vec::new();
     let mut looked_ahead = false;
     loop {
@@ -237,9 +252,11 @@ pub async fn run_plan(
                         };
                         let lp = llm_scores(scorer, instruction, &history, &texts).await?;
                         let mut inputs = candidate_inputs(texts, &lp, &afford);
-                        if cfg.lookahead.is_some() && plan.steps().is_empty() {
+                        let done_ruled_out = cfg.lookahead.is_some() && plan.steps().is_empty();
+                        if done_ruled_out {
                             rule_out_done(&mut inputs);
                         }
+                        scored_after = (history.clone(), done_ruled_out);
                         last = candidates;
                         let table: Vec<ScoredCandidate> =
                             score_table(&inputs, cfg.select.normalise);
@@ -251,7 +268,11 @@ pub async fn run_plan(
                 on_update(&status(&plan, PlanState::Executing { step: index }));
                 if let Some(step) = plan.steps().get(index) {
                     let _ = events
-                        .put(emit(PlanEventKind::StepChosen { step: step.clone() }))
+                        .put(emit(PlanEventKind::StepChosen {
+                            step: step.clone(),
+                            history: scored_after.0.clone(),
+                            done_ruled_out: scored_after.1,
+                        }))
                         .await;
                 }
                 let skill = last
@@ -294,7 +315,11 @@ pub async fn run_plan(
             Command::Finish(mut state) => {
                 if let Some(step) = plan.steps().last().filter(|s| s.text == DONE) {
                     let _ = events
-                        .put(emit(PlanEventKind::StepChosen { step: step.clone() }))
+                        .put(emit(PlanEventKind::StepChosen {
+                            step: step.clone(),
+                            history: scored_after.0.clone(),
+                            done_ruled_out: scored_after.1,
+                        }))
                         .await;
                 }
                 if state == PlanState::Succeeded && !req.success.is_empty() {

@@ -63,7 +63,7 @@ pub async fn run(
         let _ = tx.send(());
     }
     tracing::info!("recording {topics} to {}", cfg.path);
-    let mut ticker = tokio::time::interval(Duration::from_millis(200));
+    let mut ticker = tokio::time::interval(rec.poll_interval());
     loop {
         tokio::select! {
             biased;

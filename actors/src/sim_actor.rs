@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use sayzen_schemas::{decode, encode, Action, EpisodeSpec, Header, Keys, SceneSpec, Stamper};
-use sayzen_sim::{viz, Frame, SimConfig, World};
+use sayzen_sim::{viz, Driver, Frame, SimConfig, World};
 use tokio::sync::watch;
 use zenoh::Session;
 
@@ -49,7 +49,7 @@ pub async fn run(
     ready: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> Result<()> {
     let z = |e: zenoh::Error| anyhow!("{e}");
-    let mut world = World::new(cfg.sim.clone(), &cfg.scene)?;
+    let mut driver = Driver::new(cfg.sim.clone(), &cfg.scene)?;
     let _token = session
         .liveliness()
         .declare_token(keys.alive("sim", &session.zid().to_string()))
@@ -78,34 +78,32 @@ pub async fn run(
     let mut episode_stamp = Stamper::new("sim");
     let mut state_stamp = Stamper::new("sim");
     let mut latest: Option<Action> = None;
-    let mut suction = false;
     let period = Duration::from_secs_f64(1.0 / (cfg.sim.control_hz * cfg.speed.max(1e-3)));
     let mut ticker = tokio::time::interval(period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
 
-    publish_episode(&session, &keys, &world, &mut episode_stamp).await;
+    publish_episode(&session, &keys, &driver, &mut episode_stamp).await;
     if let Some(tx) = ready {
         let _ = tx.send(());
     }
     tracing::info!(
         "sim ready: {} objects, {:.0} Hz",
-        world.objects().len(),
+        driver.world().objects().len(),
         cfg.sim.control_hz
     );
     loop {
         tokio::select! {
             _ = shutdown.changed() => break,
             _ = ticker.tick() => {
-                let action = latest.take().unwrap_or(Action { suction, ..Default::default() });
-                suction = action.suction;
-                world.step(&action);
+                let applied = driver.step(latest.take().as_ref());
+                let world = driver.world();
                 let stamp = now_ns();
-                let (obs, frame) = world.observe_with_frame(obs_stamp.next(world.tick(), stamp));
+                let (obs, frame) = driver.observe(obs_stamp.next(world.tick(), stamp), applied);
                 if let Err(e) = obs_pub.put(encode(&obs)).await {
                     tracing::warn!("publish sim/obs: {e}");
                 }
                 if cfg.viz_every > 0 && world.tick() % cfg.viz_every == 0 {
-                    publish_viz(&session, &keys, &world, frame, stamp).await;
+                    publish_viz(&session, &keys, world, frame, stamp).await;
                 }
             }
             Ok(sample) = cmd_sub.recv_async() => {
@@ -117,17 +115,18 @@ pub async fn run(
             }
             Ok(query) = state_q.recv_async() => {
                 counters.handled(query.key_expr().as_str());
+                let world = driver.world();
                 let state = world.state(state_stamp.next(world.tick(), now_ns()));
                 bus::reply(&query, &state).await;
             }
             Ok(query) = reset_q.recv_async() => {
                 let Some(spec) = bus::decode_query::<EpisodeSpec>(&query, &mut counters).await else { continue };
-                match world.reset(&spec.scene) {
+                match driver.reset(&spec.scene) {
                     Ok(()) => {
                         latest = None;
-                        suction = false;
                         tracing::info!("reset: {:?} seed {}", spec.scene.objects, spec.scene.seed);
-                        publish_episode(&session, &keys, &world, &mut episode_stamp).await;
+                        publish_episode(&session, &keys, &driver, &mut episode_stamp).await;
+                        let world = driver.world();
                         publish_viz(&session, &keys, &world, world.render(), now_ns()).await;
                         let state = world.state(state_stamp.next(world.tick(), now_ns()));
                         bus::reply(&query, &state).await;
@@ -140,15 +139,12 @@ pub async fn run(
             }
         }
     }
-    tracing::info!("sim stopped at tick {}", world.tick());
+    tracing::info!("sim stopped at tick {}", driver.world().tick());
     Ok(())
 }
 
-async fn publish_episode(session: &Session, keys: &Keys, world: &World, stamp: &mut Stamper) {
-    let spec = EpisodeSpec {
-        header: stamp.next(world.tick(), now_ns()),
-        scene: world.scene().clone(),
-    };
+async fn publish_episode(session: &Session, keys: &Keys, driver: &Driver, stamp: &mut Stamper) {
+    let spec = driver.episode(stamp.next(driver.world().tick(), now_ns()));
     if let Err(e) = bus::put(session, &keys.sim_episode(), &spec).await {
         tracing::warn!("{e}");
     }

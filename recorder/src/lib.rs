@@ -9,11 +9,16 @@
 mod gaps;
 mod inspect;
 mod probe;
+mod read;
+mod recover;
+pub mod replay;
 mod writer;
 
 pub use gaps::GapCounter;
 pub use inspect::{inspect, ChannelSummary, Inspection};
 pub use probe::{probe, Probe};
+pub use read::{read, AttachmentRecord, ChannelRecord, RecordedMessage, Recording, SchemaRecord};
+pub use recover::{recover, Recovered, RECOVERY_METADATA};
 pub use writer::{Recorder, RecorderConfig};
 
 /// What can go wrong recording or reading.

@@ -2,7 +2,7 @@
 
 use sayzen_schemas::{encode, Action, Header};
 
-use crate::{inspect, Recorder, RecorderConfig, STATS_METADATA};
+use crate::{inspect, read, recover, Recorder, RecorderConfig, RECOVERY_METADATA, STATS_METADATA};
 
 fn action(seq: u64) -> Vec<u8> {
     let mut a = Action {
@@ -99,5 +99,33 @@ fn a_file_cut_after_a_flush_keeps_every_flushed_message() {
     // Any prefix of the file reads without panicking.
     for cut in (0..bytes.len()).step_by(97) {
         let _ = inspect("cut", &bytes[..cut]);
+        if let Ok(r) = read("cut", &bytes[..cut]) {
+            let mut out = std::io::Cursor::new(Vec::new());
+            recover(&r, "cut", &mut out).unwrap();
+        }
     }
+
+    // Recovery writes a complete file with every readable message, schema and metadata.
+    let rec = read("cut", &bytes).unwrap();
+    assert!(rec.truncated && rec.error.is_some());
+    assert_eq!(rec.messages.len() as u64, ins.messages);
+    let mut out = std::io::Cursor::new(Vec::new());
+    let done = recover(&rec, "cut", &mut out).unwrap();
+    assert_eq!(done.messages, ins.messages);
+    let fixed = out.into_inner();
+    let again = inspect("fixed", &fixed).unwrap();
+    assert!(!again.truncated, "{:?}", again.error);
+    assert_eq!(again.messages, ins.messages);
+    assert!(again.metadata.contains_key(RECOVERY_METADATA));
+    assert!(again
+        .channels
+        .iter()
+        .any(|c| c.topic == "sayzen/bot/sim/cmd" && c.schema == "sayzen.Action"));
+    assert!(again.channels.iter().all(|c| !c.schema.is_empty()));
+    let back = read("fixed", &fixed).unwrap();
+    assert_eq!(
+        back.messages.iter().map(|m| &m.data).collect::<Vec<_>>(),
+        rec.messages.iter().map(|m| &m.data).collect::<Vec<_>>()
+    );
+    assert!(mcap::Summary::read(&fixed).unwrap().is_some(), "not indexed");
 }

@@ -14,7 +14,10 @@ use crate::{probe, GapCounter, RecorderError, INFO_METADATA, STATS_METADATA, UNK
 /// Settings of a recording.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RecorderConfig {
-    /// Largest time between chunk flushes, ns. A killed recorder loses at most this much.
+    /// A message older than this (ns) is on disk: a killed recorder loses at most the
+    /// messages of the last flush interval. The open chunk is flushed once its oldest
+    /// message has waited half of it, which leaves the other half for the caller's
+    /// polling and scheduling.
     pub flush_interval_ns: u64,
     /// Chunk size at which a chunk is closed anyway, bytes.
     pub chunk_size: u64,
@@ -62,7 +65,8 @@ pub struct Recorder<W: Write + Seek> {
     channels: BTreeMap<String, Channel>,
     stats_key: String,
     stats_seq: u64,
-    last_flush_ns: Option<u64>,
+    /// Receive time of the oldest message not yet flushed.
+    oldest_unflushed_ns: Option<u64>,
     unflushed: u64,
     malformed: u64,
 }
@@ -108,7 +112,7 @@ impl<W: Write + Seek> Recorder<W> {
             channels: BTreeMap::new(),
             stats_key,
             stats_seq: 0,
-            last_flush_ns: None,
+            oldest_unflushed_ns: None,
             unflushed: 0,
             malformed: 0,
         })
@@ -199,22 +203,30 @@ impl<W: Write + Seek> Recorder<W> {
             self.malformed += 1;
         }
         self.unflushed += 1;
+        self.oldest_unflushed_ns.get_or_insert(receive_ns);
         self.poll(receive_ns)
     }
 
-    /// Flushes the open chunk if the flush interval has passed since the last flush. Call
-    /// this on a timer too, so that a quiet bus still gets its last messages to disk.
+    /// Flushes the open chunk once its oldest message has waited half the flush
+    /// interval. Call this on a timer too (every tenth of the interval or so), so that a
+    /// quiet bus still gets its last messages to disk.
     pub fn poll(&mut self, now_ns: u64) -> Result<(), RecorderError> {
-        let last = *self.last_flush_ns.get_or_insert(now_ns);
-        if now_ns.saturating_sub(last) >= self.cfg.flush_interval_ns {
-            self.flush(now_ns)?;
+        if let Some(oldest) = self.oldest_unflushed_ns {
+            if now_ns.saturating_sub(oldest) >= self.cfg.flush_interval_ns / 2 {
+                self.flush(now_ns)?;
+            }
         }
         Ok(())
     }
 
+    /// How often a caller should call [`Recorder::poll`].
+    pub fn poll_interval(&self) -> std::time::Duration {
+        std::time::Duration::from_nanos((self.cfg.flush_interval_ns / 10).max(1_000_000))
+    }
+
     /// Writes a stats message and closes the open chunk, pushing it to the OS.
     pub fn flush(&mut self, now_ns: u64) -> Result<(), RecorderError> {
-        self.last_flush_ns = Some(now_ns);
+        self.oldest_unflushed_ns = None;
         if self.unflushed == 0 {
             return Ok(());
         }

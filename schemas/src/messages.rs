@@ -106,6 +106,22 @@ pub struct Observation {
     pub gripper: GripperState,
     /// Camera frame, if the camera is on.
     pub camera: Option<CameraImage>,
+    /// The `sim/cmd` applied in the step that led here (`None`: the sim held still, the
+    /// suction as it was). `sayzen verify` applies the same commands at the same ticks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cmd: Option<CmdRef>,
+    /// Hash of the full physical state after this tick (hex sha256).
+    #[serde(default)]
+    pub state_hash: String,
+}
+
+/// Which message a `sim/cmd` was: its sender and sequence number.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq, Eq, Default)]
+pub struct CmdRef {
+    /// `header.source` of the command.
+    pub source: String,
+    /// `header.seq` of the command.
+    pub seq: u64,
 }
 
 /// `sim/cmd`: one end-effector delta, clipped by the sim to its maximum step.
@@ -189,6 +205,25 @@ pub struct EpisodeSpec {
     pub header: Header,
     /// The scene.
     pub scene: SceneSpec,
+    /// The sim's settings (control rate, substeps, step limits, camera), as the sim
+    /// publishes them on `sim/episode`; ignored in a `sim/reset` request.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sim: Option<serde_json::Value>,
+    /// The build of the sim that ran the episode (`sayzen <version>`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build: Option<String>,
+}
+
+impl EpisodeSpec {
+    /// A `sim/reset` request for `scene`.
+    pub fn request(header: Header, scene: SceneSpec) -> Self {
+        EpisodeSpec {
+            header,
+            scene,
+            sim: None,
+            build: None,
+        }
+    }
 }
 
 /// Kind of argument a skill template takes.
@@ -405,10 +440,24 @@ pub struct PlanStatus {
 #[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum PlanEventKind {
+    /// The plan started: what `sayzen verify` needs to score it again.
+    PlanStarted {
+        /// The instruction.
+        instruction: String,
+        /// How it is scored.
+        scoring: ScoringInfo,
+    },
     /// A step was chosen, with its score table.
     StepChosen {
         /// The step.
         step: PlanStep,
+        /// The steps the language model was shown as done before this one.
+        #[serde(default)]
+        history: Vec<String>,
+        /// Whether "done" was ruled out of this table (the first step after a
+        /// look-ahead).
+        #[serde(default)]
+        done_ruled_out: bool,
     },
     /// A step started as a goal.
     StepStarted {
@@ -429,6 +478,19 @@ pub enum PlanEventKind {
         /// Final state.
         state: PlanState,
     },
+}
+
+/// How a planner scores: the model (by content hash) and the selection settings.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq, Default)]
+pub struct ScoringInfo {
+    /// The language model file's name.
+    pub model: String,
+    /// sha256 of the language model file (hex).
+    pub model_sha256: String,
+    /// Length normalisation: `sum`, `mean` or `trie`.
+    pub normalise: String,
+    /// Affordances asked (false: every affordance 1).
+    pub affordances: bool,
 }
 
 /// `planner/events` publication.

@@ -60,6 +60,8 @@ proptest! {
             ee_pose: p, ee_yaw: t,
             gripper: GripperState { suction, holding },
             camera: cam.then(|| CameraImage { width: 2, height: 1, rgb: "AAAAAAAA".into(), depth: "AAAAAAAAAAA=".into() }),
+            cmd: cam.then(|| CmdRef { source: "skills/pick".into(), seq: tick }),
+            state_hash: "ab".repeat(32),
         });
     }
 
@@ -79,7 +81,7 @@ proptest! {
     #[test]
     fn episode_round_trips(h in header(), names in prop::collection::vec(text(), 0..5), seed in any::<u64>(), xy in prop::array::uniform2(finite())) {
         let poses = names.first().map(|n| [(n.clone(), xy)].into_iter().collect());
-        round_trip(EpisodeSpec { header: h, scene: SceneSpec { objects: names, seed, poses } });
+        round_trip(EpisodeSpec::request(h, SceneSpec { objects: names, seed, poses }));
     }
 
     #[test]
@@ -103,7 +105,7 @@ proptest! {
         round_trip(InstructReply { header: h.clone(), plan_id: Some(a.clone()), reason: None });
         round_trip(PlanStatus { header: h.clone(), plan_id: a.clone(), instruction: b.clone(),
             state: PlanState::Executing { step: k }, steps: vec![step.clone()] });
-        for kind in [PlanEventKind::StepChosen { step }, PlanEventKind::StepStarted { index: k, goal_id: a.clone() },
+        for kind in [PlanEventKind::StepChosen { step, history: vec![a.clone()], done_ruled_out: k % 2 == 0 }, PlanEventKind::PlanStarted { instruction: a.clone(), scoring: ScoringInfo { model: a.clone(), model_sha256: "00".into(), normalise: "trie".into(), affordances: true } }, PlanEventKind::StepStarted { index: k, goal_id: a.clone() },
                      PlanEventKind::StepFinished { index: k, outcome: Outcome::Succeeded },
                      PlanEventKind::PlanDone { state: PlanState::Failed { reason: b.clone() } }] {
             round_trip(PlanEvent { header: h.clone(), plan_id: a.clone(), kind });

@@ -11,7 +11,7 @@ use crate::convert::vec_to_glam;
 use crate::SimError;
 
 /// Camera placement and resolution.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CameraConfig {
     /// Width in pixels.
     pub width: u32,

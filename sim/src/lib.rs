@@ -8,13 +8,16 @@
 pub mod arm;
 pub mod camera;
 pub mod convert;
+mod driver;
 pub mod experts;
 pub mod predicates;
 pub mod scene;
+pub mod verify;
 pub mod viz;
 mod world;
 
 pub use camera::{Camera, CameraConfig, Frame};
+pub use driver::Driver;
 pub use predicates::{Predicate, Zone};
 pub use world::{wrap_angle, SimConfig, World, BASE_IN_WORLD, HOME, WORKSPACE};
 

@@ -29,7 +29,7 @@ pub const HOME: [f64; 3] = [0.0, -0.10, 0.25];
 pub const WORKSPACE: [[f64; 2]; 3] = [[-0.32, 0.32], [-0.30, 0.32], [0.002, 0.45]];
 
 /// Settings of the world.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SimConfig {
     /// Control ticks per second.
     pub control_hz: f64,
@@ -529,6 +529,8 @@ impl World {
                 holding: self.held().map(str::to_string),
             },
             camera: frame.as_ref().map(Frame::to_message),
+            cmd: None,
+            state_hash: self.state_hash(),
         };
         (obs, frame)
     }

@@ -73,14 +73,14 @@ async fn malformed_payloads_change_nothing() -> anyhow::Result<()> {
         assert!(err.is_err(), "a malformed reset was accepted");
     }
     // A well-formed reset with a bad scene is refused too.
-    let bad_scene = EpisodeSpec {
-        header: Header::new("t"),
-        scene: SceneSpec {
+    let bad_scene = EpisodeSpec::request(
+        Header::new("t"),
+        SceneSpec {
             objects: vec!["teal block".into()],
             seed: 0,
             poses: None,
         },
-    };
+    );
     let err = bus::request::<_, WorldState>(
         &client,
         &keys.sim_reset(),

@@ -68,10 +68,7 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
     let client = ZenohArgs::loopback(&[], &[&endpoint])
         .open(Role::Client)
         .await?;
-    let spec = EpisodeSpec {
-        header: Header::new("test"),
-        scene,
-    };
+    let spec = EpisodeSpec::request(Header::new("test"), scene);
     let _: WorldState =
         bus::request(&client, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
     // Give the skill actor a few observations to answer from.
