@@ -16,6 +16,7 @@ use crate::bus::{self, now_ns};
 use crate::net::{Role, ZenohArgs};
 use crate::plan_cli::{self, PlannerArgs};
 use crate::planner_actor::{PlannerConfig, SharedScorer};
+use crate::record_cli;
 use crate::recorder_actor::RecorderActorConfig;
 use crate::sim_actor::SimActorConfig;
 use crate::skills_actor::SKILLS;
@@ -112,6 +113,9 @@ enum Command {
         /// Simulation speed relative to real time.
         #[arg(long, default_value_t = 5.0)]
         speed: f64,
+        /// Serve a Foxglove WebSocket for live viewing (default address 127.0.0.1:8765).
+        #[arg(long, num_args = 0..=1, default_missing_value = crate::foxglove_ws::DEFAULT_ADDR, value_name = "ADDR")]
+        viz: Option<String>,
         /// Print one JSON document on stdout.
         #[arg(long)]
         json: bool,
@@ -136,6 +140,9 @@ enum Command {
         /// Folder to write eval.json, eval.md and eval.png into.
         #[arg(long)]
         out: Option<String>,
+        /// Record the whole suite to this MCAP file (for `sayzen verify`).
+        #[arg(long)]
+        record: Option<String>,
         /// Print one JSON document on stdout.
         #[arg(long)]
         json: bool,
@@ -177,6 +184,55 @@ enum Command {
         /// Episodes per expert.
         #[arg(long, default_value_t = 200)]
         episodes: u32,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Republish a recording on its original keys, spaced as recorded (scaled by the
+    /// rate); pause, resume and seek through the `replay/control` queryable.
+    Replay {
+        /// The MCAP file.
+        file: String,
+        /// Multiple of the recorded speed; 0: as fast as possible.
+        #[arg(long, default_value_t = 1.0)]
+        rate: f64,
+        /// Start again at the end (until Ctrl-C).
+        #[arg(long = "loop")]
+        looping: bool,
+        /// Only these topics (globs: `*` within a chunk, `**` across; matched against the
+        /// whole key or the key after `sayzen/<robot>/`). Repeatable.
+        #[arg(long, num_args = 1..)]
+        topics: Vec<String>,
+        /// Seconds from the recording's start to begin at.
+        #[arg(long)]
+        start: Option<f64>,
+        /// Seconds from the recording's start to stop at.
+        #[arg(long)]
+        end: Option<f64>,
+        /// Serve a Foxglove WebSocket of the replayed traffic (default 127.0.0.1:8765).
+        #[arg(long, num_args = 0..=1, default_missing_value = crate::foxglove_ws::DEFAULT_ADDR, value_name = "ADDR")]
+        viz: Option<String>,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Prove a recording: re-simulate every episode from its recorded spec and commands
+    /// and compare every observation; re-score every plan with the same model.
+    Verify {
+        /// The MCAP file.
+        file: String,
+        #[command(flatten)]
+        planner: PlannerArgs,
+        /// Print one JSON document on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a clean, indexed copy of a damaged recording (a recorder that was killed).
+    Recover {
+        /// The damaged MCAP file.
+        input: String,
+        /// The file to write.
+        output: String,
         /// Print one JSON document on stdout.
         #[arg(long)]
         json: bool,
@@ -321,6 +377,7 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             experts,
             record,
             speed,
+            viz,
             json,
         } => {
             let scene = match scene {
@@ -338,6 +395,7 @@ async fn dispatch(cli: Cli) -> Result<u8> {
                 source,
                 record,
                 speed,
+                viz,
                 json,
             )
             .await
@@ -349,6 +407,7 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             experts,
             speed,
             out,
+            record,
             json,
         } => {
             let source = skill_source(experts, None);
@@ -360,6 +419,7 @@ async fn dispatch(cli: Cli) -> Result<u8> {
                 source,
                 speed,
                 out.as_deref(),
+                record,
                 json,
             )
             .await
@@ -375,6 +435,35 @@ async fn dispatch(cli: Cli) -> Result<u8> {
         Command::Cancel { plan } => plan_cli::cancel(&z, &plan).await,
         Command::Experts { episodes, json } => experts(episodes, json),
         Command::Inspect { file, json } => inspect(&file, json),
+        Command::Replay {
+            file,
+            rate,
+            looping,
+            topics,
+            start,
+            end,
+            viz,
+            json,
+        } => {
+            let cfg = sayzen_recorder::replay::ReplayConfig {
+                rate,
+                looping,
+                topics,
+                start_s: start,
+                end_s: end,
+            };
+            record_cli::replay(&z, &file, record_cli::ReplayArgs { cfg, viz, json }).await
+        }
+        Command::Verify {
+            file,
+            planner,
+            json,
+        } => record_cli::verify(&z, &file, &planner, json).await,
+        Command::Recover {
+            input,
+            output,
+            json,
+        } => record_cli::recover(&input, &output, json),
         Command::Sim {
             objects,
             seed,
@@ -1054,7 +1143,7 @@ fn inspect(file: &str, json: bool) -> Result<u8> {
     );
     if ins.truncated {
         println!(
-            "warning: the file is truncated (its writer did not finish): {}",
+            "warning: the file is truncated (its writer did not finish): {}; `sayzen recover` writes a clean copy",
             ins.error.as_deref().unwrap_or("no footer")
         );
     }

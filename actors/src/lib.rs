@@ -4,9 +4,11 @@
 pub mod bus;
 pub mod cli;
 pub mod client;
+pub mod foxglove_ws;
 pub mod net;
 pub mod plan_cli;
 pub mod planner_actor;
+pub mod record_cli;
 pub mod recorder_actor;
 pub mod sim_actor;
 pub mod skills_actor;

@@ -11,7 +11,8 @@ use sayzen_planner::prompt::PREAMBLE;
 use sayzen_planner::select::{Normalise, SelectConfig};
 use sayzen_planner::suite;
 use sayzen_schemas::{
-    EpisodeSpec, Header, Keys, PlanEvent, ScoringInfo, PlanEventKind, PlanState, SceneSpec, WorldState,
+    EpisodeSpec, Header, Keys, PlanEvent, PlanEventKind, PlanState, SceneSpec, ScoringInfo,
+    WorldState,
 };
 use sayzen_sim::Predicate;
 
@@ -44,12 +45,12 @@ pub struct PlannerArgs {
 impl PlannerArgs {
     /// The planner settings these flags ask for.
     pub fn config(&self) -> Result<PlannerConfig> {
-        let normalise = match self.normalise.as_str() {
-            "mean" => Normalise::Mean,
-            "sum" => Normalise::Sum,
-            "trie" => Normalise::Trie,
-            other => return Err(usage(format!("--normalise `{other}`: mean, sum or trie"))),
-        };
+        let normalise = Normalise::parse(&self.normalise).ok_or_else(|| {
+            usage(format!(
+                "--normalise `{}`: mean, sum or trie",
+                self.normalise
+            ))
+        })?;
         let lookahead = (!self.llm_only && !self.no_lookahead).then(|| LookaheadConfig {
             normalise,
             ..Default::default()
@@ -169,6 +170,7 @@ pub async fn run(
     source: SkillSource,
     record: Option<String>,
     speed: f64,
+    viz: Option<String>,
     json: bool,
 ) -> Result<u8> {
     let text = check_text(instruction)?;
@@ -189,6 +191,10 @@ pub async fn run(
     )
     .await?;
     let outcome = async {
+        let _viz = match &viz {
+            Some(addr) => Some(crate::foxglove_ws::serve(&session, &keys, addr).await?),
+            None => None,
+        };
         reset(&session, &keys, &scene).await?;
         eprintln!("scene: {}", scene.objects.join(", "));
         let mut print = |ev: &PlanEvent| {
@@ -241,6 +247,7 @@ pub async fn eval(
     source: SkillSource,
     speed: f64,
     out: Option<&str>,
+    record: Option<String>,
     json: bool,
 ) -> Result<u8> {
     let episodes = suite::load(suite_path).map_err(|e| usage(e.to_string()))?;
@@ -263,7 +270,7 @@ pub async fn eval(
         &scene_of(&episodes[0]),
         speed,
         source,
-        None,
+        record,
         &format!("eval {suite_path}"),
         Some((scorer, cfg.clone())),
     )

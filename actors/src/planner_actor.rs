@@ -27,8 +27,8 @@ use sayzen_planner::select::{
 use sayzen_planner::symbolic::Symbolic;
 use sayzen_schemas::{
     encode, AffordanceReply, AffordanceRequest, CancelRequest, Header, InstructReply, Instruction,
-    Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, ScoredCandidate, ScoringInfo, SkillSpec,
-    Stamper, WorldState,
+    Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, ScoredCandidate, ScoringInfo,
+    SkillSpec, Stamper, WorldState,
 };
 use sayzen_sim::predicates::Predicate;
 use tokio::sync::{watch, Notify};

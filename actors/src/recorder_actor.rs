@@ -2,7 +2,6 @@
 //! `sayzen_recorder::Recorder`; answers `recorder/status`; finishes the file on shutdown.
 
 use std::collections::BTreeMap;
-use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use sayzen_recorder::{Recorder, RecorderConfig};

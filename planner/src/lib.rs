@@ -6,6 +6,7 @@ pub mod llm;
 pub mod lookahead;
 pub mod model;
 pub mod prompt;
+pub mod rescore;
 pub mod select;
 pub mod suite;
 pub mod symbolic;

@@ -31,6 +31,18 @@ pub enum Normalise {
     Trie,
 }
 
+impl Normalise {
+    /// `sum`, `mean` or `trie`.
+    pub fn parse(name: &str) -> Option<Normalise> {
+        match name {
+            "sum" => Some(Normalise::Sum),
+            "mean" => Some(Normalise::Mean),
+            "trie" => Some(Normalise::Trie),
+            _ => None,
+        }
+    }
+}
+
 /// Selection settings.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SelectConfig {

@@ -6,6 +6,7 @@
 //! readable file), and per-channel sequence-gap counts in a stats channel and in the
 //! file's metadata. [`inspect`] reads a file, complete or truncated.
 
+pub mod foxglove;
 mod gaps;
 mod inspect;
 mod probe;

@@ -39,7 +39,11 @@ pub fn recover<W: Write + Seek>(
     let opts = WriteOptions::new()
         .compression(Some(Compression::Zstd))
         .profile("")
-        .library(concat!("sayzen-recorder ", env!("CARGO_PKG_VERSION"), " (recover)"));
+        .library(concat!(
+            "sayzen-recorder ",
+            env!("CARGO_PKG_VERSION"),
+            " (recover)"
+        ));
     let mut writer = Writer::with_options(w, opts)?;
     let mut schema_ids: BTreeMap<(String, String, Vec<u8>), u16> = BTreeMap::new();
     let mut channel_ids: BTreeMap<*const ChannelRecord, u16> = BTreeMap::new();

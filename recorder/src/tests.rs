@@ -127,5 +127,8 @@ fn a_file_cut_after_a_flush_keeps_every_flushed_message() {
         back.messages.iter().map(|m| &m.data).collect::<Vec<_>>(),
         rec.messages.iter().map(|m| &m.data).collect::<Vec<_>>()
     );
-    assert!(mcap::Summary::read(&fixed).unwrap().is_some(), "not indexed");
+    assert!(
+        mcap::Summary::read(&fixed).unwrap().is_some(),
+        "not indexed"
+    );
 }

@@ -163,6 +163,10 @@ impl Keys {
     pub fn recorder_stats(&self) -> String {
         self.key("recorder/stats")
     }
+    /// `replay/control`: pause, resume, seek and status of a running `sayzen replay`.
+    pub fn replay_control(&self) -> String {
+        self.key("replay/control")
+    }
     /// `status/<actor>`: an actor's counters (messages handled, malformed payloads refused).
     pub fn actor_status(&self, actor: &str) -> String {
         self.key(&format!("status/{actor}"))

@@ -41,6 +41,8 @@ message! {
     RecorderStatus => "sayzen.RecorderStatus",
     ActorStatus => "sayzen.ActorStatus",
     ErrorReply => "sayzen.ErrorReply",
+    ReplayControl => "sayzen.ReplayControl",
+    ReplayStatus => "sayzen.ReplayStatus",
 }
 
 /// A pose in the world frame: position in metres and orientation as a unit quaternion
@@ -556,4 +558,55 @@ pub struct ErrorReply {
     pub code: String,
     /// What happened, for a person.
     pub message: String,
+}
+
+/// What a `replay/control` query asks of a running replay.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq)]
+#[serde(tag = "command", rename_all = "lowercase")]
+pub enum ReplayCommand {
+    /// Where the replay is.
+    Status,
+    /// Stop the clock.
+    Pause,
+    /// Start it again.
+    Resume,
+    /// Jump to a time.
+    Seek {
+        /// Seconds from the recording's start.
+        seconds: f64,
+    },
+}
+
+/// `replay/control` request.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq)]
+pub struct ReplayControl {
+    /// Common header.
+    pub header: Header,
+    /// What to do.
+    pub command: ReplayCommand,
+}
+
+/// `replay/control` reply: where a replay is.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq, Default)]
+pub struct ReplayStatus {
+    /// Common header.
+    pub header: Header,
+    /// The recording.
+    pub file: String,
+    /// Seconds from the recording's start of the playback clock.
+    pub position_s: f64,
+    /// Seconds of recording selected.
+    pub duration_s: f64,
+    /// Paused.
+    pub paused: bool,
+    /// Rate (0: as fast as possible).
+    pub rate: f64,
+    /// Messages published so far.
+    pub sent: u64,
+    /// Messages selected per loop.
+    pub total: u64,
+    /// Loops completed.
+    pub loops: u64,
+    /// The end was reached.
+    pub finished: bool,
 }

@@ -161,12 +161,13 @@ pub fn verify(records: &[Record]) -> Result<Verdict, VerifyError> {
                             reason: format!("sim settings: {e}"),
                         })
                     })?;
-                driver = Some(Driver::new(cfg, &spec.scene).map_err(|e| {
-                    VerifyError::BadEpisode {
-                        episode,
-                        reason: e.to_string(),
-                    }
-                })?);
+                driver =
+                    Some(
+                        Driver::new(cfg, &spec.scene).map_err(|e| VerifyError::BadEpisode {
+                            episode,
+                            reason: e.to_string(),
+                        })?,
+                    );
                 verdict.episodes += 1;
             }
             Record::Obs(obs) => {
@@ -253,7 +254,9 @@ mod tests {
                 out.push(Record::Cmd(c.clone()));
             }
             let applied = d.step(cmd.as_ref());
-            out.push(Record::Obs(Box::new(d.observe(Header::new("sim"), applied).0)));
+            out.push(Record::Obs(Box::new(
+                d.observe(Header::new("sim"), applied).0,
+            )));
         }
         out
     }

@@ -108,4 +108,23 @@ fn run_plans_and_carries_out_a_pick_and_place() {
     assert!(text.contains("planner/events"), "{text}");
     let plan_id = report["plan"]["plan_id"].as_str().expect("plan id");
     assert_eq!(seen["plan_id"], plan_id);
+
+    // The run proves itself: re-simulated bit for bit, its score tables recomputed with
+    // the same model.
+    let verify = Command::new(sayzen_bin())
+        .args(["verify", "--json"])
+        .arg(dir.join("run.mcap"))
+        .output()
+        .expect("run sayzen verify");
+    let v: serde_json::Value = serde_json::from_slice(&verify.stdout).expect("verify JSON");
+    assert!(verify.status.success(), "{v}");
+    assert_eq!(v["identical"], true, "{v}");
+    assert!(
+        v["simulation"]["observations"].as_u64().unwrap_or(0) > 10,
+        "{v}"
+    );
+    let plans = v["plans"].as_array().expect("plans");
+    assert_eq!(plans.len(), 1, "{v}");
+    assert_eq!(plans[0]["plan_id"], plan_id);
+    assert!(plans[0]["steps"].as_u64().unwrap_or(0) >= 3, "{v}");
 }

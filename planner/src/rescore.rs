@@ -1,0 +1,134 @@
+//! Re-scoring a recorded plan: each recorded step's table recomputed from its recorded
+//! inputs (instruction, steps so far, candidate texts, affordances) with the same model,
+//! and compared with what was recorded.
+
+use sayzen_schemas::{PlanStep, ScoredCandidate};
+use serde::Serialize;
+
+use crate::llm::{CandidateLp, LlmError};
+use crate::select::{candidate_inputs, rule_out_done, score_table, Normalise};
+
+/// Largest difference in a log-probability or score still counted as the same.
+pub const TOLERANCE: f64 = 1e-6;
+
+/// How one recomputed table compares with its recording.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct StepCheck {
+    /// Largest difference of a candidate's log-likelihood.
+    pub max_logprob_diff: f64,
+    /// Largest difference of a combined score.
+    pub max_score_diff: f64,
+    /// What differs beyond [`TOLERANCE`], if anything.
+    pub mismatch: Option<String>,
+}
+
+/// The table of `step` recomputed: `score` gives the language model's log-likelihoods of
+/// the recorded candidate texts; the recorded affordances are reused.
+pub fn rescore_step(
+    step: &PlanStep,
+    done_ruled_out: bool,
+    normalise: Normalise,
+    score: impl FnOnce(&[String]) -> Result<Vec<CandidateLp>, LlmError>,
+) -> Result<Vec<ScoredCandidate>, LlmError> {
+    let texts: Vec<String> = step.candidates.iter().map(|c| c.text.clone()).collect();
+    let afford: Vec<f64> = step.candidates.iter().map(|c| c.affordance).collect();
+    let lp = score(&texts)?;
+    let mut inputs = candidate_inputs(texts, &lp, &afford);
+    if done_ruled_out {
+        rule_out_done(&mut inputs);
+    }
+    Ok(score_table(&inputs, normalise))
+}
+
+/// Compares a recorded step with its recomputed table: same candidates, log-likelihoods
+/// and scores within [`TOLERANCE`], and the recorded choice still the best.
+pub fn compare(step: &PlanStep, recomputed: &[ScoredCandidate]) -> StepCheck {
+    let mut check = StepCheck::default();
+    if step.candidates.len() != recomputed.len() {
+        check.mismatch = Some(format!(
+            "{} candidates recorded, {} recomputed",
+            step.candidates.len(),
+            recomputed.len()
+        ));
+        return check;
+    }
+    for (a, b) in step.candidates.iter().zip(recomputed) {
+        let dl = (a.llm_logprob - b.llm_logprob).abs();
+        let ds = (a.score - b.score).abs();
+        check.max_logprob_diff = check.max_logprob_diff.max(dl);
+        check.max_score_diff = check.max_score_diff.max(ds);
+        if check.mismatch.is_none() && (dl > TOLERANCE || ds > TOLERANCE || a.text != b.text) {
+            check.mismatch = Some(format!(
+                "`{}`: recorded log-prob {:.6} score {:.6}, recomputed {:.6} / {:.6}",
+                a.text, a.llm_logprob, a.score, b.llm_logprob, b.score
+            ));
+        }
+    }
+    let best = recomputed
+        .iter()
+        .max_by(|a, b| a.score.total_cmp(&b.score))
+        .map(|c| c.text.as_str());
+    if check.mismatch.is_none() && best != Some(step.text.as_str()) {
+        check.mismatch = Some(format!(
+            "recorded choice `{}`, recomputed best `{}`",
+            step.text,
+            best.unwrap_or("")
+        ));
+    }
+    check
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lp(v: f64) -> CandidateLp {
+        CandidateLp {
+            logprob: v,
+            tokens: 3,
+            worst_gap: 0.0,
+            constrained: v,
+        }
+    }
+
+    #[test]
+    fn a_recomputed_table_matches_its_recording_and_a_changed_one_does_not() {
+        let scores = |t: &[String]| -> Result<Vec<CandidateLp>, LlmError> {
+            Ok(t.iter().enumerate().map(|(i, _)| lp(-(i as f64))).collect())
+        };
+        let blank = PlanStep {
+            text: "pick up the red block".into(),
+            candidates: ["pick up the red block", "pick up the blue block", "done"]
+                .iter()
+                .map(|t| ScoredCandidate {
+                    text: t.to_string(),
+                    affordance: 0.9,
+                    ..Default::default()
+                })
+                .collect(),
+            ..Default::default()
+        };
+        let table = rescore_step(&blank, true, Normalise::Trie, scores).unwrap();
+        assert_eq!(table[2].score, 0.0, "done ruled out");
+        let recorded = PlanStep {
+            candidates: table.clone(),
+            ..blank.clone()
+        };
+        let again = rescore_step(&recorded, true, Normalise::Trie, scores).unwrap();
+        let ok = compare(&recorded, &again);
+        assert_eq!(ok.mismatch, None);
+        assert_eq!(ok.max_logprob_diff, 0.0);
+
+        let mut tampered = recorded.clone();
+        tampered.candidates[1].llm_logprob += 0.01;
+        assert!(compare(&tampered, &again).mismatch.is_some());
+        let wrong_choice = PlanStep {
+            text: "pick up the blue block".into(),
+            ..recorded
+        };
+        assert!(compare(&wrong_choice, &again)
+            .mismatch
+            .unwrap()
+            .contains("recorded choice"));
+    }
+}
