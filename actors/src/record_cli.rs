@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use sayzen_planner::rescore::{self, StepCheck};
 use sayzen_planner::select::Normalise;
 use sayzen_recorder::replay::{Player, Poll, ReplayConfig};
-use sayzen_recorder::{GapCounter, Recording};
+use sayzen_recorder::{GapCounter, RecordedMessage, Recording};
 use sayzen_schemas::{
     decode, Header, PlanEvent, PlanEventKind, ReplayCommand, ReplayControl, ReplayStatus,
     ScoringInfo,
@@ -109,8 +109,6 @@ pub async fn replay(z: &ZenohArgs, file: &str, args: ReplayArgs) -> Result<u8> {
     // Give peers that connected at open the moment it takes to learn their subscribers,
     // so that the first messages are not published to nobody.
     tokio::time::sleep(SETTLE).await;
-    let mut counters = Counters::new("replay");
-    let mut publishers = BTreeMap::new();
     let total = player.status(0).total as u64;
     let bar = if args.json {
         ProgressBar::hidden()
@@ -124,6 +122,47 @@ pub async fn replay(z: &ZenohArgs, file: &str, args: ReplayArgs) -> Result<u8> {
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let started = std::time::Instant::now();
+    play(&session, &ordered, &mut player, Some(&control), file, &bar).await?;
+    bar.finish_and_clear();
+    let secs = started.elapsed().as_secs_f64();
+    let status = replay_status(file, &player, now_ns());
+    let recorded_s = ordered
+        .last()
+        .zip(ordered.first())
+        .map_or(0.0, |(l, f)| (l.log_time - f.log_time) as f64 / 1e9);
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"status": status, "seconds": secs, "recorded_seconds": recorded_s})
+        );
+    } else {
+        println!(
+            "replayed {} messages of {file} in {secs:.2} s ({:.1}× the recorded {recorded_s:.2} s)",
+            status.sent,
+            if secs > 0.0 { recorded_s / secs } else { 0.0 }
+        );
+    }
+    // Let the last samples leave before the session closes.
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let _ = session.close().await;
+    Ok(EXIT_OK)
+}
+
+/// Publishes `ordered` on `session` as `player` schedules it, answering `control` (if
+/// given) between messages, until the end or Ctrl-C.
+pub async fn play(
+    session: &zenoh::Session,
+    ordered: &[&RecordedMessage],
+    player: &mut Player,
+    control: Option<
+        &zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<zenoh::query::Query>>,
+    >,
+    file: &str,
+    bar: &ProgressBar,
+) -> Result<()> {
+    let mut counters = Counters::new("replay");
+    let mut publishers = BTreeMap::new();
+    let total = player.status(0).total as u64;
     let mut ctrl_c = std::pin::pin!(tokio::signal::ctrl_c());
     let mut sent = 0u64;
     loop {
@@ -148,7 +187,7 @@ pub async fn replay(z: &ZenohArgs, file: &str, args: ReplayArgs) -> Result<u8> {
                 sent += 1;
                 bar.set_position(player.status(now).sent % total.max(1));
                 // Answer control queries between bursts too.
-                if sent % 256 != 0 {
+                if !sent.is_multiple_of(256) {
                     continue;
                 }
                 Duration::ZERO
@@ -160,7 +199,7 @@ pub async fn replay(z: &ZenohArgs, file: &str, args: ReplayArgs) -> Result<u8> {
         tokio::select! {
             _ = tokio::time::sleep(wait) => {}
             _ = &mut ctrl_c => break,
-            Ok(query) = control.recv_async() => {
+            Some(Ok(query)) = async { match control { Some(c) => Some(c.recv_async().await), None => std::future::pending().await } } => {
                 let Some(req) = bus::decode_query::<ReplayControl>(&query, &mut counters).await else { continue };
                 let now = now_ns();
                 match req.command {
@@ -175,33 +214,11 @@ pub async fn replay(z: &ZenohArgs, file: &str, args: ReplayArgs) -> Result<u8> {
                     }
                 }
                 bar.set_message(if player.status(now).paused { "(paused)" } else { "" });
-                bus::reply(&query, &replay_status(file, &player, now)).await;
+                bus::reply(&query, &replay_status(file, player, now)).await;
             }
         }
     }
-    bar.finish_and_clear();
-    let secs = started.elapsed().as_secs_f64();
-    let status = replay_status(file, &player, now_ns());
-    let recorded_s = ordered
-        .last()
-        .zip(ordered.first())
-        .map_or(0.0, |(l, f)| (l.log_time - f.log_time) as f64 / 1e9);
-    if args.json {
-        println!(
-            "{}",
-            serde_json::json!({"status": status, "seconds": secs, "recorded_seconds": recorded_s})
-        );
-    } else {
-        println!(
-            "replayed {} messages of {file} in {secs:.2} s ({:.1}× the recorded {recorded_s:.2} s)",
-            status.sent,
-            if secs > 0.0 { recorded_s / secs } else { 0.0 }
-        );
-    }
-    // Let the last samples leave before the session closes.
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    let _ = session.close().await;
-    Ok(EXIT_OK)
+    Ok(())
 }
 
 /// Sim messages of a recording for re-simulation, in log-time order.

@@ -127,7 +127,7 @@ pub async fn run(
                         tracing::info!("reset: {:?} seed {}", spec.scene.objects, spec.scene.seed);
                         publish_episode(&session, &keys, &driver, &mut episode_stamp).await;
                         let world = driver.world();
-                        publish_viz(&session, &keys, &world, world.render(), now_ns()).await;
+                        publish_viz(&session, &keys, world, world.render(), now_ns()).await;
                         let state = world.state(state_stamp.next(world.tick(), now_ns()));
                         bus::reply(&query, &state).await;
                     }

@@ -119,26 +119,25 @@ pub fn read(path: &str, bytes: &[u8]) -> Result<Recording, RecorderError> {
                     })
                 });
             }
+            Record::Channel(c) if channels.contains_key(&c.id) => {}
             Record::Channel(c) => {
-                if !channels.contains_key(&c.id) {
-                    let schema = schemas.get(&c.schema_id).cloned();
-                    if schema.is_none() && c.schema_id != 0 {
-                        out.error = Some(format!(
-                            "channel {} names schema {}, which was not defined before it",
-                            c.topic, c.schema_id
-                        ));
-                        break;
-                    }
-                    channels.insert(
-                        c.id,
-                        Arc::new(ChannelRecord {
-                            topic: c.topic,
-                            message_encoding: c.message_encoding,
-                            schema,
-                            metadata: c.metadata,
-                        }),
-                    );
+                let schema = schemas.get(&c.schema_id).cloned();
+                if schema.is_none() && c.schema_id != 0 {
+                    out.error = Some(format!(
+                        "channel {} names schema {}, which was not defined before it",
+                        c.topic, c.schema_id
+                    ));
+                    break;
                 }
+                channels.insert(
+                    c.id,
+                    Arc::new(ChannelRecord {
+                        topic: c.topic,
+                        message_encoding: c.message_encoding,
+                        schema,
+                        metadata: c.metadata,
+                    }),
+                );
             }
             Record::Message { header, data } => {
                 let Some(channel) = channels.get(&header.channel_id) else {

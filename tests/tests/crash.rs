@@ -41,8 +41,7 @@ fn a_killed_recorder_loses_nothing_older_than_the_flush_interval() {
     let (mut old_total, mut old_recovered) = (0u64, 0u64);
     for trial in 0..trials {
         let run_for = Duration::from_millis(1500 + splitmix(&mut rng) % 2500);
-        let (old, recovered, sent, newest_lost) =
-            rt.block_on(one_kill(&dir, trial, run_for));
+        let (old, recovered, sent, newest_lost) = rt.block_on(one_kill(&dir, trial, run_for));
         eprintln!(
             "trial {trial}: killed after {:.2} s of traffic; {sent} sent, {old} older than the flush interval, {recovered} of them recovered; newest loss {newest_lost:?}",
             run_for.as_secs_f64()
@@ -55,7 +54,10 @@ fn a_killed_recorder_loses_nothing_older_than_the_flush_interval() {
         100.0 * old_recovered as f64 / old_total.max(1) as f64
     );
     assert!(old_total > 0);
-    assert_eq!(old_recovered, old_total, "a message older than the flush interval was lost");
+    assert_eq!(
+        old_recovered, old_total,
+        "a message older than the flush interval was lost"
+    );
 }
 
 /// One trial: (messages older than the flush interval at the kill, how many of them
@@ -67,7 +69,10 @@ async fn one_kill(
 ) -> (u64, u64, u64, Option<Duration>) {
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let keys = Keys::new("bot").unwrap();
-    let session = ZenohArgs::loopback(&[&ep], &[]).open(Role::Member).await.unwrap();
+    let session = ZenohArgs::loopback(&[&ep], &[])
+        .open(Role::Member)
+        .await
+        .unwrap();
     let path = dir.join(format!("killed-{trial}.mcap"));
     let mut child = Command::new(sayzen_bin())
         .args(["recorder", "--out"])
@@ -79,11 +84,18 @@ async fn one_kill(
         .expect("start sayzen recorder");
     // Until the recorder answers, it may not have subscribed yet.
     let t = Instant::now();
-    while bus::get::<RecorderStatus>(&session, &keys.recorder_status(), Duration::from_millis(500))
-        .await
-        .is_err()
+    while bus::get::<RecorderStatus>(
+        &session,
+        &keys.recorder_status(),
+        Duration::from_millis(500),
+    )
+    .await
+    .is_err()
     {
-        assert!(t.elapsed() < Duration::from_secs(30), "the recorder never answered");
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "the recorder never answered"
+        );
     }
     let publisher = bus::publisher(&session, keys.sim_cmd()).await.unwrap();
     let mut sent_at: Vec<Instant> = Vec::new();
@@ -93,7 +105,10 @@ async fn one_kill(
         tick.tick().await;
         let seq = sent_at.len() as u64;
         let a = Action {
-            header: Header { seq, ..Header::new("crash-test") },
+            header: Header {
+                seq,
+                ..Header::new("crash-test")
+            },
             dx: seq as f64 * 1e-6,
             ..Default::default()
         };
@@ -111,7 +126,10 @@ async fn one_kill(
         .output()
         .unwrap();
     let ins: serde_json::Value = serde_json::from_slice(&inspect.stdout).expect("inspect JSON");
-    assert_eq!(ins["truncated"], true, "a killed recorder's file is truncated");
+    assert_eq!(
+        ins["truncated"], true,
+        "a killed recorder's file is truncated"
+    );
     let fixed = dir.join(format!("recovered-{trial}.mcap"));
     let out = Command::new(sayzen_bin())
         .arg("recover")
@@ -119,10 +137,17 @@ async fn one_kill(
         .arg(&fixed)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let bytes = std::fs::read(&fixed).unwrap();
     let rec = sayzen_recorder::read("recovered", &bytes).unwrap();
-    assert!(!rec.truncated && rec.error.is_none(), "recover wrote a clean file");
+    assert!(
+        !rec.truncated && rec.error.is_none(),
+        "recover wrote a clean file"
+    );
     let got: BTreeSet<u64> = rec
         .messages
         .iter()
@@ -137,5 +162,10 @@ async fn one_kill(
         .filter(|s| !got.contains(s))
         .map(|s| killed_at.duration_since(sent_at[s as usize]))
         .max();
-    (old.len() as u64, recovered, sent_at.len() as u64, newest_lost)
+    (
+        old.len() as u64,
+        recovered,
+        sent_at.len() as u64,
+        newest_lost,
+    )
 }

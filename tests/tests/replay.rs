@@ -100,6 +100,47 @@ fn verify_finds_a_recording_identical_and_a_tampered_one_not() {
     assert!(d["tick"].as_u64().is_some(), "{v}");
     assert!(!d["field"].as_str().unwrap_or_default().is_empty(), "{v}");
 
+    // A lost observation: verify cannot go past it, and replay warns about the loss.
+    let mut r = sayzen_recorder::read("demo", &bytes).unwrap();
+    let lost = r
+        .messages
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m.channel.topic.ends_with("/sim/obs"))
+        .nth(10)
+        .map(|(i, _)| i)
+        .expect("an eleventh observation");
+    r.messages.remove(lost);
+    let gappy = rec.with_file_name("gappy.mcap");
+    sayzen_recorder::recover(&r, "demo", std::fs::File::create(&gappy).unwrap()).unwrap();
+    let out = Command::new(sayzen_bin())
+        .args(["verify", "--json"])
+        .arg(&gappy)
+        .output()
+        .expect("verify");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("verify JSON");
+    assert_eq!(out.status.code(), Some(1), "{v}");
+    let err = v["simulation"]["error"].as_str().unwrap_or_default();
+    assert!(err.contains("not in the recording"), "{v}");
+    let out = Command::new(sayzen_bin())
+        .arg("replay")
+        .arg(&gappy)
+        .args([
+            "--rate",
+            "0",
+            "--json",
+            "-l",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+        ])
+        .output()
+        .expect("replay");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("1 messages on sayzen/bot/sim/obs were lost"),
+        "{stderr}"
+    );
+
     // Not a recording at all: bad input.
     let out = Command::new(sayzen_bin())
         .args(["verify"])
