@@ -315,6 +315,9 @@ enum Command {
         #[command(subcommand)]
         action: ModelsAction,
     },
+    /// A zenoh router and nothing else (what `zenohd` is without its plugins): actors
+    /// on other hosts connect to it (`-e tcp/<router>:7447`) and it routes between them.
+    Router,
     /// List the actors alive on the bus.
     Actors {
         /// Print one JSON document on stdout.
@@ -549,7 +552,21 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             &skill, &variant, seed, episodes, steps, eval, value, &out, json,
         ),
         Command::Actors { json } => actors(&z, json).await,
+        Command::Router => router(z).await,
     }
+}
+
+/// `sayzen router`: a router-mode session, listening (by default on
+/// `tcp/127.0.0.1:7447`), until Ctrl-C.
+async fn router(mut z: ZenohArgs) -> Result<u8> {
+    if z.mode.is_none() {
+        z.mode = Some(crate::net::Mode::Router);
+    }
+    let session = z.open(Role::Host).await?;
+    tracing::info!("router {} running; Ctrl-C to stop", session.zid());
+    let _ = tokio::signal::ctrl_c().await;
+    let _ = session.close().await;
+    Ok(EXIT_OK)
 }
 
 #[allow(clippy::too_many_arguments)]
