@@ -85,10 +85,21 @@ impl ZenohArgs {
         };
         c.insert_json5("scouting/multicast/enabled", "false")
             .map_err(z)?;
-        let mode = self.mode.unwrap_or(match role {
-            Role::Host | Role::Member => Mode::Peer,
-            Role::Client => Mode::Client,
-        });
+        let from_file = self.config.is_some();
+        // A configuration file's mode stands unless -m says otherwise.
+        let file_mode = match c.get_json("mode").ok().as_deref() {
+            Some("\"client\"") => Some(Mode::Client),
+            Some("\"router\"") => Some(Mode::Router),
+            Some("\"peer\"") => Some(Mode::Peer),
+            _ => None,
+        };
+        let mode = self
+            .mode
+            .or(file_mode.filter(|_| from_file))
+            .unwrap_or(match role {
+                Role::Host | Role::Member => Mode::Peer,
+                Role::Client => Mode::Client,
+            });
         let mode_name = match mode {
             Mode::Peer => "peer",
             Mode::Client => "client",
@@ -96,7 +107,6 @@ impl ZenohArgs {
         };
         c.insert_json5("mode", &format!("\"{mode_name}\""))
             .map_err(z)?;
-        let from_file = self.config.is_some();
         let listen = if !self.listen.is_empty() {
             self.listen.clone()
         } else if from_file {

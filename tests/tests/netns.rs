@@ -49,7 +49,15 @@ impl Hosts {
             ]);
             ip(&["-n", &h.hub, "link", "set", &port, "master", "br0"]);
             ip(&["-n", &h.hub, "link", "set", &port, "up"]);
-            ip(&["-n", &ns, "addr", "add", &format!("10.77.0.{}/24", i + 1), "dev", "eth0"]);
+            ip(&[
+                "-n",
+                &ns,
+                "addr",
+                "add",
+                &format!("10.77.0.{}/24", i + 1),
+                "dev",
+                "eth0",
+            ]);
             ip(&["-n", &ns, "link", "set", "eth0", "up"]);
             ip(&["-n", &ns, "link", "set", "lo", "up"]);
         }
@@ -62,7 +70,9 @@ impl Hosts {
 
     fn command(&self, host: usize, args: &[&str]) -> Command {
         let mut c = Command::new("ip");
-        c.args(["netns", "exec", &self.hosts[host]]).arg(sayzen_bin()).args(args);
+        c.args(["netns", "exec", &self.hosts[host]])
+            .arg(sayzen_bin())
+            .args(args);
         c
     }
 
@@ -85,7 +95,9 @@ impl Hosts {
     /// Stops the actors gently (Ctrl-C), so that the recorder finishes its file.
     fn stop(&mut self) {
         for c in &self.children {
-            let _ = Command::new("kill").args(["-INT", &c.id().to_string()]).status();
+            let _ = Command::new("kill")
+                .args(["-INT", &c.id().to_string()])
+                .status();
         }
         let t = Instant::now();
         for c in &mut self.children {
@@ -169,7 +181,10 @@ fn instruct_and_check(h: &mut Hosts, dir: &Path, client_args: &[&str], recording
     assert_eq!(v["truncated"], false, "{v}");
     let topics = v["channels"].to_string();
     for t in ["sim/obs", "sim/cmd", "planner/events", "skills/pick/result"] {
-        assert!(topics.contains(t), "{t} not recorded across hosts: {topics}");
+        assert!(
+            topics.contains(t),
+            "{t} not recorded across hosts: {topics}"
+        );
     }
 }
 
@@ -180,12 +195,28 @@ fn an_instruction_runs_across_namespaces_as_a_peer_mesh() {
     let mut h = Hosts::new("p", 5);
     let me = |i: usize| format!("tcp/{}:7447", Hosts::addr(i));
     let sim = me(0);
-    h.spawn(0, &["sim", "--speed", "2", "-l", &sim], &dir.join("sim.log"));
-    h.spawn(1, &["skills", "--experts", "-l", &me(1), "-e", &sim], &dir.join("skills.log"));
-    h.spawn(2, &["planner", "-l", &me(2), "-e", &sim], &dir.join("planner.log"));
+    h.spawn(
+        0,
+        &["sim", "--speed", "2", "-l", &sim],
+        &dir.join("sim.log"),
+    );
+    h.spawn(
+        1,
+        &["skills", "--experts", "-l", &me(1), "-e", &sim],
+        &dir.join("skills.log"),
+    );
+    h.spawn(
+        2,
+        &["planner", "-l", &me(2), "-e", &sim],
+        &dir.join("planner.log"),
+    );
     let rec = dir.join("peers.mcap");
     let rec_s = rec.to_string_lossy().to_string();
-    h.spawn(3, &["recorder", "--out", &rec_s, "-l", &me(3), "-e", &sim], &dir.join("recorder.log"));
+    h.spawn(
+        3,
+        &["recorder", "--out", &rec_s, "-l", &me(3), "-e", &sim],
+        &dir.join("recorder.log"),
+    );
     let planner = me(2);
     instruct_and_check(&mut h, &dir, &["-e", &planner], &rec);
 }
@@ -200,16 +231,38 @@ fn an_instruction_runs_across_namespaces_through_a_router() {
     h.spawn(0, &["router", "-l", &router], &dir.join("router.log"));
     std::thread::sleep(Duration::from_millis(500));
     let c = ["-m", "client", "-e", router.as_str()];
-    let with = |a: &[&str]| [a, &c[..]].concat().iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let with = |a: &[&str]| {
+        [a, &c[..]]
+            .concat()
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+    };
     let sim = with(&["sim", "--speed", "2"]);
-    h.spawn(1, &sim.iter().map(|s| s.as_str()).collect::<Vec<_>>(), &dir.join("sim.log"));
+    h.spawn(
+        1,
+        &sim.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+        &dir.join("sim.log"),
+    );
     let skills = with(&["skills", "--experts"]);
-    h.spawn(2, &skills.iter().map(|s| s.as_str()).collect::<Vec<_>>(), &dir.join("skills.log"));
+    h.spawn(
+        2,
+        &skills.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+        &dir.join("skills.log"),
+    );
     let planner = with(&["planner"]);
-    h.spawn(3, &planner.iter().map(|s| s.as_str()).collect::<Vec<_>>(), &dir.join("planner.log"));
+    h.spawn(
+        3,
+        &planner.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+        &dir.join("planner.log"),
+    );
     let rec = dir.join("router.mcap");
     let rec_s = rec.to_string_lossy().to_string();
     let recorder = with(&["recorder", "--out", &rec_s]);
-    h.spawn(4, &recorder.iter().map(|s| s.as_str()).collect::<Vec<_>>(), &dir.join("recorder.log"));
+    h.spawn(
+        4,
+        &recorder.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+        &dir.join("recorder.log"),
+    );
     instruct_and_check(&mut h, &dir, &c, &rec);
 }
