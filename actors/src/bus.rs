@@ -25,6 +25,7 @@ pub struct Counters {
     actor: String,
     handled: BTreeMap<String, u64>,
     malformed: BTreeMap<String, u64>,
+    refused: BTreeMap<String, u64>,
     last_error: Option<String>,
 }
 
@@ -49,6 +50,13 @@ impl Counters {
         self.last_error = Some(err.to_string());
     }
 
+    /// One well-formed request on `key` refused (`why`): logged and counted.
+    pub fn refused(&mut self, key: &str, why: &str) {
+        tracing::info!(actor = %self.actor, "refused on {key}: {why}");
+        *self.refused.entry(key.to_string()).or_default() += 1;
+        self.last_error = Some(why.to_string());
+    }
+
     /// Malformed payloads refused on all keys.
     pub fn malformed_total(&self) -> u64 {
         self.malformed.values().sum()
@@ -61,6 +69,7 @@ impl Counters {
             actor: self.actor.clone(),
             handled: self.handled.clone(),
             malformed: self.malformed.clone(),
+            refused: self.refused.clone(),
             last_error: self.last_error.clone(),
         }
     }

@@ -7,6 +7,7 @@ pub mod client;
 pub mod foxglove_ws;
 pub mod net;
 pub mod plan_cli;
+pub mod plan_log;
 pub mod planner_actor;
 pub mod record_cli;
 pub mod recorder_actor;

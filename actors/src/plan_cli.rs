@@ -40,6 +40,10 @@ pub struct PlannerArgs {
     /// No look-ahead before the first step (refuse only when "done" comes first).
     #[arg(long)]
     pub no_lookahead: bool,
+    /// Keep the plans in this file across restarts (`sayzen planner`'s default:
+    /// `~/.local/state/sayzen/planner-<robot>.jsonl`; `none`: in memory only).
+    #[arg(long)]
+    pub state: Option<String>,
 }
 
 impl PlannerArgs {
@@ -67,6 +71,11 @@ impl PlannerArgs {
                 affordances: !self.llm_only,
                 ..Default::default()
             },
+            state: self
+                .state
+                .as_deref()
+                .filter(|s| *s != "none")
+                .map(std::path::PathBuf::from),
         })
     }
 
@@ -120,8 +129,19 @@ pub fn print_event(ev: &PlanEvent) {
                 );
             }
         }
-        PlanEventKind::StepFinished { index, outcome } => {
-            eprintln!("step {}: {outcome:?}", index + 1)
+        PlanEventKind::StepFinished {
+            index,
+            outcome,
+            reason,
+        } => {
+            eprintln!(
+                "step {}: {outcome:?}{}",
+                index + 1,
+                reason
+                    .as_deref()
+                    .map(|r| format!(" ({r})"))
+                    .unwrap_or_default()
+            )
         }
         PlanEventKind::PlanDone { state } => eprintln!("plan {}: {state:?}", ev.plan_id),
         PlanEventKind::StepStarted { .. } | PlanEventKind::PlanStarted { .. } => {}
@@ -365,7 +385,19 @@ pub async fn eval(
 
 /// `sayzen planner`: the planner actor alone.
 pub async fn planner(z: &ZenohArgs, planner: &PlannerArgs) -> Result<u8> {
-    let (scorer, cfg) = planner.load()?;
+    let (scorer, mut cfg) = planner.load()?;
+    if planner.state.is_none() {
+        let base = std::env::var_os("XDG_STATE_HOME")
+            .map(std::path::PathBuf::from)
+            .or_else(|| {
+                std::env::var_os("HOME").map(|h| std::path::PathBuf::from(h).join(".local/state"))
+            })
+            .unwrap_or_else(|| std::path::PathBuf::from("."));
+        cfg.state = Some(
+            base.join("sayzen")
+                .join(format!("planner-{}.jsonl", z.robot)),
+        );
+    }
     crate::cli::serve(
         z,
         Role::Member,

@@ -35,7 +35,8 @@ use tokio::sync::{watch, Notify};
 use zenoh::Session;
 
 use crate::bus::{self, now_ns, Counters};
-use crate::cli::send_goal;
+use crate::cli::{start_goal, GoalLost};
+use crate::plan_log::PlanLog;
 
 /// The skills a planner asks by default.
 pub const SKILLS: [&str; 2] = ["pick", "place"];
@@ -60,6 +61,8 @@ pub struct PlannerConfig {
     pub affordances: bool,
     /// The model and settings, as `planner/events` reports them for `sayzen verify`.
     pub scoring: ScoringInfo,
+    /// Where plans are kept across restarts (`None`: in memory only).
+    pub state: Option<std::path::PathBuf>,
 }
 
 impl Default for PlannerConfig {
@@ -73,6 +76,7 @@ impl Default for PlannerConfig {
                 affordances: true,
                 ..Default::default()
             },
+            state: None,
         }
     }
 }
@@ -282,18 +286,26 @@ pub async fn run_plan(
                     .ok_or_else(|| anyhow!("no skill runs `{text}`"))?;
                 let goal_id = format!("{plan_id}-{index}");
                 plan.set_goal(index, &goal_id);
-                let _ = events
-                    .put(emit(PlanEventKind::StepStarted {
-                        index,
-                        goal_id: goal_id.clone(),
-                    }))
-                    .await;
-                let outcome = tokio::select! {
-                    r = send_goal(session, keys, &skill, plan_id, index, &text) => match r {
-                        Ok(r) => r.outcome,
+                let (outcome, reason) = tokio::select! {
+                    r = async {
+                        let running = start_goal(session, keys, &skill, plan_id, index, &text).await?;
+                        let _ = events
+                            .put(emit(PlanEventKind::StepStarted {
+                                index,
+                                goal_id: goal_id.clone(),
+                                instance: running.instance.clone(),
+                            }))
+                            .await;
+                        running.wait(session, keys).await
+                    } => match r {
+                        Ok(r) => (r.outcome, None),
+                        // Without a sim there is nothing to retry on: the plan fails.
+                        Err(e) if matches!(e.downcast_ref::<GoalLost>(), Some(GoalLost::Sim { .. })) => {
+                            return Err(e);
+                        }
                         Err(e) => {
-                            tracing::warn!("step {index} `{text}`: {e}");
-                            Outcome::Failed
+                            tracing::warn!("step {index} `{text}`: {e:#}");
+                            (Outcome::Failed, Some(format!("{e:#}")))
                         }
                     },
                     _ = async { let _ = req.cancel.wait_for(|c| *c).await; } => {
@@ -301,11 +313,15 @@ pub async fn run_plan(
                         if let Err(e) = bus::request::<_, CancelRequest>(session, &keys.skill_cancel(&skill), &cancel, ASK).await {
                             tracing::warn!("cancel goal {goal_id}: {e}");
                         }
-                        Outcome::Cancelled
+                        (Outcome::Cancelled, None)
                     }
                 };
                 let _ = events
-                    .put(emit(PlanEventKind::StepFinished { index, outcome }))
+                    .put(emit(PlanEventKind::StepFinished {
+                        index,
+                        outcome,
+                        reason,
+                    }))
                     .await;
                 if outcome == Outcome::Succeeded {
                     history.push(text);
@@ -375,10 +391,18 @@ struct Book {
     queue: VecDeque<Queued>,
     running: Option<(String, watch::Sender<bool>)>,
     next: u64,
+    log: Option<PlanLog>,
 }
 
 impl Book {
     fn put(&mut self, s: PlanStatus) {
+        if let Some(log) = self.log.as_mut() {
+            log.append(&s);
+        }
+        self.remember(s);
+    }
+
+    fn remember(&mut self, s: PlanStatus) {
         if !self.plans.contains_key(&s.plan_id) {
             self.order.push_back(s.plan_id.clone());
         }
@@ -437,7 +461,16 @@ pub async fn serve(
         .declare_queryable(keys.actor_status("planner"))
         .await
         .map_err(z)?;
-    let book = Arc::new(Mutex::new(Book::default()));
+    let mut book = Book::default();
+    if let Some(path) = &cfg.state {
+        let (log, old) = PlanLog::open(path, KEEP_PLANS)?;
+        tracing::info!("{} plans kept in {}", old.len(), path.display());
+        for s in old {
+            book.remember(s);
+        }
+        book.log = Some(log);
+    }
+    let book = Arc::new(Mutex::new(book));
     let wake = Arc::new(Notify::new());
     // Plan ids are unique across restarts of this planner: the session id, then a count.
     let stem: String = zid.chars().take(6).collect();
@@ -523,7 +556,11 @@ pub async fn serve(
                 let Some(ins) = bus::decode_query::<Instruction>(&q, &mut counters).await else { continue };
                 let preds = match check_instruction(&ins) {
                     Ok(p) => p,
-                    Err(e) => { bus::reply_error(&q, "bad_instruction", &e).await; continue; }
+                    Err(e) => {
+                        counters.refused(q.key_expr().as_str(), &e);
+                        bus::reply_error(&q, "bad_instruction", &e).await;
+                        continue;
+                    }
                 };
                 let accepted = book.lock().ok().and_then(|mut b| {
                     if b.queue.len() >= MAX_QUEUED { return None; }
@@ -560,7 +597,9 @@ pub async fn serve(
                     }
                 }).unwrap_or_default();
                 if found.is_empty() && !want.contains('*') {
-                    bus::reply_error(&q, "unknown_plan", &format!("no plan `{want}`")).await;
+                    let why = format!("no plan `{want}`");
+                    counters.refused(q.key_expr().as_str(), &why);
+                    bus::reply_error(&q, "unknown_plan", &why).await;
                 }
                 for s in found {
                     if let Err(e) = q.reply(keys.planner_plan(&s.plan_id), encode(&s)).await {
@@ -589,7 +628,10 @@ pub async fn serve(
                 });
                 match result {
                     Ok(()) => bus::reply(&q, &req).await,
-                    Err(e) => bus::reply_error(&q, "unknown_plan", &e).await,
+                    Err(e) => {
+                        counters.refused(q.key_expr().as_str(), &e);
+                        bus::reply_error(&q, "unknown_plan", &e).await
+                    }
                 }
             }
             Ok(q) = status_q.recv_async() => bus::reply(&q, &counters.status()).await,

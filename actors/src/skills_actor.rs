@@ -193,7 +193,11 @@ pub async fn run(
             }
             Ok(q) = goal_q.recv_async() => {
                 let Some(goal) = bus::decode_query::<SkillGoal>(&q, &mut counters).await else { continue };
-                let refuse = |why: String| GoalReply { header: Header::new(&actor), goal_id: goal.goal_id.clone(), accepted: false, reason: Some(why) };
+                let key = q.key_expr().as_str().to_string();
+                let mut refuse = |why: String| {
+                    counters.refused(&key, &why);
+                    GoalReply { header: Header::new(&actor), goal_id: goal.goal_id.clone(), accepted: false, reason: Some(why), instance: None }
+                };
                 let task = match Task::parse(&goal.text) {
                     Some(t) if skill_of(&t) == skill => t,
                     _ => { bus::reply(&q, &refuse(format!("`{}` is not a {skill} skill text", goal.text))).await; continue; }
@@ -209,7 +213,7 @@ pub async fn run(
                 }
                 let (tx, rx) = watch::channel(false);
                 if let Ok(mut r) = running.lock() { r.insert(goal.goal_id.clone(), tx); }
-                bus::reply(&q, &GoalReply { header: Header::new(&actor), goal_id: goal.goal_id.clone(), accepted: true, reason: None }).await;
+                bus::reply(&q, &GoalReply { header: Header::new(&actor), goal_id: goal.goal_id.clone(), accepted: true, reason: None, instance: Some(session.zid().to_string()) }).await;
                 tracing::info!("{actor}: goal {} `{}`", goal.goal_id, goal.text);
                 let (session, keys, running, driver) = (session.clone(), keys.clone(), running.clone(), driver.clone());
                 tokio::spawn(async move {
@@ -226,7 +230,9 @@ pub async fn run(
                 if found {
                     bus::reply(&q, &req).await;
                 } else {
-                    bus::reply_error(&q, "unknown_id", &format!("no running goal `{}`", req.id)).await;
+                    let why = format!("no running goal `{}`", req.id);
+                    counters.refused(q.key_expr().as_str(), &why);
+                    bus::reply_error(&q, "unknown_id", &why).await;
                 }
             }
             Ok(q) = status_q.recv_async() => bus::reply(&q, &counters.status()).await,

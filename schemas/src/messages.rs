@@ -295,6 +295,10 @@ pub struct GoalReply {
     pub accepted: bool,
     /// Why not, when refused.
     pub reason: Option<String>,
+    /// The zenoh session id of the skill actor that took the goal: its liveliness token
+    /// is `alive/skills-<skill>/<instance>`, which the planner watches while the goal runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub instance: Option<String>,
 }
 
 /// `skills/<skill>/feedback/<goal>`: progress while a goal runs.
@@ -467,6 +471,9 @@ pub enum PlanEventKind {
         index: usize,
         /// Goal id.
         goal_id: String,
+        /// The skill actor (zenoh session id) that took the goal.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        instance: Option<String>,
     },
     /// A step finished.
     StepFinished {
@@ -474,6 +481,10 @@ pub enum PlanEventKind {
         index: usize,
         /// Outcome.
         outcome: Outcome,
+        /// Why it failed, when it did not end with a skill result (the skill actor died,
+        /// refused, did not answer).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        reason: Option<String>,
     },
     /// The plan ended.
     PlanDone {
@@ -545,6 +556,10 @@ pub struct ActorStatus {
     pub handled: BTreeMap<String, u64>,
     /// Malformed payloads refused per key.
     pub malformed: BTreeMap<String, u64>,
+    /// Well-formed requests refused per key (an empty or huge instruction, an unknown
+    /// plan id, …).
+    #[serde(default)]
+    pub refused: BTreeMap<String, u64>,
     /// The last refusal, in words.
     pub last_error: Option<String>,
 }

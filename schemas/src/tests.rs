@@ -90,7 +90,7 @@ proptest! {
         round_trip(AffordanceRequest { header: h.clone(), candidates: vec![a.clone(), b.clone()] });
         round_trip(AffordanceReply { header: h.clone(), values: v });
         round_trip(SkillGoal { header: h.clone(), goal_id: a.clone(), plan_id: b.clone(), text: a.clone() });
-        round_trip(GoalReply { header: h.clone(), goal_id: a.clone(), accepted: ok, reason: ok.then(|| b.clone()) });
+        round_trip(GoalReply { header: h.clone(), goal_id: a.clone(), accepted: ok, reason: ok.then(|| b.clone()), instance: ok.then(|| a.clone()) });
         round_trip(SkillFeedback { header: h.clone(), goal_id: a.clone(), ticks: n, phase: b.clone() });
         round_trip(SkillResult { header: h.clone(), goal_id: a.clone(), outcome: Outcome::Cancelled, ticks: n, reason: b.clone() });
         round_trip(CancelRequest { header: h.clone(), id: a.clone() });
@@ -105,8 +105,8 @@ proptest! {
         round_trip(InstructReply { header: h.clone(), plan_id: Some(a.clone()), reason: None });
         round_trip(PlanStatus { header: h.clone(), plan_id: a.clone(), instruction: b.clone(),
             state: PlanState::Executing { step: k }, steps: vec![step.clone()] });
-        for kind in [PlanEventKind::StepChosen { step, history: vec![a.clone()], done_ruled_out: k % 2 == 0 }, PlanEventKind::PlanStarted { instruction: a.clone(), scoring: ScoringInfo { model: a.clone(), model_sha256: "00".into(), normalise: "trie".into(), affordances: true } }, PlanEventKind::StepStarted { index: k, goal_id: a.clone() },
-                     PlanEventKind::StepFinished { index: k, outcome: Outcome::Succeeded },
+        for kind in [PlanEventKind::StepChosen { step, history: vec![a.clone()], done_ruled_out: k % 2 == 0 }, PlanEventKind::PlanStarted { instruction: a.clone(), scoring: ScoringInfo { model: a.clone(), model_sha256: "00".into(), normalise: "trie".into(), affordances: true } }, PlanEventKind::StepStarted { index: k, goal_id: a.clone(), instance: Some(a.clone()) },
+                     PlanEventKind::StepFinished { index: k, outcome: Outcome::Succeeded, reason: None },
                      PlanEventKind::PlanDone { state: PlanState::Failed { reason: b.clone() } }] {
             round_trip(PlanEvent { header: h.clone(), plan_id: a.clone(), kind });
         }
@@ -117,7 +117,7 @@ proptest! {
         round_trip(RecorderStatus { header: h.clone(), path: a.clone(),
             channels: vec![ChannelStats { topic: a.clone(), schema: a.clone(), messages: n, bytes: n, gaps: n }], malformed: n });
         round_trip(ActorStatus { header: h, actor: a.clone(), handled: [(a.clone(), n)].into_iter().collect(),
-            malformed: Default::default(), last_error: Some(a) });
+            malformed: Default::default(), refused: [(a.clone(), n)].into_iter().collect(), last_error: Some(a) });
     }
 
     #[test]
