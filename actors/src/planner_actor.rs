@@ -487,6 +487,10 @@ pub async fn serve(
         );
         tokio::spawn(async move {
             loop {
+                // A shutdown seen while a plan ran is not seen again by `changed()`.
+                if *shutdown.borrow() {
+                    break;
+                }
                 let next = book.lock().ok().and_then(|mut b| {
                     let q = b.queue.pop_front()?;
                     let (tx, rx) = watch::channel(false);

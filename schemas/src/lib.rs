@@ -8,6 +8,8 @@
 
 pub mod foxglove;
 mod header;
+#[doc(hidden)]
+pub mod fuzz;
 pub mod keys;
 mod messages;
 mod wire;
