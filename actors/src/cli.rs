@@ -143,6 +143,10 @@ enum Command {
         /// Record the whole suite to this MCAP file (for `sayzen verify`).
         #[arg(long)]
         record: Option<String>,
+        /// Spread the episodes over this many sim + skills stacks found over zenoh (each
+        /// under its own `--robot` name, on any host) instead of one in this process.
+        #[arg(long, default_value_t = 0)]
+        workers: usize,
         /// Print one JSON document on stdout.
         #[arg(long)]
         json: bool,
@@ -411,6 +415,7 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             speed,
             out,
             record,
+            workers,
             json,
         } => {
             let source = skill_source(experts, None);
@@ -423,6 +428,7 @@ async fn dispatch(cli: Cli) -> Result<u8> {
                 speed,
                 out.as_deref(),
                 record,
+                workers,
                 json,
             )
             .await

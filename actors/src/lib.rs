@@ -4,6 +4,7 @@
 pub mod bus;
 pub mod cli;
 pub mod client;
+pub mod eval_workers;
 pub mod foxglove_ws;
 pub mod net;
 pub mod plan_cli;

@@ -174,7 +174,7 @@ async fn start_stack(
     .await
 }
 
-async fn reset(session: &zenoh::Session, keys: &Keys, scene: &SceneSpec) -> Result<WorldState> {
+pub async fn reset(session: &zenoh::Session, keys: &Keys, scene: &SceneSpec) -> Result<WorldState> {
     let spec = EpisodeSpec::request(Header::new("cli"), scene.clone());
     bus::request(session, &keys.sim_reset(), &spec, Duration::from_secs(5)).await
 }
@@ -268,6 +268,7 @@ pub async fn eval(
     speed: f64,
     out: Option<&str>,
     record: Option<String>,
+    workers: usize,
     json: bool,
 ) -> Result<u8> {
     let episodes = suite::load(suite_path).map_err(|e| usage(e.to_string()))?;
@@ -284,49 +285,14 @@ pub async fn eval(
     let keys = z.keys().map_err(|e| usage(e.to_string()))?;
     let (scorer, cfg) = planner.load()?;
     let model = cfg.scoring.model.clone();
-    let (session, stack) = crate::cli::start_all_in_one(
-        z,
-        &keys,
-        &scene_of(&episodes[0]),
-        speed,
-        source,
-        record,
-        &format!("eval {suite_path}"),
-        Some((scorer, cfg.clone())),
-    )
-    .await?;
-    let outcome = async {
-        let mut results = Vec::new();
-        for ep in &episodes {
-            reset(&session, &keys, &scene_of(ep)).await?;
-            let t = Instant::now();
-            let status = client::instruct_and_follow(
-                &session,
-                &keys,
-                &ep.instruction,
-                &ep.success,
-                &mut |_| {},
-            )
-            .await?;
-            let world: WorldState =
-                bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
-            let r = ep.judge(&status, &world, t.elapsed().as_secs_f64());
-            eprintln!(
-                "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
-                r.id,
-                r.planning_success,
-                r.execution_success,
-                r.seconds,
-                r.planned.join(", "),
-                r.end
-            );
-            results.push(r);
-        }
-        anyhow::Ok(results)
-    }
-    .await;
-    stack.stop().await?;
-    let _ = session.close().await;
+    let outcome = if workers > 0 {
+        crate::eval_workers::run(z, &episodes, &scene_of, &scorer, &cfg, workers).await
+    } else {
+        serial(
+            z, &keys, &episodes, &scene_of, speed, source, record, suite_path, scorer, &cfg,
+        )
+        .await
+    };
     let results = outcome?;
     let overall = suite::summarise(&results);
     let per_category = suite::by_category(&results);
@@ -381,6 +347,71 @@ pub async fn eval(
         println!("{md}");
     }
     Ok(EXIT_OK)
+}
+
+/// One episode's line on stderr.
+pub fn print_result(r: &suite::EpisodeResult) {
+    eprintln!(
+        "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
+        r.id,
+        r.planning_success,
+        r.execution_success,
+        r.seconds,
+        r.planned.join(", "),
+        r.end
+    );
+}
+
+/// The suite on one all-in-one stack of this process, one episode after another.
+#[allow(clippy::too_many_arguments)]
+async fn serial(
+    z: &ZenohArgs,
+    keys: &Keys,
+    episodes: &[suite::Episode],
+    scene_of: &(dyn Fn(&suite::Episode) -> SceneSpec + Sync),
+    speed: f64,
+    source: SkillSource,
+    record: Option<String>,
+    suite_path: &str,
+    scorer: SharedScorer,
+    cfg: &PlannerConfig,
+) -> Result<Vec<suite::EpisodeResult>> {
+    let (session, stack) = crate::cli::start_all_in_one(
+        z,
+        keys,
+        &scene_of(&episodes[0]),
+        speed,
+        source,
+        record,
+        &format!("eval {suite_path}"),
+        Some((scorer, cfg.clone())),
+    )
+    .await?;
+    let outcome = async {
+        let mut results = Vec::new();
+        for ep in episodes {
+            reset(&session, keys, &scene_of(ep)).await?;
+            let t = Instant::now();
+            let status = client::instruct_and_follow(
+                &session,
+                keys,
+                &ep.instruction,
+                &ep.success,
+                &mut |_| {},
+            )
+            .await?;
+            let world: WorldState =
+                bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
+            let r = ep.judge(&status, &world, t.elapsed().as_secs_f64());
+            print_result(&r);
+            results.push(r);
+        }
+        anyhow::Ok(results)
+    }
+    .await;
+    stack.stop().await?;
+    let _ = session.close().await;
+    outcome
 }
 
 /// `sayzen planner`: the planner actor alone.

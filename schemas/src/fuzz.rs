@@ -49,11 +49,19 @@ pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
                 rgb: "AAAA".into(),
                 depth: "AAAAAA==".into(),
             }),
-            cmd: Some(CmdRef { source: "skills/pick".into(), seq: 2 }),
+            cmd: Some(CmdRef {
+                source: "skills/pick".into(),
+                seq: 2
+            }),
             state_hash: "ab".repeat(32),
             ..Default::default()
         },
-        Action { header: h(), dx: 0.01, suction: true, ..Default::default() },
+        Action {
+            header: h(),
+            dx: 0.01,
+            suction: true,
+            ..Default::default()
+        },
         WorldState {
             header: h(),
             objects: vec![ObjectState {
@@ -68,25 +76,101 @@ pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
         EpisodeSpec {
             sim: Some(serde_json::json!({"control_hz": 10.0})),
             build: Some("sayzen 0.1.0".into()),
-            ..EpisodeSpec::request(h(), SceneSpec { objects: vec!["red block".into()], seed: 1, poses: None })
+            ..EpisodeSpec::request(
+                h(),
+                SceneSpec {
+                    objects: vec!["red block".into()],
+                    seed: 1,
+                    poses: None
+                }
+            )
         },
-        SkillSpec { header: h(), name: "pick".into(), templates: vec!["pick up the {}".into()], args: vec![ArgKind::Block] },
-        AffordanceRequest { header: h(), candidates: vec!["pick up the red block".into()] },
-        AffordanceReply { header: h(), values: vec![0.5] },
-        SkillGoal { header: h(), goal_id: "g".into(), plan_id: "p".into(), text: "pick up the red block".into() },
-        GoalReply { header: h(), goal_id: "g".into(), accepted: false, reason: Some("busy".into()), instance: Some("z".into()) },
-        SkillFeedback { header: h(), ..Default::default() },
-        SkillResult { header: h(), ..Default::default() },
-        CancelRequest { header: h(), id: "p1".into() },
-        Instruction { header: h(), text: "put the blue block in the green bowl".into(), success: vec!["in(blue block, green bowl)".into()] },
-        InstructReply { header: h(), plan_id: Some("p1".into()), reason: None },
-        PlanStatus { header: h(), plan_id: "p1".into(), instruction: "x".into(), state: PlanState::Executing { step: 1 }, steps: vec![step.clone()] },
-        PlanEvent { header: h(), plan_id: "p1".into(), kind: PlanEventKind::StepChosen { step, history: vec!["a".into()], done_ruled_out: true } },
-        RecorderStatus { header: h(), ..Default::default() },
-        ActorStatus { header: h(), ..Default::default() },
-        ErrorReply { header: h(), code: "malformed".into(), message: "x".into() },
-        ReplayControl { header: h(), command: ReplayCommand::Seek { seconds: 1.5 } },
-        ReplayStatus { header: h(), ..Default::default() },
+        SkillSpec {
+            header: h(),
+            name: "pick".into(),
+            templates: vec!["pick up the {}".into()],
+            args: vec![ArgKind::Block]
+        },
+        AffordanceRequest {
+            header: h(),
+            candidates: vec!["pick up the red block".into()]
+        },
+        AffordanceReply {
+            header: h(),
+            values: vec![0.5]
+        },
+        SkillGoal {
+            header: h(),
+            goal_id: "g".into(),
+            plan_id: "p".into(),
+            text: "pick up the red block".into()
+        },
+        GoalReply {
+            header: h(),
+            goal_id: "g".into(),
+            accepted: false,
+            reason: Some("busy".into()),
+            instance: Some("z".into())
+        },
+        SkillFeedback {
+            header: h(),
+            ..Default::default()
+        },
+        SkillResult {
+            header: h(),
+            ..Default::default()
+        },
+        CancelRequest {
+            header: h(),
+            id: "p1".into()
+        },
+        Instruction {
+            header: h(),
+            text: "put the blue block in the green bowl".into(),
+            success: vec!["in(blue block, green bowl)".into()]
+        },
+        InstructReply {
+            header: h(),
+            plan_id: Some("p1".into()),
+            reason: None
+        },
+        PlanStatus {
+            header: h(),
+            plan_id: "p1".into(),
+            instruction: "x".into(),
+            state: PlanState::Executing { step: 1 },
+            steps: vec![step.clone()]
+        },
+        PlanEvent {
+            header: h(),
+            plan_id: "p1".into(),
+            kind: PlanEventKind::StepChosen {
+                step,
+                history: vec!["a".into()],
+                done_ruled_out: true
+            }
+        },
+        RecorderStatus {
+            header: h(),
+            ..Default::default()
+        },
+        ActorStatus {
+            header: h(),
+            ..Default::default()
+        },
+        ErrorReply {
+            header: h(),
+            code: "malformed".into(),
+            message: "x".into()
+        },
+        ReplayControl {
+            header: h(),
+            command: ReplayCommand::Seek { seconds: 1.5 }
+        },
+        ReplayStatus {
+            header: h(),
+            ..Default::default()
+        },
     ]
 }
 
@@ -148,10 +232,29 @@ pub fn decode_all(bytes: &[u8], as_name: &str) -> bool {
             if <$t as Message>::NAME == as_name { accepted = ok; }
         )*};
     }
-    all!(Observation, Action, WorldState, EpisodeSpec, SkillSpec, AffordanceRequest,
-         AffordanceReply, SkillGoal, GoalReply, SkillFeedback, SkillResult, CancelRequest,
-         Instruction, InstructReply, PlanStatus, PlanEvent, RecorderStatus, ActorStatus,
-         ErrorReply, ReplayControl, ReplayStatus);
+    all!(
+        Observation,
+        Action,
+        WorldState,
+        EpisodeSpec,
+        SkillSpec,
+        AffordanceRequest,
+        AffordanceReply,
+        SkillGoal,
+        GoalReply,
+        SkillFeedback,
+        SkillResult,
+        CancelRequest,
+        Instruction,
+        InstructReply,
+        PlanStatus,
+        PlanEvent,
+        RecorderStatus,
+        ActorStatus,
+        ErrorReply,
+        ReplayControl,
+        ReplayStatus
+    );
     accepted
 }
 
@@ -172,7 +275,11 @@ pub fn run(n: u64, seed: u64) -> Vec<FuzzCount> {
     samples()
         .into_iter()
         .map(|(name, bytes)| {
-            let mut c = FuzzCount { name, inputs: 0, accepted: 0 };
+            let mut c = FuzzCount {
+                name,
+                inputs: 0,
+                accepted: 0,
+            };
             for _ in 0..n {
                 let m = mutate(&bytes, &mut rng);
                 c.accepted += decode_all(&m, name) as u64;
@@ -190,13 +297,21 @@ mod tests {
     #[test]
     fn every_sample_is_valid_and_mutations_never_panic() {
         let s = samples();
-        assert_eq!(s.len(), all_schemas().len(), "a sample of every message type");
+        assert_eq!(
+            s.len(),
+            all_schemas().len(),
+            "a sample of every message type"
+        );
         for (name, bytes) in &s {
             assert!(decode_all(bytes, name), "{name}'s sample does not decode");
         }
         for c in run(2_000, 2026) {
             assert_eq!(c.inputs, 2_000);
-            assert!(c.accepted < c.inputs, "{}: every mutation accepted?", c.name);
+            assert!(
+                c.accepted < c.inputs,
+                "{}: every mutation accepted?",
+                c.name
+            );
         }
     }
 }

@@ -7,9 +7,9 @@
 //! `viz/*` use Foxglove's own JSON Schemas, kept in `foxglove/` beside this crate.
 
 pub mod foxglove;
-mod header;
 #[doc(hidden)]
 pub mod fuzz;
+mod header;
 pub mod keys;
 mod messages;
 mod wire;

@@ -40,7 +40,10 @@ impl Drop for Kill {
 
 #[test]
 fn instructions_back_to_back_do_not_grow_memory() {
-    let n: usize = std::env::var("SAYZEN_SOAK").ok().and_then(|v| v.parse().ok()).unwrap_or(6);
+    let n: usize = std::env::var("SAYZEN_SOAK")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(6);
     let dir = temp_dir("soak");
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let keys = Keys::new("bot").unwrap();
@@ -59,32 +62,72 @@ fn instructions_back_to_back_do_not_grow_memory() {
             .unwrap();
         procs.0.push((name.to_string(), child));
     }
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .unwrap();
     let mut rows: Vec<(usize, Vec<(u64, u64)>, bool, f64)> = Vec::new();
     rt.block_on(async {
-        let hub = ZenohArgs::loopback(&[&ep], &[]).open(Role::Member).await.unwrap();
+        let hub = ZenohArgs::loopback(&[&ep], &[])
+            .open(Role::Member)
+            .await
+            .unwrap();
         let events = hub.declare_subscriber(keys.planner_events()).await.unwrap();
         let t = Instant::now();
-        while bus::get::<ActorStatus>(&hub, &keys.actor_status("planner"), Duration::from_secs(1)).await.is_err() {
+        while bus::get::<ActorStatus>(&hub, &keys.actor_status("planner"), Duration::from_secs(1))
+            .await
+            .is_err()
+        {
             assert!(t.elapsed() < Duration::from_secs(60), "no planner");
         }
         let scene = SceneSpec {
-            objects: vec!["red block".into(), "blue block".into(), "green bowl".into(), "yellow bowl".into()],
+            objects: vec![
+                "red block".into(),
+                "blue block".into(),
+                "green bowl".into(),
+                "yellow bowl".into(),
+            ],
             seed: 0,
             poses: None,
         };
         let tasks = [
-            ("put the blue block in the green bowl", "in(blue block, green bowl)"),
-            ("put the red block in the yellow bowl", "in(red block, yellow bowl)"),
+            (
+                "put the blue block in the green bowl",
+                "in(blue block, green bowl)",
+            ),
+            (
+                "put the red block in the yellow bowl",
+                "in(red block, yellow bowl)",
+            ),
             ("pick up the red block", "held(red block)"),
         ];
         for i in 0..n {
-            let spec = EpisodeSpec::request(Header::new("soak"), SceneSpec { seed: i as u64, ..scene.clone() });
-            let _: WorldState = bus::request(&hub, &keys.sim_reset(), &spec, Duration::from_secs(10)).await.unwrap();
+            let spec = EpisodeSpec::request(
+                Header::new("soak"),
+                SceneSpec {
+                    seed: i as u64,
+                    ..scene.clone()
+                },
+            );
+            let _: WorldState =
+                bus::request(&hub, &keys.sim_reset(), &spec, Duration::from_secs(10))
+                    .await
+                    .unwrap();
             let (text, pred) = tasks[i % tasks.len()];
-            let ins = Instruction { header: Header::new("soak"), text: text.into(), success: vec![pred.into()] };
+            let ins = Instruction {
+                header: Header::new("soak"),
+                text: text.into(),
+                success: vec![pred.into()],
+            };
             let t0 = Instant::now();
-            let r: InstructReply = bus::request(&hub, &keys.planner_instruct(), &ins, Duration::from_secs(10)).await.unwrap();
+            let r: InstructReply = bus::request(
+                &hub,
+                &keys.planner_instruct(),
+                &ins,
+                Duration::from_secs(10),
+            )
+            .await
+            .unwrap();
             let id = r.plan_id.unwrap();
             let state = loop {
                 let s = tokio::time::timeout(Duration::from_secs(180), events.recv_async())
@@ -99,7 +142,12 @@ fn instructions_back_to_back_do_not_grow_memory() {
                 }
             };
             let m: Vec<(u64, u64)> = procs.0.iter().map(|(_, c)| mem(c.id())).collect();
-            rows.push((i, m, state == PlanState::Succeeded, t0.elapsed().as_secs_f64()));
+            rows.push((
+                i,
+                m,
+                state == PlanState::Succeeded,
+                t0.elapsed().as_secs_f64(),
+            ));
         }
         let _ = hub.close().await;
     });
@@ -135,7 +183,15 @@ fn instructions_back_to_back_do_not_grow_memory() {
             b.1
         );
         assert!(b.0 > 0, "{name} was not sampled");
-        assert!(b.1 <= a.1 + 2, "{name}: threads grew from {} to {}", a.1, b.1);
+        assert!(
+            b.1 <= a.1 + 2,
+            "{name}: threads grew from {} to {}",
+            a.1,
+            b.1
+        );
     }
-    assert!(succeeded * 2 >= n, "most instructions should succeed: {succeeded}/{n}");
+    assert!(
+        succeeded * 2 >= n,
+        "most instructions should succeed: {succeeded}/{n}"
+    );
 }

@@ -1,0 +1,133 @@
+//! `sayzen eval --workers N`: the episodes of a suite spread over N sim + skills stacks
+//! found over zenoh (each under its own `--robot` name, on any host). This process
+//! plans for all of them with one language model; while one stack's step is scored,
+//! the others' skills act.
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Result};
+use sayzen_planner::suite::{Episode, EpisodeResult};
+use sayzen_schemas::{Keys, PlanStatus, SceneSpec, Stamper, WorldState};
+use sayzen_sim::Predicate;
+use tokio::sync::watch;
+use zenoh::Session;
+
+use crate::bus;
+use crate::cli::usage;
+use crate::net::{Role, ZenohArgs};
+use crate::plan_cli::{print_result, reset};
+use crate::planner_actor::{run_plan, PlanRequest, PlannerConfig, SharedScorer, SKILLS};
+
+/// Robots with a live sim and every skill, by name.
+pub async fn find_stacks(session: &Session) -> Result<Vec<String>> {
+    let replies = session
+        .liveliness()
+        .get("sayzen/*/alive/**")
+        .timeout(Duration::from_secs(2))
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let mut actors: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    while let Ok(r) = replies.recv_async().await {
+        if let Ok(sample) = r.result() {
+            let parts: Vec<&str> = sample.key_expr().as_str().split('/').collect();
+            if let ["sayzen", robot, "alive", actor, _] = parts.as_slice() {
+                actors
+                    .entry(robot.to_string())
+                    .or_default()
+                    .insert(actor.to_string());
+            }
+        }
+    }
+    Ok(actors
+        .into_iter()
+        .filter(|(_, a)| {
+            a.contains("sim") && SKILLS.iter().all(|s| a.contains(&format!("skills-{s}")))
+        })
+        .map(|(r, _)| r)
+        .collect())
+}
+
+/// Runs `episodes` on `workers` stacks found over zenoh; results in suite order.
+pub async fn run(
+    z: &ZenohArgs,
+    episodes: &[Episode],
+    scene_of: &(dyn Fn(&Episode) -> SceneSpec + Sync),
+    scorer: &SharedScorer,
+    cfg: &PlannerConfig,
+    workers: usize,
+) -> Result<Vec<EpisodeResult>> {
+    let session = z.open(Role::Client).await?;
+    let mut robots = find_stacks(&session).await?;
+    if robots.len() < workers {
+        let _ = session.close().await;
+        return Err(usage(format!(
+            "--workers {workers}: {} sim + skills stacks found ({}); start more, e.g. `sayzen sim --robot w2` and `sayzen skills --robot w2`",
+            robots.len(),
+            robots.join(", ")
+        )));
+    }
+    robots.truncate(workers);
+    eprintln!("eval on {workers} stacks: {}", robots.join(", "));
+    let queue: Arc<Mutex<VecDeque<(usize, Episode, SceneSpec)>>> = Arc::new(Mutex::new(
+        episodes
+            .iter()
+            .enumerate()
+            .map(|(i, e)| (i, e.clone(), scene_of(e)))
+            .collect(),
+    ));
+    let mut tasks = tokio::task::JoinSet::new();
+    for robot in robots {
+        let (session, queue, scorer, cfg) =
+            (session.clone(), queue.clone(), scorer.clone(), cfg.clone());
+        tasks.spawn(async move {
+            let keys = Keys::new(&robot).map_err(|e| anyhow!("{e}"))?;
+            let mut stamper = Stamper::new("planner");
+            let mut out = Vec::new();
+            loop {
+                let next = queue.lock().ok().and_then(|mut q| q.pop_front());
+                let Some((i, ep, scene)) = next else { break };
+                reset(&session, &keys, &scene).await?;
+                let success: Vec<Predicate> = ep
+                    .success
+                    .iter()
+                    .map(|p| Predicate::parse(p).map_err(|e| anyhow!("{}: {e}", ep.id)))
+                    .collect::<Result<_>>()?;
+                let (_tx, cancel) = watch::channel(false);
+                let plan_id = format!("e{robot}-{i}");
+                let t = Instant::now();
+                let req = PlanRequest {
+                    plan_id: &plan_id,
+                    instruction: ep.instruction.trim(),
+                    success: &success,
+                    cancel,
+                    stamper: &mut stamper,
+                };
+                let status: PlanStatus = run_plan(
+                    &session,
+                    &keys,
+                    &scorer,
+                    &cfg,
+                    req,
+                    &mut |_| {},
+                    &mut |_| {},
+                )
+                .await?;
+                let world: WorldState =
+                    bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
+                let r = ep.judge(&status, &world, t.elapsed().as_secs_f64());
+                print_result(&r);
+                out.push((i, r));
+            }
+            anyhow::Ok(out)
+        });
+    }
+    let mut results = Vec::new();
+    while let Some(r) = tasks.join_next().await {
+        results.extend(r.map_err(|e| anyhow!("a worker panicked: {e}"))??);
+    }
+    let _ = session.close().await;
+    results.sort_by_key(|(i, _)| *i);
+    Ok(results.into_iter().map(|(_, r)| r).collect())
+}
