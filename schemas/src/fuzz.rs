@@ -193,7 +193,7 @@ pub fn mutate(seed_bytes: &[u8], rng: &mut u64) -> Vec<u8> {
         let n = b.len().max(1);
         let at = (next(rng) as usize) % n;
         let pick = |rng: &mut u64| -> u8 {
-            if next(rng) % 2 == 0 {
+            if next(rng).is_multiple_of(2) {
                 INTERESTING[(next(rng) as usize) % INTERESTING.len()]
             } else {
                 next(rng) as u8

@@ -27,6 +27,9 @@ fn mem(pid: u32) -> (u64, u64) {
     (field("VmRSS:"), field("Threads:"))
 }
 
+/// Instruction index, (resident kB, threads) per process, succeeded, seconds.
+type Row = (usize, Vec<(u64, u64)>, bool, f64);
+
 struct Kill(Vec<(String, Child)>);
 
 impl Drop for Kill {
@@ -66,7 +69,7 @@ fn instructions_back_to_back_do_not_grow_memory() {
         .enable_all()
         .build()
         .unwrap();
-    let mut rows: Vec<(usize, Vec<(u64, u64)>, bool, f64)> = Vec::new();
+    let mut rows: Vec<Row> = Vec::new();
     rt.block_on(async {
         let hub = ZenohArgs::loopback(&[&ep], &[])
             .open(Role::Member)
