@@ -60,9 +60,7 @@ impl Procs {
     fn stop(&mut self, name: &str) {
         let i = self.0.iter().position(|p| p.name == name).expect(name);
         let mut p = self.0.remove(i);
-        let _ = Command::new("kill")
-            .args(["-INT", &p.child.id().to_string()])
-            .status();
+        sayzen_tests::interrupt(p.child.id());
         let t = Instant::now();
         while t.elapsed() < Duration::from_secs(15) {
             if let Ok(Some(_)) = p.child.try_wait() {

@@ -95,9 +95,7 @@ impl Hosts {
     /// Stops the actors gently (Ctrl-C), so that the recorder finishes its file.
     fn stop(&mut self) {
         for c in &self.children {
-            let _ = Command::new("kill")
-                .args(["-INT", &c.id().to_string()])
-                .status();
+            sayzen_tests::interrupt(c.id());
         }
         let t = Instant::now();
         for c in &mut self.children {
