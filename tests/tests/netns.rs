@@ -226,7 +226,27 @@ fn an_instruction_runs_across_namespaces_through_a_router() {
     // actor is a zenoh client of the router, so all traffic goes through it.
     let mut h = Hosts::new("r", 6);
     let router = format!("tcp/{}:7447", Hosts::addr(0));
-    h.spawn(0, &["router", "-l", &router], &dir.join("router.log"));
+    // zenohd from crates.io when CI has installed it (SAYZEN_ZENOHD), else sayzen's own
+    // router-mode session; both are zenoh 1.10 routers.
+    match std::env::var_os("SAYZEN_ZENOHD") {
+        Some(zenohd) => {
+            eprintln!("router: {}", zenohd.to_string_lossy());
+            let f = std::fs::File::create(dir.join("router.log")).unwrap();
+            let child = Command::new("ip")
+                .args(["netns", "exec", &h.hosts[0]])
+                .arg(zenohd)
+                .args(["-l", &router, "--no-multicast-scouting"])
+                .stdout(Stdio::null())
+                .stderr(f)
+                .spawn()
+                .expect("start zenohd in its namespace");
+            h.children.push(child);
+        }
+        None => {
+            eprintln!("router: sayzen router (set SAYZEN_ZENOHD to use zenohd)");
+            h.spawn(0, &["router", "-l", &router], &dir.join("router.log"));
+        }
+    }
     std::thread::sleep(Duration::from_millis(500));
     let c = ["-m", "client", "-e", router.as_str()];
     let with = |a: &[&str]| {

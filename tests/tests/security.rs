@@ -144,7 +144,19 @@ fn only_the_planner_commands_skills_and_only_skills_command_the_robot() {
             .spawn()
             .expect("start an actor")
     };
-    let mut actors = Actors(vec![spawn(&["router"], "router")]);
+    // zenohd from crates.io when CI has installed it (SAYZEN_ZENOHD), else sayzen's own
+    // router; both read the same configuration.
+    let router = match std::env::var_os("SAYZEN_ZENOHD") {
+        Some(zenohd) => Command::new(zenohd)
+            .arg("-c")
+            .arg(dir.join("router.json5"))
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(dir.join("router.log")).unwrap())
+            .spawn()
+            .expect("start zenohd"),
+        None => spawn(&["router"], "router"),
+    };
+    let mut actors = Actors(vec![router]);
     std::thread::sleep(Duration::from_millis(800));
     actors.0.push(spawn(&["sim", "--speed", "2"], "sim"));
     actors.0.push(spawn(&["skills", "--experts"], "skills"));
