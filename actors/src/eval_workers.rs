@@ -9,15 +9,14 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use sayzen_planner::suite::{Episode, EpisodeResult};
-use sayzen_schemas::{Keys, PlanStatus, SceneSpec, Stamper, WorldState};
+use sayzen_schemas::{Keys, PlanStatus, SceneSpec, Stamper};
 use sayzen_sim::Predicate;
 use tokio::sync::watch;
 use zenoh::Session;
 
-use crate::bus;
 use crate::cli::usage;
 use crate::net::{Role, ZenohArgs};
-use crate::plan_cli::{print_result, reset};
+use crate::plan_cli::{judge, reset};
 use crate::planner_actor::{run_plan, PlanRequest, PlannerConfig, SharedScorer, SKILLS};
 
 /// Robots with a live sim and every skill, by name.
@@ -114,11 +113,7 @@ pub async fn run(
                     &mut |_| {},
                 )
                 .await?;
-                let world: WorldState =
-                    bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
-                let r = ep.judge(&status, &world, t.elapsed().as_secs_f64());
-                print_result(&r);
-                out.push((i, r));
+                out.push((i, judge(&session, &keys, &ep, &status, t).await?));
             }
             anyhow::Ok(out)
         });

@@ -50,13 +50,9 @@ impl Drop for VizServer {
 }
 
 fn schema_of(keys: &Keys, topic: &str) -> (String, String) {
-    let name = keys
-        .relative(topic)
-        .and_then(sayzen_schemas::keys::schema_of)
-        .unwrap_or(sayzen_recorder::UNKNOWN_SCHEMA);
-    let text = sayzen_schemas::schema_text(name)
-        .unwrap_or_else(|| r#"{"title":"sayzen.Unknown","type":"object"}"#.to_string());
-    (name.to_string(), text)
+    let robot = keys.prefix().trim_start_matches("sayzen/");
+    let name = sayzen_recorder::schema_name(robot, topic);
+    (name.to_string(), sayzen_recorder::schema_text(name))
 }
 
 /// Serves Foxglove on `addr`, relaying every sample under the robot's prefix.

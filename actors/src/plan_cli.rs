@@ -349,8 +349,23 @@ pub async fn eval(
     Ok(EXIT_OK)
 }
 
+/// Judges an episode whose plan ended with `status` on the world as it is now, and
+/// prints its line.
+pub async fn judge(
+    session: &zenoh::Session,
+    keys: &Keys,
+    ep: &suite::Episode,
+    status: &sayzen_schemas::PlanStatus,
+    started: Instant,
+) -> Result<suite::EpisodeResult> {
+    let world: WorldState = bus::get(session, &keys.sim_state(), Duration::from_secs(5)).await?;
+    let r = ep.judge(status, &world, started.elapsed().as_secs_f64());
+    print_result(&r);
+    Ok(r)
+}
+
 /// One episode's line on stderr.
-pub fn print_result(r: &suite::EpisodeResult) {
+fn print_result(r: &suite::EpisodeResult) {
     eprintln!(
         "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
         r.id,
@@ -400,11 +415,7 @@ async fn serial(
                 &mut |_| {},
             )
             .await?;
-            let world: WorldState =
-                bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
-            let r = ep.judge(&status, &world, t.elapsed().as_secs_f64());
-            print_result(&r);
-            results.push(r);
+            results.push(judge(&session, keys, ep, &status, t).await?);
         }
         anyhow::Ok(results)
     }

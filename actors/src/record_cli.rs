@@ -7,16 +7,11 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use sayzen_planner::rescore::{self, StepCheck};
-use sayzen_planner::select::Normalise;
+use sayzen_planner::rescore::{self, PlanCheck};
 use sayzen_recorder::replay::{Player, Poll, ReplayConfig};
-use sayzen_recorder::{GapCounter, RecordedMessage, Recording};
-use sayzen_schemas::{
-    decode, Header, PlanEvent, PlanEventKind, ReplayCommand, ReplayControl, ReplayStatus,
-    ScoringInfo,
-};
+use sayzen_recorder::{RecordedMessage, Recording};
+use sayzen_schemas::{decode, Header, PlanEvent, ReplayCommand, ReplayControl, ReplayStatus};
 use sayzen_sim::verify::{self, Record, Verdict};
-use serde::Serialize;
 use zenoh::qos::CongestionControl;
 
 use crate::bus::{self, now_ns, Counters};
@@ -33,22 +28,6 @@ pub fn load(file: &str) -> Result<Recording> {
     sayzen_recorder::read(file, &bytes).map_err(|e| usage(e.to_string()))
 }
 
-/// Messages lost before the recorder by header sequence number, per channel.
-pub fn losses(rec: &Recording) -> BTreeMap<String, u64> {
-    let mut gaps: BTreeMap<String, GapCounter> = BTreeMap::new();
-    for m in &rec.messages {
-        if let Some(h) = sayzen_recorder::probe(&m.data) {
-            gaps.entry(m.channel.topic.clone())
-                .or_default()
-                .observe(&h.source, h.seq);
-        }
-    }
-    gaps.into_iter()
-        .map(|(t, g)| (t, g.gaps()))
-        .filter(|(_, g)| *g > 0)
-        .collect()
-}
-
 /// Warns on stderr about a damaged file and about lost messages.
 fn warn_about(file: &str, rec: &Recording) {
     if rec.truncated {
@@ -57,7 +36,7 @@ fn warn_about(file: &str, rec: &Recording) {
             rec.error.as_deref().unwrap_or("no footer")
         );
     }
-    for (topic, n) in losses(rec) {
+    for (topic, n) in rec.gaps().into_iter().filter(|(_, n)| *n > 0) {
         eprintln!("warning: {n} messages on {topic} were lost before the recorder (sequence gaps)");
     }
 }
@@ -185,7 +164,7 @@ pub async fn play(
                     }
                 }
                 sent += 1;
-                bar.set_position(player.status(now).sent % total.max(1));
+                bar.set_position(sent % total.max(1));
                 // Answer control queries between bursts too.
                 if !sent.is_multiple_of(256) {
                     continue;
@@ -242,22 +221,8 @@ fn sim_records(rec: &Recording, robot_prefix: &str) -> Result<Vec<Record>> {
     Ok(out)
 }
 
-/// One re-scored plan.
-#[derive(Debug, Default, Serialize)]
-pub struct PlanCheck {
-    /// Plan id.
-    pub plan_id: String,
-    /// Steps re-scored.
-    pub steps: usize,
-    /// Largest log-likelihood difference.
-    pub max_logprob_diff: f64,
-    /// Largest score difference.
-    pub max_score_diff: f64,
-    /// The first difference, if any.
-    pub mismatch: Option<String>,
-}
-
-/// The plans of a recording, re-scored with the model `planner` names.
+/// The plans of a recording, re-scored with the model `planner` names (which must be
+/// the one each plan recorded, by sha256).
 fn rescore_plans(
     rec: &Recording,
     robot_prefix: &str,
@@ -270,16 +235,7 @@ fn rescore_plans(
             events.push(decode(&topic, &m.data)?);
         }
     }
-    let started: BTreeMap<String, (String, ScoringInfo)> = events
-        .iter()
-        .filter_map(|e| match &e.kind {
-            PlanEventKind::PlanStarted {
-                instruction,
-                scoring,
-            } => Some((e.plan_id.clone(), (instruction.clone(), scoring.clone()))),
-            _ => None,
-        })
-        .collect();
+    let started = rescore::started(&events);
     if started.is_empty() {
         return Ok(Vec::new());
     }
@@ -299,49 +255,10 @@ fn rescore_plans(
     let mut scorer = scorer
         .lock()
         .map_err(|_| anyhow!("the model lock is poisoned"))?;
-    let mut checks: BTreeMap<String, PlanCheck> = BTreeMap::new();
-    for e in &events {
-        let PlanEventKind::StepChosen {
-            step,
-            history,
-            done_ruled_out,
-        } = &e.kind
-        else {
-            continue;
-        };
-        let Some((instruction, scoring)) = started.get(&e.plan_id) else {
-            continue;
-        };
-        let normalise = Normalise::parse(&scoring.normalise).ok_or_else(|| {
-            anyhow!(
-                "plan {}: unknown normalisation `{}`",
-                e.plan_id,
-                scoring.normalise
-            )
-        })?;
-        let table = rescore::rescore_step(step, *done_ruled_out, normalise, |texts| {
-            scorer.step(instruction, history, texts)
-        })
-        .map_err(|e| anyhow!("{e}"))?;
-        let StepCheck {
-            max_logprob_diff,
-            max_score_diff,
-            mismatch,
-        } = rescore::compare(step, &table);
-        let c = checks
-            .entry(e.plan_id.clone())
-            .or_insert_with(|| PlanCheck {
-                plan_id: e.plan_id.clone(),
-                ..Default::default()
-            });
-        c.steps += 1;
-        c.max_logprob_diff = c.max_logprob_diff.max(max_logprob_diff);
-        c.max_score_diff = c.max_score_diff.max(max_score_diff);
-        if c.mismatch.is_none() {
-            c.mismatch = mismatch.map(|m| format!("step {}: {m}", c.steps));
-        }
-    }
-    Ok(checks.into_values().collect())
+    rescore::check_plans(&events, &started, |instruction, history, texts| {
+        scorer.step(instruction, history, texts)
+    })
+    .map_err(|e| anyhow!("{e}"))
 }
 
 /// `sayzen verify FILE`: re-simulates every recorded episode and re-scores every
@@ -351,13 +268,14 @@ pub async fn verify(z: &ZenohArgs, file: &str, planner: &PlannerArgs, json: bool
     warn_about(file, &rec);
     let keys = z.keys().map_err(|e| usage(e.to_string()))?;
     let records = sim_records(&rec, keys.prefix()).map_err(|e| usage(format!("{file}: {e}")))?;
-    let sim: std::result::Result<Verdict, String> =
-        tokio::task::spawn_blocking(move || verify::verify(&records).map_err(|e| e.to_string()))
-            .await?;
-    let plans = {
-        let (rec, prefix, planner) = (rec.clone(), keys.prefix().to_string(), planner.clone());
-        tokio::task::spawn_blocking(move || rescore_plans(&rec, &prefix, &planner)).await?
-    };
+    // Both are CPU work: the physics, then the language model; the recording moves in.
+    let (prefix, planner) = (keys.prefix().to_string(), planner.clone());
+    let (sim, plans) = tokio::task::spawn_blocking(move || {
+        let sim: std::result::Result<Verdict, String> =
+            verify::verify(&records).map_err(|e| e.to_string());
+        (sim, rescore_plans(&rec, &prefix, &planner))
+    })
+    .await?;
     let plans = match plans {
         Ok(p) => p,
         Err(e) if e.downcast_ref::<crate::cli::Exit>().is_some() => return Err(e),

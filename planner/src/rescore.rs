@@ -2,7 +2,9 @@
 //! inputs (instruction, steps so far, candidate texts, affordances) with the same model,
 //! and compared with what was recorded.
 
-use sayzen_schemas::{PlanStep, ScoredCandidate};
+use std::collections::BTreeMap;
+
+use sayzen_schemas::{PlanEvent, PlanEventKind, PlanStep, ScoredCandidate, ScoringInfo};
 use serde::Serialize;
 
 use crate::llm::{CandidateLp, LlmError};
@@ -76,6 +78,88 @@ pub fn compare(step: &PlanStep, recomputed: &[ScoredCandidate]) -> StepCheck {
         ));
     }
     check
+}
+
+/// One re-scored plan.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PlanCheck {
+    /// Plan id.
+    pub plan_id: String,
+    /// Steps re-scored.
+    pub steps: usize,
+    /// Largest log-likelihood difference.
+    pub max_logprob_diff: f64,
+    /// Largest score difference.
+    pub max_score_diff: f64,
+    /// The first difference, if any.
+    pub mismatch: Option<String>,
+}
+
+/// How each recorded plan was scored (its `plan_started` event): instruction and
+/// settings, by plan id.
+pub fn started(events: &[PlanEvent]) -> BTreeMap<String, (String, ScoringInfo)> {
+    events
+        .iter()
+        .filter_map(|e| match &e.kind {
+            PlanEventKind::PlanStarted {
+                instruction,
+                scoring,
+            } => Some((e.plan_id.clone(), (instruction.clone(), scoring.clone()))),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Every `step_chosen` table of the plans in `started` recomputed with `score`
+/// (instruction, history, candidate texts → log-likelihoods) and compared with its
+/// recording; one check per plan, in plan-id order.
+pub fn check_plans(
+    events: &[PlanEvent],
+    started: &BTreeMap<String, (String, ScoringInfo)>,
+    mut score: impl FnMut(&str, &[String], &[String]) -> Result<Vec<CandidateLp>, LlmError>,
+) -> Result<Vec<PlanCheck>, String> {
+    let mut checks: BTreeMap<String, PlanCheck> = BTreeMap::new();
+    for e in events {
+        let PlanEventKind::StepChosen {
+            step,
+            history,
+            done_ruled_out,
+        } = &e.kind
+        else {
+            continue;
+        };
+        let Some((instruction, scoring)) = started.get(&e.plan_id) else {
+            continue;
+        };
+        let normalise = Normalise::parse(&scoring.normalise).ok_or_else(|| {
+            format!(
+                "plan {}: unknown normalisation `{}`",
+                e.plan_id, scoring.normalise
+            )
+        })?;
+        let table = rescore_step(step, *done_ruled_out, normalise, |texts| {
+            score(instruction, history, texts)
+        })
+        .map_err(|e| e.to_string())?;
+        let StepCheck {
+            max_logprob_diff,
+            max_score_diff,
+            mismatch,
+        } = compare(step, &table);
+        let c = checks
+            .entry(e.plan_id.clone())
+            .or_insert_with(|| PlanCheck {
+                plan_id: e.plan_id.clone(),
+                ..Default::default()
+            });
+        c.steps += 1;
+        c.max_logprob_diff = c.max_logprob_diff.max(max_logprob_diff);
+        c.max_score_diff = c.max_score_diff.max(max_score_diff);
+        if c.mismatch.is_none() {
+            c.mismatch = mismatch.map(|m| format!("step {}: {m}", c.steps));
+        }
+    }
+    Ok(checks.into_values().collect())
 }
 
 #[cfg(test)]

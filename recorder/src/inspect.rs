@@ -3,10 +3,9 @@
 
 use std::collections::BTreeMap;
 
-use mcap::MessageStream;
 use serde::Serialize;
 
-use crate::{probe, GapCounter, RecorderError};
+use crate::RecorderError;
 
 /// One channel of a recording.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -50,89 +49,53 @@ pub struct Inspection {
     pub truncated: bool,
     /// Why reading stopped early, if it did.
     pub error: Option<String>,
-    /// Metadata records by name (complete files only).
+    /// Metadata records by name (of a truncated file: those before the break).
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
-/// Reads the whole of `bytes` (the contents of `path`) message by message. A file that
-/// stops part-way is reported as truncated with every message before the break.
+/// Reads the whole of `bytes` (the contents of `path`) record by record ([`crate::read`]).
+/// A file that stops part-way is reported as truncated with every message before the
+/// break.
 pub fn inspect(path: &str, bytes: &[u8]) -> Result<Inspection, RecorderError> {
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(RecorderError::NotMcap {
-            path: path.to_string(),
-            reason: "it does not start with the MCAP magic".into(),
+    let rec = crate::read(path, bytes)?;
+    let gaps = rec.gaps();
+    let mut channels: BTreeMap<String, ChannelSummary> = BTreeMap::new();
+    for m in &rec.messages {
+        let c = channels.entry(m.channel.topic.clone()).or_insert_with(|| {
+            let (schema, schema_encoding) = m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| (s.name.clone(), s.encoding.clone()))
+                .unwrap_or_default();
+            ChannelSummary {
+                topic: m.channel.topic.clone(),
+                schema,
+                schema_encoding,
+                message_encoding: m.channel.message_encoding.clone(),
+                gaps: gaps.get(&m.channel.topic).copied().unwrap_or(0),
+                ..Default::default()
+            }
         });
+        c.messages += 1;
+        c.bytes += m.data.len() as u64;
     }
-    let mut out = Inspection {
+    let start_ns = rec.messages.iter().map(|m| m.log_time).min().unwrap_or(0);
+    let end_ns = rec.messages.iter().map(|m| m.log_time).max().unwrap_or(0);
+    let channels: Vec<ChannelSummary> = channels.into_values().collect();
+    Ok(Inspection {
         path: path.to_string(),
         size: bytes.len() as u64,
-        ..Default::default()
-    };
-    let mut channels: BTreeMap<String, (ChannelSummary, GapCounter)> = BTreeMap::new();
-    let stream = MessageStream::new(bytes)?;
-    let mut first = true;
-    for msg in stream {
-        let msg = match msg {
-            Ok(m) => m,
-            Err(e) => {
-                out.error = Some(e.to_string());
-                break;
-            }
-        };
-        let entry = channels
-            .entry(msg.channel.topic.clone())
-            .or_insert_with(|| {
-                let (schema, schema_encoding) = msg
-                    .channel
-                    .schema
-                    .as_ref()
-                    .map(|s| (s.name.clone(), s.encoding.clone()))
-                    .unwrap_or_default();
-                (
-                    ChannelSummary {
-                        topic: msg.channel.topic.clone(),
-                        schema,
-                        schema_encoding,
-                        message_encoding: msg.channel.message_encoding.clone(),
-                        ..Default::default()
-                    },
-                    GapCounter::default(),
-                )
-            });
-        entry.0.messages += 1;
-        entry.0.bytes += msg.data.len() as u64;
-        if let Some(h) = probe(&msg.data) {
-            entry.1.observe(&h.source, h.seq);
-        }
-        out.messages += 1;
-        if first {
-            out.start_ns = msg.log_time;
-            out.end_ns = msg.log_time;
-            first = false;
-        }
-        out.start_ns = out.start_ns.min(msg.log_time);
-        out.end_ns = out.end_ns.max(msg.log_time);
-    }
-    out.truncated = mcap::read::footer(bytes).is_err() || !bytes.ends_with(mcap::MAGIC);
-    if !out.truncated {
-        if let Ok(Some(summary)) = mcap::Summary::read(bytes) {
-            for index in &summary.metadata_indexes {
-                if let Ok(m) = mcap::read::metadata(bytes, index) {
-                    out.metadata.insert(m.name, m.metadata);
-                }
-            }
-        }
-    }
-    out.channels = channels
-        .into_values()
-        .map(|(mut c, g)| {
-            c.gaps = g.gaps();
-            c
-        })
-        .collect();
-    // The stats channel's own numbering is the recorder's, so it cannot have gaps that the
-    // others do not; the total is over the recorded channels.
-    out.gaps = out.channels.iter().map(|c| c.gaps).sum();
-    out.duration_s = (out.end_ns - out.start_ns) as f64 / 1e9;
-    Ok(out)
+        messages: rec.messages.len() as u64,
+        start_ns,
+        end_ns,
+        duration_s: (end_ns - start_ns) as f64 / 1e9,
+        // The stats channel's own numbering is the recorder's, so it cannot have gaps
+        // that the others do not; the total is over the recorded channels.
+        gaps: channels.iter().map(|c| c.gaps).sum(),
+        channels,
+        truncated: rec.truncated,
+        error: rec.error,
+        metadata: rec.metadata,
+    })
 }

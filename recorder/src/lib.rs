@@ -56,5 +56,20 @@ pub const INFO_METADATA: &str = "sayzen.info";
 /// Schema name written for keys that have no sayzen schema.
 pub const UNKNOWN_SCHEMA: &str = "sayzen.Unknown";
 
+/// The schema name of bus key `key` of robot `robot` ([`UNKNOWN_SCHEMA`] for a key
+/// without one), as the recorder's channels and the Foxglove server advertise it.
+pub fn schema_name(robot: &str, key: &str) -> &'static str {
+    let prefix = format!("{}/{robot}/", sayzen_schemas::keys::ROOT);
+    key.strip_prefix(prefix.as_str())
+        .and_then(sayzen_schemas::keys::schema_of)
+        .unwrap_or(UNKNOWN_SCHEMA)
+}
+
+/// The JSON Schema text of schema `name` (an open object for [`UNKNOWN_SCHEMA`]).
+pub fn schema_text(name: &str) -> String {
+    sayzen_schemas::schema_text(name)
+        .unwrap_or_else(|| format!(r#"{{"title":"{UNKNOWN_SCHEMA}","type":"object"}}"#))
+}
+
 #[cfg(test)]
 mod tests;

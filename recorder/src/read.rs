@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use mcap::records::Record;
 
-use crate::RecorderError;
+use crate::{probe, GapCounter, RecorderError};
 
 /// A schema of a recording.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -77,6 +77,20 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// Messages lost before the recorder, by header sequence number, per topic (every
+    /// topic whose messages carry a sayzen header; 0 where none were lost).
+    pub fn gaps(&self) -> BTreeMap<String, u64> {
+        let mut gaps: BTreeMap<String, GapCounter> = BTreeMap::new();
+        for m in &self.messages {
+            if let Some(h) = probe(&m.data) {
+                gaps.entry(m.channel.topic.clone())
+                    .or_default()
+                    .observe(&h.source, h.seq);
+            }
+        }
+        gaps.into_iter().map(|(t, g)| (t, g.gaps())).collect()
+    }
+
     /// The messages in log-time order, ties kept in file order.
     pub fn by_log_time(&self) -> Vec<&RecordedMessage> {
         let mut v: Vec<&RecordedMessage> = self.messages.iter().collect();

@@ -118,25 +118,16 @@ impl<W: Write + Seek> Recorder<W> {
         })
     }
 
-    fn schema_name(&self, key: &str) -> &'static str {
-        let prefix = format!("{}/{}/", keys::ROOT, self.cfg.robot);
-        key.strip_prefix(prefix.as_str())
-            .and_then(keys::schema_of)
-            .unwrap_or(UNKNOWN_SCHEMA)
-    }
-
     fn channel(&mut self, key: &str) -> Result<&mut Channel, RecorderError> {
         if !self.channels.contains_key(key) {
             if self.channels.len() >= u16::MAX as usize - 1 {
                 return Err(RecorderError::TooManyChannels);
             }
-            let schema = self.schema_name(key);
+            let schema = crate::schema_name(&self.cfg.robot, key);
             let schema_id = match self.schemas.get(schema) {
                 Some(id) => *id,
                 None => {
-                    let text = sayzen_schemas::schema_text(schema).unwrap_or_else(|| {
-                        r#"{"title":"sayzen.Unknown","type":"object"}"#.to_string()
-                    });
+                    let text = crate::schema_text(schema);
                     let id = self
                         .writer
                         .add_schema(schema, "jsonschema", text.as_bytes())?;

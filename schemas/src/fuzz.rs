@@ -174,8 +174,8 @@ pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
     ]
 }
 
-/// SplitMix64.
-fn next(state: &mut u64) -> u64 {
+/// SplitMix64: a small seeded generator (also the crash test's).
+pub fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
     let mut z = *state;
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -189,17 +189,17 @@ const INTERESTING: &[u8] = b"{}[]\":,0123456789.-+eE \\ntrufalsn\x00\xff\xc3\x28
 /// One to four random edits of `seed_bytes`.
 pub fn mutate(seed_bytes: &[u8], rng: &mut u64) -> Vec<u8> {
     let mut b = seed_bytes.to_vec();
-    for _ in 0..1 + next(rng) % 4 {
+    for _ in 0..1 + splitmix64(rng) % 4 {
         let n = b.len().max(1);
-        let at = (next(rng) as usize) % n;
+        let at = (splitmix64(rng) as usize) % n;
         let pick = |rng: &mut u64| -> u8 {
-            if next(rng).is_multiple_of(2) {
-                INTERESTING[(next(rng) as usize) % INTERESTING.len()]
+            if splitmix64(rng).is_multiple_of(2) {
+                INTERESTING[(splitmix64(rng) as usize) % INTERESTING.len()]
             } else {
-                next(rng) as u8
+                splitmix64(rng) as u8
             }
         };
-        match next(rng) % 6 {
+        match splitmix64(rng) % 6 {
             0 if !b.is_empty() => b[at] = pick(rng),
             1 => b.insert(at.min(b.len()), pick(rng)),
             2 if !b.is_empty() => {
@@ -207,15 +207,15 @@ pub fn mutate(seed_bytes: &[u8], rng: &mut u64) -> Vec<u8> {
             }
             3 => b.truncate(at),
             4 if !b.is_empty() => {
-                let end = (at + 1 + (next(rng) as usize) % 16).min(b.len());
+                let end = (at + 1 + (splitmix64(rng) as usize) % 16).min(b.len());
                 let run = b[at..end].to_vec();
-                let to = (next(rng) as usize) % (b.len() + 1);
+                let to = (splitmix64(rng) as usize) % (b.len() + 1);
                 b.splice(to..to, run);
             }
             _ => {
                 // A number replaced by an extreme one.
                 let extremes: [&[u8]; 4] = [b"1e309", b"-0", b"18446744073709551616", b"NaN"];
-                let e = extremes[(next(rng) as usize) % extremes.len()];
+                let e = extremes[(splitmix64(rng) as usize) % extremes.len()];
                 b.splice(at.min(b.len())..at.min(b.len()), e.iter().copied());
             }
         }

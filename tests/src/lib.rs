@@ -2,6 +2,7 @@
 
 use std::net::TcpListener;
 use std::path::PathBuf;
+use std::process::Child;
 
 /// A loopback TCP port that was free a moment ago.
 pub fn free_port() -> u16 {
@@ -47,5 +48,18 @@ pub fn interrupt(pid: u32) {
     // SAFETY: kill(2) with a pid this test started and a valid signal number.
     unsafe {
         libc::kill(pid as libc::pid_t, libc::SIGINT);
+    }
+}
+
+/// Child processes killed (SIGKILL) and reaped when dropped, so a failing test leaves
+/// none behind.
+pub struct Children(pub Vec<Child>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
     }
 }

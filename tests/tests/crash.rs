@@ -17,15 +17,6 @@ use sayzen_tests::{free_port, sayzen_bin, temp_dir};
 /// The recorder's default flush interval.
 const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 
-/// A small seeded generator for the kill moments (SplitMix64).
-fn splitmix(state: &mut u64) -> u64 {
-    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
 #[test]
 fn a_killed_recorder_loses_nothing_older_than_the_flush_interval() {
     let trials: u64 = std::env::var("SAYZEN_KILL_TRIALS")
@@ -40,7 +31,8 @@ fn a_killed_recorder_loses_nothing_older_than_the_flush_interval() {
     let mut rng = 2026u64;
     let (mut old_total, mut old_recovered) = (0u64, 0u64);
     for trial in 0..trials {
-        let run_for = Duration::from_millis(1500 + splitmix(&mut rng) % 2500);
+        let run_for =
+            Duration::from_millis(1500 + sayzen_schemas::fuzz::splitmix64(&mut rng) % 2500);
         let (old, recovered, sent, newest_lost) = rt.block_on(one_kill(&dir, trial, run_for));
         eprintln!(
             "trial {trial}: killed after {:.2} s of traffic; {sent} sent, {old} older than the flush interval, {recovered} of them recovered; newest loss {newest_lost:?}",

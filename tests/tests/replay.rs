@@ -3,7 +3,7 @@
 //! and `replay --viz` serves the recorded views to a Foxglove WebSocket client.
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
@@ -11,7 +11,7 @@ use futures_util::{SinkExt, StreamExt};
 use sayzen::bus;
 use sayzen::net::{Role, ZenohArgs};
 use sayzen_schemas::{Header, Keys, Observation, ReplayCommand, ReplayControl, ReplayStatus};
-use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir};
+use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir, Children};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
@@ -40,15 +40,6 @@ fn recording() -> &'static PathBuf {
         );
         path
     })
-}
-
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 fn rt() -> tokio::runtime::Runtime {
@@ -215,16 +206,14 @@ fn replay_control_pauses_seeks_and_resumes() {
     let rec = recording();
     rt().block_on(async {
         let ep = format!("tcp/127.0.0.1:{}", free_port());
-        let _child = Killed(
-            Command::new(sayzen_bin())
-                .arg("replay")
-                .arg(rec)
-                .args(["--rate", "1", "--loop", "--json", "-l", &ep])
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("replay"),
-        );
+        let _child = Children(vec![Command::new(sayzen_bin())
+            .arg("replay")
+            .arg(rec)
+            .args(["--rate", "1", "--loop", "--json", "-l", &ep])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("replay")]);
         let client = ZenohArgs::loopback(&[], &[&ep]);
         let session = {
             let t = Instant::now();
@@ -293,7 +282,7 @@ fn replay_viz_serves_foxglove_websocket() {
     let rec = recording();
     rt().block_on(async {
         let ws_port = free_port();
-        let _child = Killed(
+        let _child = Children(vec![
             Command::new(sayzen_bin())
                 .arg("replay")
                 .arg(rec)
@@ -303,8 +292,7 @@ fn replay_viz_serves_foxglove_websocket() {
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
                 .spawn()
-                .expect("replay"),
-        );
+                .expect("replay")]);
         let mut req = format!("ws://127.0.0.1:{ws_port}").into_client_request().unwrap();
         req.headers_mut()
             .insert("sec-websocket-protocol", "foxglove.websocket.v1".parse().unwrap());

@@ -6,7 +6,7 @@
 //! and a client without a certificate are all refused, and the robot does not move.
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, Issuer, KeyPair};
@@ -15,7 +15,7 @@ use sayzen::net::{Role, ZenohArgs};
 use sayzen_schemas::{
     encode, Action, ActorStatus, Header, Instruction, Keys, SkillGoal, WorldState,
 };
-use sayzen_tests::{free_port, sayzen_bin, temp_dir};
+use sayzen_tests::{free_port, sayzen_bin, temp_dir, Children};
 
 const NAMES: [&str; 7] = [
     "router", "sim", "skills", "planner", "recorder", "user", "intruder",
@@ -101,17 +101,6 @@ fn client_config(dir: &Path, port: u16, name: Option<&str>) -> String {
     )
 }
 
-struct Actors(Vec<Child>);
-
-impl Drop for Actors {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
 fn args_with(config: &Path) -> ZenohArgs {
     ZenohArgs {
         config: Some(config.to_path_buf()),
@@ -156,7 +145,7 @@ fn only_the_planner_commands_skills_and_only_skills_command_the_robot() {
             .expect("start zenohd"),
         None => spawn(&["router"], "router"),
     };
-    let mut actors = Actors(vec![router]);
+    let mut actors = Children(vec![router]);
     std::thread::sleep(Duration::from_millis(800));
     actors.0.push(spawn(&["sim", "--speed", "2"], "sim"));
     actors.0.push(spawn(&["skills", "--experts"], "skills"));

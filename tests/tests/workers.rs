@@ -2,21 +2,10 @@
 //! processes, found over zenoh by their robot names, gives the same results as the same
 //! suite on one of them.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use sayzen_tests::{free_port, sayzen_bin, temp_dir};
-
-struct Kill(Vec<Child>);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
+use sayzen_tests::{free_port, sayzen_bin, temp_dir, Children};
 
 const SUITE: &str = r#"{"id": "w-1", "category": "seen", "instruction": "put the red block in the green bowl", "scene": {"objects": ["red block", "blue block", "green bowl"], "seed": 5}, "success": ["in(red block, green bowl)"]}
 {"id": "w-2", "category": "seen", "instruction": "pick up the blue block", "scene": {"objects": ["blue block", "yellow block", "red bowl"], "seed": 6}, "success": ["held(blue block)"]}
@@ -44,7 +33,7 @@ fn eval_on_two_stacks_matches_eval_on_one() {
     let dir = temp_dir("workers");
     std::fs::write(dir.join("suite.jsonl"), SUITE).unwrap();
     let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let mut procs = Kill(Vec::new());
+    let mut procs = Children(Vec::new());
     for robot in ["w1", "w2"] {
         let listen = if robot == "w1" {
             ep.clone()
