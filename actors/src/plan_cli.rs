@@ -8,7 +8,7 @@ use anyhow::{anyhow, Result};
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::LookaheadConfig;
 use sayzen_planner::prompt::PREAMBLE;
-use sayzen_planner::select::{Normalise, SelectConfig};
+use sayzen_planner::select::{Choose, Normalise, SelectConfig};
 use sayzen_planner::suite;
 use sayzen_schemas::{
     EpisodeSpec, Header, Keys, PlanEvent, PlanEventKind, PlanState, SceneSpec, ScoringInfo,
@@ -34,6 +34,10 @@ pub struct PlannerArgs {
     /// constrained to the candidates).
     #[arg(long, default_value = "trie")]
     pub normalise: String,
+    /// How a step is chosen from its score table: `descend` (word by word, into the
+    /// branch whose combined scores sum highest) or `best` (the highest combined score).
+    #[arg(long, default_value = "descend")]
+    pub choose: String,
     /// The language model alone: every affordance 1 and no look-ahead (a baseline).
     #[arg(long)]
     pub llm_only: bool,
@@ -55,13 +59,17 @@ impl PlannerArgs {
                 self.normalise
             ))
         })?;
+        let choose = Choose::parse(&self.choose)
+            .ok_or_else(|| usage(format!("--choose `{}`: descend or best", self.choose)))?;
         let lookahead = (!self.llm_only && !self.no_lookahead).then(|| LookaheadConfig {
             normalise,
+            choose,
             ..Default::default()
         });
         Ok(PlannerConfig {
             select: SelectConfig {
                 normalise,
+                choose,
                 ..Default::default()
             },
             lookahead,
@@ -69,6 +77,7 @@ impl PlannerArgs {
             scoring: ScoringInfo {
                 normalise: self.normalise.clone(),
                 affordances: !self.llm_only,
+                choose: self.choose.clone(),
                 ..Default::default()
             },
             state: self

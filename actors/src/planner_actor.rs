@@ -74,6 +74,7 @@ impl Default for PlannerConfig {
             scoring: ScoringInfo {
                 normalise: "trie".into(),
                 affordances: true,
+                choose: "descend".into(),
                 ..Default::default()
             },
             state: None,
@@ -217,16 +218,28 @@ pub async fn run_plan(
         cmd = match cmd {
             Command::Score => {
                 let state: WorldState = bus::get(session, &keys.sim_state(), ASK).await?;
-                let candidates = prompt::candidates(&skills, &state);
+                // The closed loop chooses among what is on the table; the look-ahead also
+                // asks about objects the robot knows of that are not.
+                let (candidates, absent): (Vec<Candidate>, Vec<Candidate>) =
+                    prompt::candidates(&skills, &state, true)
+                        .into_iter()
+                        .partition(|c| c.present);
                 let texts: Vec<String> = candidates.iter().map(|c| c.text.clone()).collect();
                 let refusal = match (&cfg.lookahead, looked_ahead) {
                     (Some(la), false) => {
                         looked_ahead = true;
                         let (la, texts) = (la.clone(), texts.clone());
+                        let absent: Vec<String> = if la.refuse_absent < 1.0 {
+                            absent.iter().map(|c| c.text.clone()).collect()
+                        } else {
+                            Vec::new()
+                        };
                         let (instruction, table) =
                             (instruction.to_string(), Symbolic::from_state(&state));
                         let ahead = with_scorer(scorer, move |s| {
-                            look_ahead(&table, &texts, &la, |h, t| s.step(&instruction, h, t))
+                            look_ahead(&table, &texts, &absent, &la, |h, t| {
+                                s.step(&instruction, h, t)
+                            })
                         })
                         .await?;
                         tracing::info!(

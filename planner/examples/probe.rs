@@ -2,7 +2,11 @@
 //! (the planner's look-ahead) and prints every chosen step with its scores: what the
 //! refusal threshold is chosen from.
 //!
-//! `cargo run --release -p sayzen-planner --example probe -- MODEL.gguf SUITE.jsonl [sum|mean]`
+//! `cargo run --release -p sayzen-planner --example probe -- MODEL.gguf SUITE.jsonl [sum|mean|trie] [PREAMBLE.txt|-] [absent] [best|descend]`
+//!
+//! Each line gives the episode's largest share of probability on absent objects (with
+//! `absent`), whether the plan is right, and a tally per category (refusals: "done"
+//! first, or a share over the default threshold).
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::{look_ahead, LookaheadConfig};
 use sayzen_planner::prompt::{self, PREAMBLE};
@@ -13,14 +17,28 @@ use sayzen_schemas::{ObjectKind, ObjectState, SkillSpec, WorldState};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let (Some(model), Some(suite)) = (args.get(1), args.get(2)) else {
-        return Err("usage: probe MODEL.gguf SUITE.jsonl [sum|mean]".into());
+        return Err(
+            "usage: probe MODEL.gguf SUITE.jsonl [sum|mean|trie] [PREAMBLE.txt] [absent]".into(),
+        );
     };
     let normalise = match args.get(3).map(String::as_str) {
         Some("sum") => Normalise::Sum,
         Some("trie") => Normalise::Trie,
         _ => Normalise::Mean,
     };
-    let mut scorer = StepScorer::new(Llm::load(std::path::Path::new(model))?, PREAMBLE)?;
+    // Candidates naming absent objects too (`absent` as the fifth argument).
+    let absent = args.get(5).is_some_and(|a| a == "absent");
+    let choose = match args.get(6).map(String::as_str) {
+        Some("descend") => sayzen_planner::select::Choose::Descend,
+        _ => sayzen_planner::select::Choose::Best,
+    };
+    // An optional preamble file in place of the shipped one, to compare prompts.
+    let preamble = match args.get(4) {
+        Some(path) if path != "-" => std::fs::read_to_string(path)?,
+        _ => PREAMBLE.to_string(),
+    };
+    let mut scorer = StepScorer::new(Llm::load(std::path::Path::new(model))?, &preamble)?;
+    let mut tally = std::collections::BTreeMap::<String, (u32, u32)>::new();
     // The skills' own templates, as the skill actors describe them.
     let skills: Vec<SkillSpec> = ["pick", "place"]
         .iter()
@@ -36,7 +54,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let cfg = LookaheadConfig {
         normalise,
-        refuse_gap: f64::INFINITY,
+        choose,
+        // Played to the end, so that the shares are seen whatever the threshold.
+        refuse_absent: f64::INFINITY,
         ..Default::default()
     };
     for ep in sayzen_planner::suite::load(suite)? {
@@ -58,30 +78,55 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .collect(),
             ..Default::default()
         };
-        let texts: Vec<String> = prompt::candidates(&skills, &state)
-            .into_iter()
-            .map(|c| c.text)
+        let all = prompt::candidates(&skills, &state, absent);
+        let texts: Vec<String> = all
+            .iter()
+            .filter(|c| c.present)
+            .map(|c| c.text.clone())
             .collect();
-        let la = look_ahead(&Symbolic::from_state(&state), &texts, &cfg, |h, t| {
-            scorer.step(&ep.instruction, h, t)
-        })?;
+        let away: Vec<String> = all
+            .iter()
+            .filter(|c| !c.present)
+            .map(|c| c.text.clone())
+            .collect();
+        let la = look_ahead(
+            &Symbolic::from_state(&state),
+            &texts,
+            &away,
+            &cfg,
+            |h, t| scorer.step(&ep.instruction, h, t),
+        )?;
         let chosen: Vec<String> = la.steps.iter().map(|s| s.text.clone()).collect();
         let ok = ep.planning_success(&chosen, chosen.first().is_none_or(|s| s != "done"));
         let worst = la.steps.iter().map(|s| s.lp.worst_gap).fold(0.0, f64::max);
+        let absent_max = la.steps.iter().map(|s| s.absent_share).fold(0.0, f64::max);
+        let refused = la.steps.first().is_none_or(|s| s.text == "done")
+            || absent_max > LookaheadConfig::default().refuse_absent;
+        let t = tally.entry(ep.category.clone()).or_default();
+        t.1 += 1;
+        if ep.expects_refusal() {
+            t.0 += u32::from(refused);
+        } else {
+            t.0 += u32::from(ok && !refused);
+        }
         println!(
-            "{:<22} {:<18} worst gap {worst:5.2}  plan ok {ok:<5} {:?}",
+            "{:<22} {:<18} worst gap {worst:5.2} absent {absent_max:.3} plan ok {ok:<5} {:?}",
             ep.id, ep.category, ep.instruction
         );
         for s in &la.steps {
             println!(
-                "      {:<30} lp {:7.2} mean {:6.2} gap {:5.2} p {:.2}",
+                "      {:<30} lp {:7.2} mean {:6.2} gap {:5.2} p {:.2} absent {:.2}",
                 s.text,
                 s.lp.logprob,
                 s.lp.logprob / s.lp.tokens as f64,
                 s.lp.worst_gap,
-                s.prob
+                s.prob,
+                s.absent_share
             );
         }
+    }
+    for (c, (ok, n)) in &tally {
+        println!("{c:<18} {ok}/{n}");
     }
     Ok(())
 }

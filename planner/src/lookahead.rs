@@ -7,16 +7,18 @@
 //! goes wrong, after the robot has moved. The look-ahead chooses each step as the
 //! closed loop would, with the symbolic table's feasibility (0 or 1) as the affordance,
 //! and reads two signals of a plan the skills cannot express:
-//! - the language model wanted to write something no candidate says: some token of the
-//!   chosen step lies far below the model's own most likely token there (the instruction
-//!   names a "purple block", the candidates only red and blue ones);
+//! - the language model wants an object the table lacks: each chosen step is scored a
+//!   second time among the same templates filled with every object the robot knows of
+//!   (the sim's colours), and more than [`LookaheadConfig::refuse_absent`] of the
+//!   probability of the step's template goes to absent ones (the instruction names a
+//!   "purple block", the table has red and blue ones);
 //! - the plan never reaches "done" within the step budget, or "done" comes first.
 //!
 //! No instruction is parsed: both signals come from the model's scores of the skills'
 //! own texts.
 
 use crate::llm::CandidateLp;
-use crate::select::{best, candidate_inputs, score_table, Normalise, DONE};
+use crate::select::{candidate_inputs, score_table, Choose, Normalise, DONE};
 use crate::symbolic::Symbolic;
 
 /// Look-ahead settings.
@@ -24,19 +26,24 @@ use crate::symbolic::Symbolic;
 pub struct LookaheadConfig {
     /// Normalisation of the language model's scores (as the closed loop's).
     pub normalise: Normalise,
+    /// How each step is chosen (as the closed loop's).
+    pub choose: Choose,
     /// Most steps to look ahead (not counting "done").
     pub max_steps: usize,
-    /// A chosen step with a token this many nats below the model's own choice there
-    /// refuses the plan.
-    pub refuse_gap: f64,
+    /// A chosen step refuses the plan when more than this share of the model's
+    /// probability for steps of its template (`pick up the {}`, `place it in the {}`) goes
+    /// to candidates that name objects the robot knows of but the table lacks: the
+    /// instruction names a purple block and the table has none.
+    pub refuse_absent: f64,
 }
 
 impl Default for LookaheadConfig {
     fn default() -> Self {
         LookaheadConfig {
             normalise: Normalise::Trie,
+            choose: Choose::Descend,
             max_steps: 8,
-            refuse_gap: 2.5,
+            refuse_absent: 0.33,
         }
     }
 }
@@ -50,6 +57,9 @@ pub struct AheadStep {
     pub lp: CandidateLp,
     /// Its normalised probability among the feasible candidates.
     pub prob: f64,
+    /// The share of the model's probability for steps of its template that went to
+    /// candidates naming absent objects (0 when none were asked about).
+    pub absent_share: f64,
 }
 
 /// The plan played forward, and the verdict.
@@ -62,11 +72,15 @@ pub struct Lookahead {
 }
 
 /// Plays the plan forward from `table`. `candidates` are every candidate text (the
-/// state's); `score(history, texts)` is the language model's score of `texts` after the
-/// steps so far.
+/// state's), `absent` the same templates filled with objects the table lacks (may be
+/// empty); `score(history, texts)` is the language model's score of `texts` after the
+/// steps so far. Each step is chosen among `candidates` alone, as the closed loop chooses;
+/// with `absent` the step is scored a second time among both, for
+/// [`LookaheadConfig::refuse_absent`].
 pub fn look_ahead<E>(
     table: &Symbolic,
     candidates: &[String],
+    absent: &[String],
     cfg: &LookaheadConfig,
     mut score: impl FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
 ) -> Result<Lookahead, E> {
@@ -81,23 +95,30 @@ pub fn look_ahead<E>(
             .collect();
         let inputs = candidate_inputs(candidates.to_vec(), &lps, &feasible);
         let scored = score_table(&inputs, cfg.normalise);
-        let Some(b) = best(&scored).filter(|&b| scored[b].score > 0.0) else {
+        let Some(b) = cfg.choose.pick(&scored).filter(|&b| scored[b].score > 0.0) else {
             break Some("no step the skills can do is left".to_string());
         };
         let text = candidates[b].clone();
+        let absent_share = if absent.is_empty() || text == DONE {
+            0.0
+        } else {
+            let all: Vec<String> = candidates.iter().chain(absent).cloned().collect();
+            let lps_all = score(&history, &all)?;
+            absent_share_of(&text, &all, candidates.len(), &lps_all)
+        };
         steps.push(AheadStep {
             text: text.clone(),
             lp: lps[b],
             prob: scored[b].llm_prob,
+            absent_share,
         });
-        if lps[b].worst_gap > cfg.refuse_gap {
+        if absent_share > cfg.refuse_absent {
             break Some(format!(
-                "refused: the plan's step {} would be \"{}\", but the language model \
-                 expected other words there ({:.1} nats below its own choice, over {:.1})",
+                "refused: for step {} the language model puts {:.0}% of its probability on \
+                 steps that name objects not on the table (over {:.0}%)",
                 steps.len(),
-                text,
-                lps[b].worst_gap,
-                cfg.refuse_gap
+                100.0 * absent_share,
+                100.0 * cfg.refuse_absent
             ));
         }
         if text == DONE {
@@ -120,9 +141,46 @@ pub fn look_ahead<E>(
     Ok(Lookahead { steps, refusal })
 }
 
+/// Of the probability (decoding constrained to `all`) of the candidates made from the
+/// same template as `text` (`place it in the {} bowl`), the share of those from index
+/// `present` on (the absent objects).
+fn absent_share_of(text: &str, all: &[String], present: usize, lps: &[CandidateLp]) -> f64 {
+    let key = template_of(text);
+    let (mut total, mut away) = (0.0, 0.0);
+    for (i, (t, lp)) in all.iter().zip(lps).enumerate() {
+        if template_of(t) == key {
+            let p = lp.constrained.exp();
+            total += p;
+            if i >= present {
+                away += p;
+            }
+        }
+    }
+    if total > 0.0 {
+        away / total
+    } else {
+        0.0
+    }
+}
+
+/// A candidate text with its colour word (an object's) replaced by `{}`.
+fn template_of(text: &str) -> String {
+    text.split_whitespace()
+        .map(|w| {
+            if sayzen_sim::scene::COLORS.iter().any(|(c, _)| *c == w) {
+                "{}"
+            } else {
+                w
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sayzen_schemas::ScoredCandidate;
 
     fn lp(logprob: f64, worst_gap: f64) -> CandidateLp {
         CandidateLp {
@@ -171,7 +229,7 @@ mod tests {
             ("place it in the green bowl", 0.5),
             (DONE, 0.0),
         ];
-        let la = look_ahead(&table(), &texts(), &cfg, scripted(plan)).unwrap();
+        let la = look_ahead(&table(), &texts(), &[], &cfg, scripted(plan)).unwrap();
         assert_eq!(la.refusal, None);
         let chosen: Vec<&str> = la.steps.iter().map(|s| s.text.as_str()).collect();
         assert_eq!(
@@ -181,26 +239,60 @@ mod tests {
     }
 
     #[test]
-    fn a_step_the_model_did_not_want_refuses_before_anything_moves() {
+    fn a_step_whose_object_is_absent_refuses_before_anything_moves() {
         let cfg = LookaheadConfig::default();
-        // The second step is the best there is, but far from what the model wanted.
+        // After the pick the model wants a purple bowl, which the table lacks.
         let plan = vec![
             ("pick up the red block", 0.0),
-            ("place it in the green bowl", 7.0),
+            ("place it in the purple bowl", 0.0),
             (DONE, 0.0),
         ];
-        let la = look_ahead(&table(), &texts(), &cfg, scripted(plan)).unwrap();
-        assert!(la.refusal.as_deref().unwrap_or("").contains("step 2"));
+        let absent = vec!["place it in the purple bowl".to_string()];
+        let la = look_ahead(&table(), &texts(), &absent, &cfg, scripted(plan)).unwrap();
+        let reason = la.refusal.unwrap_or_default();
+        assert!(reason.contains("step 2"), "{reason}");
+        assert!(la.steps[1].absent_share > 0.9);
+        // The first step's object is on the table: no share went to absent ones.
+        assert_eq!(la.steps[0].absent_share, 0.0);
+    }
+
+    #[test]
+    fn descend_decides_the_kind_of_step_by_its_whole_mass() {
+        use crate::select::descend;
+        let row = |text: &str, score: f64| ScoredCandidate {
+            text: text.into(),
+            llm_logprob: 0.0,
+            llm_prob: score,
+            affordance: 1.0,
+            score,
+        };
+        // "done" is the single best candidate, but placing is likelier than ending.
+        let table = vec![
+            row("place it in the red bowl", 0.25),
+            row("place it in the blue bowl", 0.1),
+            row("place it on the red block", 0.05),
+            row(DONE, 0.3),
+        ];
+        assert_eq!(descend(&table), Some(0));
+        assert_eq!(crate::select::best(&table), Some(3));
+        // Within "place it in the …", the best bowl.
+        let table = vec![
+            row("place it in the red bowl", 0.1),
+            row("place it on the blue block", 0.15),
+            row("place it in the blue bowl", 0.12),
+        ];
+        assert_eq!(descend(&table), Some(2));
+        assert_eq!(descend(&[]), None);
     }
 
     #[test]
     fn done_first_refuses_and_infeasible_steps_are_never_chosen() {
         let cfg = LookaheadConfig::default();
-        let la = look_ahead(&table(), &texts(), &cfg, scripted(vec![(DONE, 0.0)])).unwrap();
+        let la = look_ahead(&table(), &texts(), &[], &cfg, scripted(vec![(DONE, 0.0)])).unwrap();
         assert!(la.refusal.is_some());
         // The model wants to place first; the table cannot, so it picks.
         let plan = vec![("place it in the green bowl", 0.0)];
-        let la = look_ahead(&table(), &texts(), &cfg, scripted(plan)).unwrap();
+        let la = look_ahead(&table(), &texts(), &[], &cfg, scripted(plan)).unwrap();
         assert_eq!(la.steps[0].text, "pick up the red block");
     }
 
@@ -224,7 +316,7 @@ mod tests {
                 })
                 .collect())
         };
-        let la = look_ahead(&table(), &texts(), &cfg, score).unwrap();
+        let la = look_ahead(&table(), &texts(), &[], &cfg, score).unwrap();
         assert!(la.refusal.unwrap().contains("within 3 steps"));
     }
 }

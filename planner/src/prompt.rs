@@ -2,7 +2,11 @@
 //! the steps so far; and what it chooses from: every skill's templates filled with the
 //! objects and zones of the world state, plus "done".
 //!
-//! The preamble's examples are our own sentences, not the evaluation suites'. Each
+//! The preamble's examples are our own sentences, not the evaluation suites', and name
+//! colours the sim never gives an object (silver, white, black, beige, cyan, brown,
+//! teal, violet, lime, gold), so that no example makes a real object's colour likelier
+//! than another's (with "hand me the orange block" → "pick up the orange block, done",
+//! the model ended orange-bowl plans after the pick). Each
 //! candidate is scored as the continuation after "N." of the numbered step list, with a
 //! leading space (so the tokenizer splits prefix and candidate where the prompt does).
 
@@ -16,12 +20,12 @@ pub const ZONES: [&str; 5] = ["left", "right", "top", "bottom", "middle"];
 /// The few-shot preamble, run once and kept.
 pub const PREAMBLE: &str = "\
 A robot arm on a table does one step at a time. Each step is one of its skills.
-Human: hand me the orange block
-Robot: 1. pick up the orange block, 2. done.
+Human: hand me the silver block
+Robot: 1. pick up the silver block, 2. done.
 Human: set the white block down inside the black bowl
 Robot: 1. pick up the white block, 2. place it in the black bowl, 3. done.
-Human: make a tower with the pink block on the cyan block
-Robot: 1. pick up the pink block, 2. place it on the cyan block, 3. done.
+Human: make a tower with the beige block on the cyan block
+Robot: 1. pick up the beige block, 2. place it on the cyan block, 3. done.
 Human: the brown cube belongs on the left side
 Robot: 1. pick up the brown block, 2. place it at the left side, 3. done.
 Human: put the teal block in the violet bowl and the lime block in the gold bowl
@@ -53,36 +57,71 @@ pub struct Candidate {
     pub skill: String,
     /// The skill text, e.g. `pick up the blue block`.
     pub text: String,
+    /// False when the text names an object the robot knows of that is not on the table:
+    /// the language model is asked about it, and its affordance is 0.
+    pub present: bool,
+}
+
+/// Every object the robot knows of: each colour the sim can give an object, as a block
+/// and as a bowl (`sayzen_sim::scene::COLORS`).
+pub fn known_objects(kind: ObjectKind) -> impl Iterator<Item = String> {
+    let noun = match kind {
+        ObjectKind::Block => "block",
+        ObjectKind::Bowl => "bowl",
+    };
+    sayzen_sim::scene::COLORS
+        .iter()
+        .map(move |(c, _)| format!("{c} {noun}"))
 }
 
 /// Every skill's templates filled with the objects of `state` (blocks, bowls) and the
-/// table's zones, in skill, template, object order, then "done". A template never names
-/// the held block as its own target (`place it on the red block` while holding it).
-pub fn candidates(skills: &[SkillSpec], state: &WorldState) -> Vec<Candidate> {
+/// table's zones, in skill, template, object order, then "done". When `absent` is set,
+/// each template is also filled with every object the robot knows of whose colour is on
+/// no object of the table ([`known_objects`], after the state's own, marked not
+/// [`Candidate::present`]): an instruction that names a purple block the table lacks
+/// then puts the language model's probability on a candidate no skill can do, instead of
+/// on the nearest one that is there. (A green block beside a green bowl is left out: the
+/// small model often writes the colour of the instruction's other object.)
+pub fn candidates(skills: &[SkillSpec], state: &WorldState, absent: bool) -> Vec<Candidate> {
     let mut out = Vec::new();
     for s in skills {
         for (template, arg) in s.templates.iter().zip(&s.args) {
-            let fill: Vec<String> = match arg {
-                ArgKind::Block => state
-                    .objects
-                    .iter()
-                    .filter(|o| o.kind == ObjectKind::Block)
-                    .map(|o| o.name.clone())
-                    .collect(),
-                ArgKind::Bowl => state
-                    .objects
-                    .iter()
-                    .filter(|o| o.kind == ObjectKind::Bowl)
-                    .map(|o| o.name.clone())
-                    .collect(),
-                ArgKind::Zone => ZONES.iter().map(|z| z.to_string()).collect(),
+            let fill: Vec<(String, bool)> = match arg {
+                ArgKind::Block | ArgKind::Bowl => {
+                    let kind = if *arg == ArgKind::Block {
+                        ObjectKind::Block
+                    } else {
+                        ObjectKind::Bowl
+                    };
+                    let mut here: Vec<(String, bool)> = state
+                        .objects
+                        .iter()
+                        .filter(|o| o.kind == kind)
+                        .map(|o| (o.name.clone(), true))
+                        .collect();
+                    if absent {
+                        for k in known_objects(kind) {
+                            let colour = k.split(' ').next().unwrap_or_default();
+                            if !state
+                                .objects
+                                .iter()
+                                .any(|o| o.name.split(' ').next() == Some(colour))
+                            {
+                                here.push((k, false));
+                            }
+                        }
+                    }
+                    here
+                }
+                ArgKind::Zone => ZONES.iter().map(|z| (z.to_string(), true)).collect(),
             };
-            for f in fill {
+            for (f, present) in fill {
                 let text = template.replacen("{}", &f, 1);
                 if !out.iter().any(|c: &Candidate| c.text == text) {
                     out.push(Candidate {
                         skill: s.name.clone(),
                         text,
+                        present,
                     });
                 }
             }
@@ -91,6 +130,7 @@ pub fn candidates(skills: &[SkillSpec], state: &WorldState) -> Vec<Candidate> {
     out.push(Candidate {
         skill: String::new(),
         text: DONE.into(),
+        present: true,
     });
     out
 }
@@ -159,7 +199,7 @@ mod tests {
             ],
             ..Default::default()
         };
-        let c = candidates(&skills, &state);
+        let c = candidates(&skills, &state, false);
         let texts: Vec<&str> = c.iter().map(|c| c.text.as_str()).collect();
         assert_eq!(
             texts,
@@ -180,6 +220,27 @@ mod tests {
         assert_eq!(c[0].skill, "pick");
         assert_eq!(c[2].skill, "place");
         assert_eq!(c.last().map(|c| c.skill.as_str()), Some(""));
+        assert!(c.iter().all(|c| c.present));
+
+        // With absent objects: after the state's own, every colour no object has.
+        let c = candidates(&skills, &state, true);
+        let absent: Vec<&str> = c
+            .iter()
+            .filter(|c| !c.present)
+            .map(|c| c.text.as_str())
+            .collect();
+        assert!(absent.contains(&"pick up the purple block"));
+        assert!(absent.contains(&"place it in the orange bowl"));
+        // Red, blue and green are on the table (green as a bowl): never absent.
+        for colour in ["red", "blue", "green"] {
+            assert!(!absent.iter().any(|t| t.contains(colour)), "{colour}");
+        }
+        let present: Vec<&str> = c
+            .iter()
+            .filter(|c| c.present)
+            .map(|c| c.text.as_str())
+            .collect();
+        assert_eq!(present, texts);
     }
 
     #[test]

@@ -8,7 +8,7 @@ use sayzen_schemas::{PlanEvent, PlanEventKind, PlanStep, ScoredCandidate, Scorin
 use serde::Serialize;
 
 use crate::llm::{CandidateLp, LlmError};
-use crate::select::{candidate_inputs, rule_out_done, score_table, Normalise};
+use crate::select::{candidate_inputs, rule_out_done, score_table, Choose, Normalise};
 
 /// Largest difference in a log-probability or score still counted as the same.
 pub const TOLERANCE: f64 = 1e-6;
@@ -43,8 +43,8 @@ pub fn rescore_step(
 }
 
 /// Compares a recorded step with its recomputed table: same candidates, log-likelihoods
-/// and scores within [`TOLERANCE`], and the recorded choice still the best.
-pub fn compare(step: &PlanStep, recomputed: &[ScoredCandidate]) -> StepCheck {
+/// and scores within [`TOLERANCE`], and the recorded choice still the one `choose` makes.
+pub fn compare(step: &PlanStep, recomputed: &[ScoredCandidate], choose: Choose) -> StepCheck {
     let mut check = StepCheck::default();
     if step.candidates.len() != recomputed.len() {
         check.mismatch = Some(format!(
@@ -66,13 +66,10 @@ pub fn compare(step: &PlanStep, recomputed: &[ScoredCandidate]) -> StepCheck {
             ));
         }
     }
-    let best = recomputed
-        .iter()
-        .max_by(|a, b| a.score.total_cmp(&b.score))
-        .map(|c| c.text.as_str());
+    let best = choose.pick(recomputed).map(|i| recomputed[i].text.as_str());
     if check.mismatch.is_none() && best != Some(step.text.as_str()) {
         check.mismatch = Some(format!(
-            "recorded choice `{}`, recomputed best `{}`",
+            "recorded choice `{}`, recomputed choice `{}`",
             step.text,
             best.unwrap_or("")
         ));
@@ -137,6 +134,12 @@ pub fn check_plans(
                 e.plan_id, scoring.normalise
             )
         })?;
+        let choose = Choose::parse(&scoring.choose).ok_or_else(|| {
+            format!(
+                "plan {}: unknown choice rule `{}`",
+                e.plan_id, scoring.choose
+            )
+        })?;
         let table = rescore_step(step, *done_ruled_out, normalise, |texts| {
             score(instruction, history, texts)
         })
@@ -145,7 +148,7 @@ pub fn check_plans(
             max_logprob_diff,
             max_score_diff,
             mismatch,
-        } = compare(step, &table);
+        } = compare(step, &table, choose);
         let c = checks
             .entry(e.plan_id.clone())
             .or_insert_with(|| PlanCheck {
@@ -199,18 +202,18 @@ mod tests {
             ..blank.clone()
         };
         let again = rescore_step(&recorded, true, Normalise::Trie, scores).unwrap();
-        let ok = compare(&recorded, &again);
+        let ok = compare(&recorded, &again, Choose::Best);
         assert_eq!(ok.mismatch, None);
         assert_eq!(ok.max_logprob_diff, 0.0);
 
         let mut tampered = recorded.clone();
         tampered.candidates[1].llm_logprob += 0.01;
-        assert!(compare(&tampered, &again).mismatch.is_some());
+        assert!(compare(&tampered, &again, Choose::Best).mismatch.is_some());
         let wrong_choice = PlanStep {
             text: "pick up the blue block".into(),
             ..recorded
         };
-        assert!(compare(&wrong_choice, &again)
+        assert!(compare(&wrong_choice, &again, Choose::Best)
             .mismatch
             .unwrap()
             .contains("recorded choice"));

@@ -43,11 +43,43 @@ impl Normalise {
     }
 }
 
+/// How one step is chosen from its score table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Choose {
+    /// The candidate with the highest combined score ([`best`]).
+    Best,
+    /// Word by word down the candidates' texts, each time into the branch whose combined
+    /// scores sum highest ([`descend`]): "pick", "place" or "done" first, then which
+    /// object.
+    Descend,
+}
+
+impl Choose {
+    /// `best` or `descend`.
+    pub fn parse(name: &str) -> Option<Choose> {
+        match name {
+            "best" => Some(Choose::Best),
+            "descend" => Some(Choose::Descend),
+            _ => None,
+        }
+    }
+
+    /// The index of the chosen candidate; `None` for an empty table.
+    pub fn pick(self, table: &[ScoredCandidate]) -> Option<usize> {
+        match self {
+            Choose::Best => best(table),
+            Choose::Descend => descend(table),
+        }
+    }
+}
+
 /// Selection settings.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SelectConfig {
     /// Log-likelihood normalisation.
     pub normalise: Normalise,
+    /// How the step is chosen from the table.
+    pub choose: Choose,
     /// Most steps a plan may run (not counting "done").
     pub max_steps: usize,
     /// Failed steps a plan survives; one more fails it.
@@ -60,6 +92,7 @@ impl Default for SelectConfig {
     fn default() -> Self {
         SelectConfig {
             normalise: Normalise::Trie,
+            choose: Choose::Descend,
             max_steps: 8,
             retries: 2,
             refuse_below: 0.05,
@@ -159,6 +192,58 @@ pub fn best(table: &[ScoredCandidate]) -> Option<usize> {
         }
     }
     best
+}
+
+/// The candidate reached by walking down the texts' words: among the candidates that
+/// share the words chosen so far, group them by their next word and follow the group
+/// whose combined scores sum highest (the first of equals), until one candidate is left
+/// or the group's texts end. A step's kind (one word, "pick", "place" or "done") is so
+/// decided by the mass of all its candidates, not by its single best: "done" is one
+/// candidate, "place it …" many that share the model's probability of placing.
+pub fn descend(table: &[ScoredCandidate]) -> Option<usize> {
+    let words: Vec<Vec<&str>> = table
+        .iter()
+        .map(|c| c.text.split_whitespace().collect())
+        .collect();
+    let mut alive: Vec<usize> = (0..table.len()).collect();
+    let mut depth = 0;
+    while alive.len() > 1 {
+        // The texts that end here compete as their own group.
+        let mut groups: Vec<(Option<&str>, Vec<usize>, f64)> = Vec::new();
+        for &i in &alive {
+            let w = words[i].get(depth).copied();
+            match groups.iter_mut().find(|g| g.0 == w) {
+                Some(g) => {
+                    g.1.push(i);
+                    g.2 += table[i].score;
+                }
+                None => groups.push((w, vec![i], table[i].score)),
+            }
+        }
+        let mut top = 0;
+        for (k, g) in groups.iter().enumerate() {
+            if g.2 > groups[top].2 {
+                top = k;
+            }
+        }
+        let (w, members, _) = groups.swap_remove(top);
+        if w.is_none() {
+            return best_of(table, &members);
+        }
+        alive = members;
+        depth += 1;
+    }
+    alive.first().copied()
+}
+
+fn best_of(table: &[ScoredCandidate], among: &[usize]) -> Option<usize> {
+    let mut b: Option<usize> = None;
+    for &i in among {
+        if b.is_none_or(|k| table[i].score > table[k].score) {
+            b = Some(i);
+        }
+    }
+    b
 }
 
 /// What happened, as the plan learns it.
@@ -304,7 +389,7 @@ impl Plan {
     }
 
     fn choose(&mut self, table: Vec<ScoredCandidate>) -> Command {
-        let Some(b) = best(&table) else {
+        let Some(b) = self.cfg.choose.pick(&table) else {
             return self.finish(PlanState::Failed {
                 reason: "no candidates to choose from".into(),
             });

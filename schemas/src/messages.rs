@@ -504,6 +504,15 @@ pub struct ScoringInfo {
     pub normalise: String,
     /// Affordances asked (false: every affordance 1).
     pub affordances: bool,
+    /// How a step is chosen from its table: `best` (highest score) or `descend` (word by
+    /// word into the branch of highest summed score). Recordings made before this field
+    /// chose `best`.
+    #[serde(default = "choose_best")]
+    pub choose: String,
+}
+
+fn choose_best() -> String {
+    "best".into()
 }
 
 /// `planner/events` publication.
