@@ -24,7 +24,7 @@ use crate::planner_actor::{PlannerConfig, SharedScorer};
 use crate::stack::{SkillSource, Stack, StackConfig};
 
 /// The planner's flags, shared by `run`, `eval` and `planner`.
-#[derive(clap::Args, Clone, Debug, Default)]
+#[derive(clap::Args, Clone, Debug)]
 pub struct PlannerArgs {
     /// The language model, a llama GGUF (default: SmolLM2-135M-Instruct, fetched).
     #[arg(long)]
@@ -38,6 +38,10 @@ pub struct PlannerArgs {
     /// branch whose combined scores sum highest) or `best` (the highest combined score).
     #[arg(long, default_value = "descend")]
     pub choose: String,
+    /// Failed steps a plan survives (a step whose skill failed is chosen again or another
+    /// is); one more fails the plan.
+    #[arg(long, default_value_t = SelectConfig::default().retries)]
+    pub retries: u32,
     /// The language model alone: every affordance 1 and no look-ahead (a baseline).
     #[arg(long)]
     pub llm_only: bool,
@@ -48,6 +52,21 @@ pub struct PlannerArgs {
     /// `~/.local/state/sayzen/planner-<robot>.jsonl`; `none`: in memory only).
     #[arg(long)]
     pub state: Option<String>,
+}
+
+impl Default for PlannerArgs {
+    /// The flags' own defaults.
+    fn default() -> Self {
+        PlannerArgs {
+            llm: None,
+            normalise: "trie".into(),
+            choose: "descend".into(),
+            retries: SelectConfig::default().retries,
+            llm_only: false,
+            no_lookahead: false,
+            state: None,
+        }
+    }
 }
 
 impl PlannerArgs {
@@ -70,6 +89,7 @@ impl PlannerArgs {
             select: SelectConfig {
                 normalise,
                 choose,
+                retries: self.retries,
                 ..Default::default()
             },
             lookahead,

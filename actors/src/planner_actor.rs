@@ -269,7 +269,10 @@ pub async fn run_plan(
                         };
                         let lp = llm_scores(scorer, instruction, &history, &texts).await?;
                         let mut inputs = candidate_inputs(texts, &lp, &afford);
-                        let done_ruled_out = cfg.lookahead.is_some() && plan.steps().is_empty();
+                        // Once the look-ahead has let a plan go ahead, "done" is no step until one
+                        // has succeeded (after a failed first pick the model sees the same prompt
+                        // as before it, and ending there would achieve nothing).
+                        let done_ruled_out = cfg.lookahead.is_some() && history.is_empty();
                         if done_ruled_out {
                             rule_out_done(&mut inputs);
                         }
