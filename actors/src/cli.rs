@@ -919,6 +919,27 @@ pub struct RunningGoal {
 /// How long a skill has for one goal.
 const GOAL_TIMEOUT: Duration = Duration::from_secs(120);
 
+/// The instance ids (last key chunk) of the liveliness tokens matching `pattern`, sorted.
+async fn live_instances(session: &zenoh::Session, pattern: &str) -> Result<Vec<String>> {
+    let replies = session
+        .liveliness()
+        .get(pattern)
+        .timeout(Duration::from_secs(2))
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut out = Vec::new();
+    while let Ok(r) = replies.recv_async().await {
+        if let Ok(s) = r.result() {
+            if let Some(last) = s.key_expr().as_str().rsplit('/').next() {
+                out.push(last.to_string());
+            }
+        }
+    }
+    out.sort();
+    out.dedup();
+    Ok(out)
+}
+
 /// Sends goal `<plan>-<k>` with `text` to `skill`; returns once it is accepted, with the
 /// liveliness of the skill actor that took it and of the sim being watched.
 pub async fn start_goal(
@@ -940,11 +961,18 @@ pub async fn start_goal(
         .declare_subscriber(keys.alive("sim", "*"))
         .await
         .map_err(z)?;
+    // One live instance takes the goal: a query reaches every instance of the skill, and
+    // two that both took it would both drive the arm.
+    let instance = live_instances(session, &keys.alive(&format!("skills-{skill}"), "*"))
+        .await?
+        .into_iter()
+        .next();
     let goal = SkillGoal {
         header: Header::new("planner"),
         goal_id: goal_id.clone(),
         plan_id: plan.into(),
         text: text.into(),
+        instance,
     };
     let reply: GoalReply = bus::request(
         session,

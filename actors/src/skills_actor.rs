@@ -193,6 +193,10 @@ pub async fn run(
             }
             Ok(q) = goal_q.recv_async() => {
                 let Some(goal) = bus::decode_query::<SkillGoal>(&q, &mut counters).await else { continue };
+                // Addressed to another instance of this skill: not ours to answer.
+                if goal.instance.as_deref().is_some_and(|i| i != session.zid().to_string()) {
+                    continue;
+                }
                 let key = q.key_expr().as_str().to_string();
                 let mut refuse = |why: String| {
                     counters.refused(&key, &why);

@@ -103,7 +103,8 @@ pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
             header: h(),
             goal_id: "g".into(),
             plan_id: "p".into(),
-            text: "pick up the red block".into()
+            text: "pick up the red block".into(),
+            instance: Some("i".into())
         },
         GoalReply {
             header: h(),

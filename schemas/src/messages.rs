@@ -282,6 +282,12 @@ pub struct SkillGoal {
     pub plan_id: String,
     /// The skill text, e.g. `pick up the blue block`.
     pub text: String,
+    /// The skill actor instance that is to take it (the id in its
+    /// `alive/skills-<skill>/<instance>` token); the others ignore it. `None`: every
+    /// instance that hears the query takes it (zenoh sends a query to every matching
+    /// queryable), so a client should name one when several may run.
+    #[serde(default)]
+    pub instance: Option<String>,
 }
 
 /// `skills/<skill>/goal` reply.

@@ -89,7 +89,7 @@ proptest! {
         round_trip(SkillSpec { header: h.clone(), name: a.clone(), templates: vec![b.clone()], args: vec![ArgKind::Block, ArgKind::Zone] });
         round_trip(AffordanceRequest { header: h.clone(), candidates: vec![a.clone(), b.clone()] });
         round_trip(AffordanceReply { header: h.clone(), values: v });
-        round_trip(SkillGoal { header: h.clone(), goal_id: a.clone(), plan_id: b.clone(), text: a.clone() });
+        round_trip(SkillGoal { header: h.clone(), goal_id: a.clone(), plan_id: b.clone(), text: a.clone(), instance: Some(b.clone()) });
         round_trip(GoalReply { header: h.clone(), goal_id: a.clone(), accepted: ok, reason: ok.then(|| b.clone()), instance: ok.then(|| a.clone()) });
         round_trip(SkillFeedback { header: h.clone(), goal_id: a.clone(), ticks: n, phase: b.clone() });
         round_trip(SkillResult { header: h.clone(), goal_id: a.clone(), outcome: Outcome::Cancelled, ticks: n, reason: b.clone() });

@@ -122,6 +122,7 @@ async fn bad_requests_get_errors_are_counted_and_change_nothing() -> anyhow::Res
         goal_id: id.into(),
         plan_id: "p".into(),
         text: text.into(),
+        instance: None,
     };
     for (what, payload) in [
         ("truncated", b"{\"header\":".to_vec()),

@@ -309,7 +309,9 @@ fn skill_recorder_and_planner_faults_are_survived() {
         }
 
         // 3. Kill the planner while a plan runs, and start it again on the same state.
-        let plan3 = instruct(&hub, &keys, "put the blue block in the green bowl", &[]).await;
+        // An instruction this planner has not scored before (it answers a step it has
+        // scored lately from memory), so that 300 ms in it is still planning.
+        let plan3 = instruct(&hub, &keys, "put the red block in the green bowl", &[]).await;
         tokio::time::sleep(Duration::from_millis(300)).await;
         p.kill("planner");
         spawn(&mut p, "planner2", &["planner", "--state", &state_s]);

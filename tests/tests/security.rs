@@ -207,6 +207,7 @@ fn only_the_planner_commands_skills_and_only_skills_command_the_robot() {
             goal_id: "g-intruder".into(),
             plan_id: "p-intruder".into(),
             text: "pick up the blue block".into(),
+            instance: None,
         };
         for (who, s) in [("intruder", &intruder), ("user", &user)] {
             let r = bus::request::<_, sayzen_schemas::GoalReply>(
