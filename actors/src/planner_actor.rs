@@ -19,12 +19,11 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use sayzen_planner::llm::StepScorer;
-use sayzen_planner::lookahead::{look_ahead, LookaheadConfig};
+use sayzen_planner::lookahead::{look_ahead_state, LookaheadConfig};
 use sayzen_planner::prompt::{self, Candidate};
 use sayzen_planner::select::{
     candidate_inputs, rule_out_done, score_table, Command, Event, Plan, SelectConfig, DONE,
 };
-use sayzen_planner::symbolic::Symbolic;
 use sayzen_schemas::{
     encode, AffordanceReply, AffordanceRequest, CancelRequest, Header, InstructReply, Instruction,
     Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, ScoredCandidate, ScoringInfo,
@@ -218,26 +217,17 @@ pub async fn run_plan(
         cmd = match cmd {
             Command::Score => {
                 let state: WorldState = bus::get(session, &keys.sim_state(), ASK).await?;
-                // The closed loop chooses among what is on the table; the look-ahead also
-                // asks about objects the robot knows of that are not.
-                let (candidates, absent): (Vec<Candidate>, Vec<Candidate>) =
-                    prompt::candidates(&skills, &state, true)
-                        .into_iter()
-                        .partition(|c| c.present);
+                let candidates = prompt::candidates(&skills, &state, false);
                 let texts: Vec<String> = candidates.iter().map(|c| c.text.clone()).collect();
                 let refusal = match (&cfg.lookahead, looked_ahead) {
                     (Some(la), false) => {
                         looked_ahead = true;
-                        let (la, texts) = (la.clone(), texts.clone());
-                        let absent: Vec<String> = if la.refuse_absent < 1.0 {
-                            absent.iter().map(|c| c.text.clone()).collect()
-                        } else {
-                            Vec::new()
-                        };
-                        let (instruction, table) =
-                            (instruction.to_string(), Symbolic::from_state(&state));
+                        // The look-ahead also asks about objects the table lacks.
+                        let (la, skills, state) = (la.clone(), skills.clone(), state.clone());
+                        let instruction = instruction.to_string();
                         let ahead = with_scorer(scorer, move |s| {
-                            look_ahead(&table, &texts, &absent, &la, |h, t| {
+                            let absent = la.refuse_absent < 1.0;
+                            look_ahead_state(&skills, &state, absent, &la, |h, t| {
                                 s.step(&instruction, h, t)
                             })
                         })

@@ -8,11 +8,9 @@
 //! `absent`), whether the plan is right, and a tally per category (refusals: "done"
 //! first, or a share over the default threshold).
 use sayzen_planner::llm::{Llm, StepScorer};
-use sayzen_planner::lookahead::{look_ahead, LookaheadConfig};
+use sayzen_planner::lookahead::{look_ahead_state, LookaheadConfig};
 use sayzen_planner::prompt::{self, PREAMBLE};
 use sayzen_planner::select::Normalise;
-use sayzen_planner::symbolic::Symbolic;
-use sayzen_schemas::{ObjectKind, ObjectState, SkillSpec, WorldState};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -40,18 +38,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut scorer = StepScorer::new(Llm::load(std::path::Path::new(model))?, &preamble)?;
     let mut tally = std::collections::BTreeMap::<String, (u32, u32)>::new();
     // The skills' own templates, as the skill actors describe them.
-    let skills: Vec<SkillSpec> = ["pick", "place"]
-        .iter()
-        .filter_map(|name| {
-            let (templates, args) = sayzen_sim::experts::templates(name)?;
-            Some(SkillSpec {
-                name: name.to_string(),
-                templates,
-                args,
-                ..Default::default()
-            })
-        })
-        .collect();
+    let skills = prompt::skill_specs(&["pick", "place"]);
     let cfg = LookaheadConfig {
         normalise,
         choose,
@@ -60,42 +47,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..Default::default()
     };
     for ep in sayzen_planner::suite::load(suite)? {
-        let state = WorldState {
-            objects: ep
-                .scene
-                .objects
-                .iter()
-                .map(|o| ObjectState {
-                    name: o.clone(),
-                    kind: if o.ends_with("bowl") {
-                        ObjectKind::Bowl
-                    } else {
-                        ObjectKind::Block
-                    },
-                    color: String::new(),
-                    pose: Default::default(),
-                })
-                .collect(),
-            ..Default::default()
-        };
-        let all = prompt::candidates(&skills, &state, absent);
-        let texts: Vec<String> = all
-            .iter()
-            .filter(|c| c.present)
-            .map(|c| c.text.clone())
-            .collect();
-        let away: Vec<String> = all
-            .iter()
-            .filter(|c| !c.present)
-            .map(|c| c.text.clone())
-            .collect();
-        let la = look_ahead(
-            &Symbolic::from_state(&state),
-            &texts,
-            &away,
-            &cfg,
-            |h, t| scorer.step(&ep.instruction, h, t),
-        )?;
+        let state = sayzen_planner::suite::scene_state(&ep.scene.objects);
+        let la = look_ahead_state(&skills, &state, absent, &cfg, |h, t| {
+            scorer.step(&ep.instruction, h, t)
+        })?;
         let chosen: Vec<String> = la.steps.iter().map(|s| s.text.clone()).collect();
         let ok = ep.planning_success(&chosen, chosen.first().is_none_or(|s| s != "done"));
         let worst = la.steps.iter().map(|s| s.lp.worst_gap).fold(0.0, f64::max);

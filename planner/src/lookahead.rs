@@ -17,7 +17,10 @@
 //! No instruction is parsed: both signals come from the model's scores of the skills'
 //! own texts.
 
+use sayzen_schemas::{SkillSpec, WorldState};
+
 use crate::llm::CandidateLp;
+use crate::prompt::{candidates, Candidate};
 use crate::select::{candidate_inputs, score_table, Choose, Normalise, DONE};
 use crate::symbolic::Symbolic;
 
@@ -139,6 +142,24 @@ pub fn look_ahead<E>(
         history.push(text);
     };
     Ok(Lookahead { steps, refusal })
+}
+
+/// [`look_ahead`] from a world state: its candidates (`skills` filled with its objects),
+/// and with `with_absent` the same templates filled with objects it lacks.
+pub fn look_ahead_state<E>(
+    skills: &[SkillSpec],
+    state: &WorldState,
+    with_absent: bool,
+    cfg: &LookaheadConfig,
+    score: impl FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
+) -> Result<Lookahead, E> {
+    let (present, absent): (Vec<Candidate>, Vec<Candidate>) =
+        candidates(skills, state, with_absent)
+            .into_iter()
+            .partition(|c| c.present);
+    let texts: Vec<String> = present.into_iter().map(|c| c.text).collect();
+    let away: Vec<String> = absent.into_iter().map(|c| c.text).collect();
+    look_ahead(&Symbolic::from_state(state), &texts, &away, cfg, score)
 }
 
 /// Of the probability (decoding constrained to `all`) of the candidates made from the

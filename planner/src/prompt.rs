@@ -62,6 +62,23 @@ pub struct Candidate {
     pub present: bool,
 }
 
+/// The specs of the skills `names` with their own templates (what the skill actors
+/// describe), for planning without asking them; unknown names are left out.
+pub fn skill_specs(names: &[&str]) -> Vec<SkillSpec> {
+    names
+        .iter()
+        .filter_map(|name| {
+            let (templates, args) = sayzen_sim::experts::templates(name)?;
+            Some(SkillSpec {
+                name: name.to_string(),
+                templates,
+                args,
+                ..Default::default()
+            })
+        })
+        .collect()
+}
+
 /// Every object the robot knows of: each colour the sim can give an object, as a block
 /// and as a bowl (`sayzen_sim::scene::COLORS`).
 pub fn known_objects(kind: ObjectKind) -> impl Iterator<Item = String> {

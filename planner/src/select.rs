@@ -185,13 +185,7 @@ pub fn score_table(inputs: &[CandidateInput], normalise: Normalise) -> Vec<Score
 
 /// Index of the best candidate (the first of equals); `None` for an empty table.
 pub fn best(table: &[ScoredCandidate]) -> Option<usize> {
-    let mut best: Option<usize> = None;
-    for (i, c) in table.iter().enumerate() {
-        if best.is_none_or(|b| c.score > table[b].score) {
-            best = Some(i);
-        }
-    }
-    best
+    best_of(table, 0..table.len())
 }
 
 /// The candidate reached by walking down the texts' words: among the candidates that
@@ -228,7 +222,7 @@ pub fn descend(table: &[ScoredCandidate]) -> Option<usize> {
         }
         let (w, members, _) = groups.swap_remove(top);
         if w.is_none() {
-            return best_of(table, &members);
+            return best_of(table, members);
         }
         alive = members;
         depth += 1;
@@ -236,9 +230,10 @@ pub fn descend(table: &[ScoredCandidate]) -> Option<usize> {
     alive.first().copied()
 }
 
-fn best_of(table: &[ScoredCandidate], among: &[usize]) -> Option<usize> {
+/// The first of the highest-scoring candidates among `among`.
+fn best_of(table: &[ScoredCandidate], among: impl IntoIterator<Item = usize>) -> Option<usize> {
     let mut b: Option<usize> = None;
-    for &i in among {
+    for i in among {
         if b.is_none_or(|k| table[i].score > table[k].score) {
             b = Some(i);
         }

@@ -96,6 +96,28 @@ impl Episode {
     }
 }
 
+/// A world state with `objects` by name (`red block`, `green bowl`: the kind is the last
+/// word, the colour the first), nothing held, no poses: what the symbolic table and the
+/// candidates need of a scene.
+pub fn scene_state(objects: &[String]) -> WorldState {
+    WorldState {
+        objects: objects
+            .iter()
+            .map(|o| sayzen_schemas::ObjectState {
+                name: o.clone(),
+                kind: if o.ends_with("bowl") {
+                    sayzen_schemas::ObjectKind::Bowl
+                } else {
+                    sayzen_schemas::ObjectKind::Block
+                },
+                color: o.split(' ').next().unwrap_or_default().into(),
+                pose: Default::default(),
+            })
+            .collect(),
+        ..Default::default()
+    }
+}
+
 /// The steps of a plan that ran to success, then "done" if it ended with it.
 pub fn planned_steps(status: &PlanStatus) -> Vec<String> {
     status

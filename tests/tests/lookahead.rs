@@ -3,44 +3,9 @@
 //! the table lacks is refused. Sentences from our own tune suite, not the dev suite.
 use sayzen::plan_cli::PlannerArgs;
 use sayzen_planner::llm::{Llm, StepScorer};
-use sayzen_planner::lookahead::{look_ahead, LookaheadConfig};
+use sayzen_planner::lookahead::{look_ahead_state, LookaheadConfig};
 use sayzen_planner::prompt::{self, PREAMBLE};
-use sayzen_planner::symbolic::Symbolic;
-use sayzen_schemas::{ObjectKind, ObjectState, SkillSpec, WorldState};
-
-fn table(objects: &[&str]) -> WorldState {
-    WorldState {
-        objects: objects
-            .iter()
-            .map(|o| ObjectState {
-                name: o.to_string(),
-                kind: if o.ends_with("bowl") {
-                    ObjectKind::Bowl
-                } else {
-                    ObjectKind::Block
-                },
-                color: o.split(' ').next().unwrap_or_default().into(),
-                pose: Default::default(),
-            })
-            .collect(),
-        ..Default::default()
-    }
-}
-
-fn skills() -> Vec<SkillSpec> {
-    ["pick", "place"]
-        .iter()
-        .map(|name| {
-            let (templates, args) = sayzen_sim::experts::templates(name).expect("templates");
-            SkillSpec {
-                name: name.to_string(),
-                templates,
-                args,
-                ..Default::default()
-            }
-        })
-        .collect()
-}
+use sayzen_planner::suite::scene_state;
 
 /// The look-ahead's steps and verdict for `instruction` on a table of `objects`.
 fn plan(
@@ -48,16 +13,11 @@ fn plan(
     instruction: &str,
     objects: &[&str],
 ) -> (Vec<String>, Option<String>) {
-    let state = table(objects);
-    let (present, absent): (Vec<_>, Vec<_>) = prompt::candidates(&skills(), &state, true)
-        .into_iter()
-        .partition(|c| c.present);
-    let texts: Vec<String> = present.into_iter().map(|c| c.text).collect();
-    let away: Vec<String> = absent.into_iter().map(|c| c.text).collect();
-    let la = look_ahead(
-        &Symbolic::from_state(&state),
-        &texts,
-        &away,
+    let objects: Vec<String> = objects.iter().map(|o| o.to_string()).collect();
+    let la = look_ahead_state(
+        &prompt::skill_specs(&["pick", "place"]),
+        &scene_state(&objects),
+        true,
         &LookaheadConfig::default(),
         |h, t| scorer.step(instruction, h, t),
     )
