@@ -310,6 +310,10 @@ enum Command {
         /// Folder to write into.
         #[arg(long, default_value = "models")]
         out: String,
+        /// Train only the value networks again, from the policies already in --out (the
+        /// policies' weights and figures are kept; each report's value section is new).
+        #[arg(long)]
+        value_only: bool,
         /// Print one JSON document on stdout.
         #[arg(long)]
         json: bool,
@@ -553,9 +557,10 @@ async fn dispatch(cli: Cli) -> Result<u8> {
             eval,
             value,
             out,
+            value_only,
             json,
         } => train(
-            &skill, &variant, seed, episodes, steps, eval, value, &out, json,
+            &skill, &variant, seed, episodes, steps, eval, value, &out, value_only, json,
         ),
         Command::Actors { json } => actors(&z, json).await,
         Command::Router => router(z).await,
@@ -585,6 +590,7 @@ fn train(
     eval: Option<u64>,
     value: Option<u64>,
     out: &str,
+    value_only: bool,
     json: bool,
 ) -> Result<u8> {
     use sayzen_skills::data::Skill;
@@ -667,6 +673,43 @@ fn train(
                 bar.set_position(done);
             }
         };
+        if value_only {
+            if spec.value_situations == 0 {
+                return Err(usage("--value-only with no value situations (--value 0)"));
+            }
+            let values = pipeline::retrain_values(
+                &spec,
+                &skills,
+                &encoder,
+                std::path::Path::new(out),
+                &mut progress,
+            )
+            .map_err(|e| anyhow::anyhow!("training the {name} value networks: {e}"))?;
+            if let Some((_, bar)) = current.take() {
+                bar.finish();
+            }
+            let wall = started.elapsed().as_secs_f64();
+            for (sk, v) in skills.iter().zip(&values) {
+                eprintln!(
+                    "{}-{}-value: ROC AUC feasible vs infeasible {:.3} (training colours) / {:.3} (held out); calibration error {:.3} / {:.3}",
+                    sk.name(),
+                    variant.name(),
+                    v.training.auc_feasible,
+                    v.held_out.auc_feasible,
+                    v.training.ece,
+                    v.held_out.ece
+                );
+            }
+            if json {
+                println!(
+                    "{}",
+                    serde_json::json!({ "seconds": wall, "values": values })
+                );
+            } else {
+                println!("value networks trained in {wall:.0} s; files in {out}/");
+            }
+            return Ok(EXIT_OK);
+        }
         let done = pipeline::run_joint(
             &spec,
             &skills,

@@ -19,7 +19,7 @@ use sayzen_schemas::{
 };
 use sayzen_sim::experts::{Expert, Step, Task};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::SkillPolicy;
+use sayzen_skills::runner::{self, SkillPolicy};
 use sayzen_skills::value::ValueNet;
 use tokio::sync::watch;
 use zenoh::Session;
@@ -294,17 +294,23 @@ async fn run_goal(
                 let Ok(Ok(sample)) = sample else { break (Outcome::Failed, "no observation from the sim for 3 s".to_string()) };
                 let (action, tick, phase): (Action, u64, String) = match (driver, &cond) {
                     (Driver::Learned { policy, .. }, Some(cond)) => {
-                        if ticks >= TICK_BUDGET {
-                            break (Outcome::Failed, format!("tick budget of {TICK_BUDGET} ran out before the policy said done"));
-                        }
                         let obs = match decode::<Observation>(&obs_key, &sample.payload().to_bytes()) {
                             Ok(o) => o,
                             Err(e) => { tracing::warn!("{actor}: refused: {e}"); continue; }
                         };
+                        if ticks >= TICK_BUDGET {
+                            // Out of ticks: back off above the scene before failing, so
+                            // that a retry starts over instead of where this try hovered.
+                            match runner::back_off(&obs) {
+                                Some(a) if ticks < TICK_BUDGET + u64::from(runner::BACK_OFF_TICKS) => (a, obs.tick, "back-off".to_string()),
+                                _ => break (Outcome::Failed, format!("tick budget of {TICK_BUDGET} ran out before the policy said done (backed off)")),
+                            }
+                        } else {
                         match policy.act(&obs, cond) {
                             Ok((_, done)) if done > policy.terminate_threshold => break (Outcome::Succeeded, format!("terminate head fired (p = {done:.2})")),
                             Ok((a, _)) => (a, obs.tick, "policy".to_string()),
                             Err(e) => break (Outcome::Failed, format!("policy: {e}")),
+                        }
                         }
                     }
                     _ => {

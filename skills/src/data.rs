@@ -27,6 +27,13 @@ pub enum Colours {
     HeldOut,
 }
 
+/// Whether `name` is an object in its held-out role (a purple block, an orange bowl): no
+/// training text may name one, not even as an object that is absent, or the held-out
+/// measurements would test a word the networks were taught to reject.
+pub fn held_out_role(name: &str) -> bool {
+    name == "purple block" || name == "orange bowl"
+}
+
 /// The skill a sample teaches.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Skill {

@@ -482,6 +482,61 @@ fn run_value(
     })
 }
 
+/// Trains the value networks of `skills` again from the policy already in `dir` (its
+/// weights are not touched) and writes them with their calibration plots; the `value`
+/// section of each skill's report is replaced. What `sayzen train --value-only` runs
+/// when only the value recipe changed.
+pub fn retrain_values(
+    spec: &TrainSpec,
+    skills: &[Skill],
+    encoder: &Encoder,
+    dir: &Path,
+    progress: Progress,
+) -> Result<Vec<ValueReport>> {
+    let msg = |e: String| candle_core::Error::Msg(e);
+    let mut out = Vec::new();
+    for &skill in skills {
+        let spec = TrainSpec {
+            skill,
+            ..spec.clone()
+        };
+        let [weights, config, report_path, _] = paths(dir, skill, spec.variant);
+        let text = std::fs::read_to_string(&config)
+            .map_err(|e| msg(format!("{}: {e}", config.display())))?;
+        let file: PolicyFile =
+            serde_json::from_str(&text).map_err(|e| msg(format!("{}: {e}", config.display())))?;
+        if file.config.head != crate::policy::Head::Action || file.config.variant != spec.variant {
+            return Err(msg(format!(
+                "{} is not a {} policy",
+                config.display(),
+                spec.variant.name()
+            )));
+        }
+        let mut params = crate::params::Params::load(&weights)
+            .map_err(|e| msg(format!("{}: {e}", weights.display())))?;
+        let policy = SkillPolicy::new(crate::policy::Policy::new(&file.config, &mut params)?);
+        let value = run_value(&spec, &policy, &params, encoder, dir, progress)?;
+        // The report keeps its policy figures; only the value section is new.
+        let mut report: serde_json::Value = std::fs::read_to_string(&report_path)
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_else(|| serde_json::json!({ "skill": skill.name() }));
+        if let Some(obj) = report.as_object_mut() {
+            obj.insert(
+                "value".into(),
+                serde_json::to_value(&value).map_err(|e| msg(e.to_string()))?,
+            );
+        }
+        std::fs::write(
+            &report_path,
+            serde_json::to_string_pretty(&report).unwrap_or_default(),
+        )
+        .map_err(|e| msg(format!("{}: {e}", report_path.display())))?;
+        out.push(value);
+    }
+    Ok(out)
+}
+
 /// Runs the whole recipe for `spec.skill` alone and writes the weights, their config,
 /// the report and the loss curve into `dir`.
 pub fn run(spec: &TrainSpec, encoder: &Encoder, dir: &Path, progress: Progress) -> Result<Report> {

@@ -137,6 +137,60 @@ impl SkillPolicy {
     }
 }
 
+/// Height a learned skill backs off to after it failed, metres: above every object and
+/// the experts' travel height, where the camera sees the table below the cup.
+pub const BACK_OFF_Z: f64 = 0.25;
+/// Ticks a back-off may take (a rise from the table at 5 cm a tick takes 5).
+pub const BACK_OFF_TICKS: u32 = 12;
+
+/// The next step of a back-off after a failed try: straight up to [`BACK_OFF_Z`], the
+/// suction as it is (a place that failed still holds its block); `None` once there.
+/// A policy that hovered beside a block sees the same image again if it stays, and
+/// hovers again; from above the scene it starts over, as it was trained to (measured
+/// in docs/SKILLS.md: the dev suite's picks, 55/64 on one try, 59/64 with two more
+/// tries after a back-off).
+pub fn back_off(obs: &Observation) -> Option<Action> {
+    let dz = BACK_OFF_Z - obs.ee_pose.position[2];
+    if dz < 0.01 {
+        return None;
+    }
+    Some(Action {
+        header: Header::new("back-off"),
+        dz: dz.min(MAX_STEP[2]),
+        suction: obs.gripper.suction,
+        ..Default::default()
+    })
+}
+
+/// [`drive`], and when the try did not reach `goal` (the skill's predicate, asked of the
+/// world), a back-off and another try, up to `tries` in all. Returns the tries taken.
+pub fn drive_with_retries(
+    policy: &SkillPolicy,
+    world: &mut World,
+    cond: &[f32],
+    max_ticks: u32,
+    tries: u32,
+    reached: &dyn Fn(&World) -> bool,
+) -> Result<u32> {
+    let mut taken = 0;
+    while taken < tries.max(1) {
+        if taken > 0 {
+            for _ in 0..BACK_OFF_TICKS {
+                match back_off(&world.observe(Header::new("eval"))) {
+                    Some(a) => world.step(&a),
+                    None => break,
+                }
+            }
+        }
+        drive(policy, world, cond, max_ticks, &mut |_| {})?;
+        taken += 1;
+        if reached(world) {
+            break;
+        }
+    }
+    Ok(taken)
+}
+
 /// Result of one closed-loop episode.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Rollout {

@@ -10,7 +10,10 @@
 //! - a pick of a block that is not on the table, a pick while already holding another
 //!   block, a pick of a block with another on top; a place with nothing held, a place
 //!   in or on something that is not on the table. The goal predicate cannot hold
-//!   there, so these are labelled 0 without a rollout.
+//!   there, so these are labelled 0 without a rollout. With training colours the
+//!   absent object is never a held-out one (a purple block, an orange bowl): those
+//!   words would otherwise reach the network only as "infeasible", and it learned to
+//!   rate every purple-block pick near 0, pickable or not.
 //!
 //! Quality is measured on fresh seeds: ROC AUC between feasible and infeasible
 //! situations, and calibration against the rollouts' outcomes.
@@ -88,6 +91,7 @@ pub fn situation(
             .iter()
             .map(|c| format!("{} {kind}", c.0))
             .filter(|n| !scene.objects.contains(n))
+            .filter(|n| colours == Colours::HeldOut || !data::held_out_role(n))
             .collect();
         cs.shuffle(rng);
         cs.into_iter().next()
