@@ -691,11 +691,13 @@ fn train(
             let wall = started.elapsed().as_secs_f64();
             for (sk, v) in skills.iter().zip(&values) {
                 eprintln!(
-                    "{}-{}-value: ROC AUC feasible vs infeasible {:.3} (training colours) / {:.3} (held out); calibration error {:.3} / {:.3}",
+                    "{}-{}-value: ROC AUC feasible vs infeasible {:.3} (training colours) / {:.3} (held out), {:.3} / {:.3} without absent objects; calibration error {:.3} / {:.3}",
                     sk.name(),
                     variant.name(),
                     v.training.auc_feasible,
                     v.held_out.auc_feasible,
+                    v.training.auc_feasible_present,
+                    v.held_out.auc_feasible_present,
                     v.training.ece,
                     v.held_out.ece
                 );

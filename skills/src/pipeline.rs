@@ -50,6 +50,12 @@ pub struct TrainSpec {
     pub value_situations: u64,
     /// Value-network situations to measure on, per colour set.
     pub value_eval: u64,
+    /// Whether the value network also learns from situations that name an object not
+    /// on the table (off by default: the planner asks only about objects of
+    /// `sim/state`, and an image cannot tell an absent bowl from one the arm hides;
+    /// taught both, the place value rated a bowl behind the arm 0.01). They are still
+    /// measured.
+    pub value_absent: bool,
     /// Value-network optimiser settings.
     pub value_train: TrainConfig,
 }
@@ -77,6 +83,7 @@ impl TrainSpec {
             dagger_steps: 600,
             value_situations: 1200,
             value_eval: 300,
+            value_absent: false,
             value_train: TrainConfig {
                 steps: 400,
                 lr: 5e-4,
@@ -381,7 +388,10 @@ fn run_value(
         base..base + spec.value_situations,
         "value rollouts",
         progress,
-    )?;
+    )?
+    .into_iter()
+    .filter(|s| spec.value_absent || s.case != value::Case::Absent)
+    .collect::<Vec<_>>();
     let texts: Vec<Vec<f32>> = data
         .iter()
         .map(|s| encoder.embed(&s.text))

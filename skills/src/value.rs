@@ -2,15 +2,18 @@
 //!
 //! A value network has the policy's trunk (CNN with FiLM on the instruction) and one
 //! logit ([`Head::Value`]); it starts from the trained policy's weights. It learns from
-//! situations of four kinds for a pick and three for a place, drawn per seed:
+//! situations of four kinds for a pick and four for a place, drawn per seed:
 //!
 //! - feasible: the skill's own episodes, from a randomly displaced arm; the label is
 //!   whether the *learned policy*, rolled out from there, succeeded (so the value says
 //!   what this skill will do, not what is possible in principle);
 //! - a pick of a block that is not on the table, a pick while already holding another
 //!   block, a pick of a block with another on top; a place with nothing held, a place
-//!   in or on something that is not on the table. The goal predicate cannot hold
-//!   there, so these are labelled 0 without a rollout. With training colours the
+//!   on the held block itself, a place in or on something that is not on the table. The goal predicate cannot hold
+//!   there, so these are labelled 0 without a rollout. Absent-object situations are
+//!   measured but, by default, not learned from (`TrainSpec::value_absent`): the
+//!   planner's candidates are the objects of `sim/state`, and an image cannot tell an
+//!   absent bowl from one the arm hides. With training colours the
 //!   absent object is never a held-out one (a purple block, an orange bowl): those
 //!   words would otherwise reach the network only as "infeasible", and it learned to
 //!   rate every purple-block pick near 0, pickable or not.
@@ -48,6 +51,8 @@ pub enum Case {
     Covered,
     /// A place with nothing held.
     NothingHeld,
+    /// A place on the block that is held.
+    OnHeld,
 }
 
 impl Case {
@@ -132,7 +137,13 @@ pub fn situation(
             }
             (own, x, Case::Feasible)
         }
-        Skill::Place if r < 0.75 => (own, x, Case::NothingHeld),
+        Skill::Place if r < 0.7 => (own, x, Case::NothingHeld),
+        Skill::Place if r < 0.85 => {
+            if !pick(&mut world, &x) {
+                return None;
+            }
+            (Task::PlaceOn(x.clone()), x, Case::OnHeld)
+        }
         Skill::Place => {
             if !pick(&mut world, &x) {
                 return None;
@@ -387,6 +398,9 @@ pub struct ValueQuality {
     pub feasible_successes: usize,
     /// ROC AUC of the value between feasible and infeasible situations.
     pub auc_feasible: f64,
+    /// The same without the situations that name an absent object: the situations the
+    /// planner asks about (its candidates are the objects of `sim/state`).
+    pub auc_feasible_present: f64,
     /// ROC AUC of the value against the rollouts' outcomes (success vs not).
     pub auc_outcome: f64,
     /// Mean value per case.
@@ -465,6 +479,15 @@ pub fn quality(samples: &[ValueSample], p: &[f32]) -> ValueQuality {
             .filter(|s| s.case.feasible() && s.label)
             .count(),
         auc_feasible: roc_auc(p, &feasible),
+        auc_feasible_present: {
+            let (ps, fs): (Vec<f32>, Vec<bool>) = samples
+                .iter()
+                .zip(p)
+                .filter(|(s, _)| s.case != Case::Absent)
+                .map(|(s, &v)| (v, s.case.feasible()))
+                .unzip();
+            roc_auc(&ps, &fs)
+        },
         auc_outcome: roc_auc(p, &outcome),
         mean_by_case: by_case,
         calibration: bins,
@@ -503,11 +526,20 @@ mod tests {
                         && sayzen_sim::predicates::Predicate::On(o.name.clone(), s.block.clone())
                             .holds(&state))),
                     Case::NothingHeld => assert!(state.held.is_none()),
+                    Case::OnHeld => {
+                        assert_eq!(state.held.as_deref(), Some(s.block.as_str()));
+                        assert_eq!(s.task, Task::PlaceOn(s.block.clone()));
+                    }
                 }
             }
             let want: &[Case] = match skill {
                 Skill::Pick => &[Case::Feasible, Case::Absent, Case::Holding, Case::Covered],
-                Skill::Place => &[Case::Feasible, Case::Absent, Case::NothingHeld],
+                Skill::Place => &[
+                    Case::Feasible,
+                    Case::Absent,
+                    Case::NothingHeld,
+                    Case::OnHeld,
+                ],
             };
             for c in want {
                 assert!(
