@@ -92,10 +92,11 @@ pub fn known_objects(kind: ObjectKind) -> impl Iterator<Item = String> {
 }
 
 /// Every skill's templates filled with the objects of `state` (blocks, bowls) and the
-/// table's zones, in skill, template, object order, then "done". The object in the
-/// gripper is not one of them: it is not on the table to be picked or placed on (after
-/// "pick up the yellow block", "place it on the yellow block" had a learned affordance
-/// of 0.5 and a fair share of the small model's probability). When `absent` is set,
+/// table's zones, in skill, template, object order, then "done". (The held block stays
+/// one of them, its affordance says it cannot be placed on: left out, the share the
+/// small model gives "place it on the <held> block" went, renormalised over the trie,
+/// to placing on another block, and three dev-suite plans that had ended with "done"
+/// placed the block instead.) When `absent` is set,
 /// each template is also filled with every object the robot knows of whose colour is on
 /// no object of the table ([`known_objects`], after the state's own, marked not
 /// [`Candidate::present`]): an instruction that names a purple block the table lacks
@@ -116,7 +117,7 @@ pub fn candidates(skills: &[SkillSpec], state: &WorldState, absent: bool) -> Vec
                     let mut here: Vec<(String, bool)> = state
                         .objects
                         .iter()
-                        .filter(|o| o.kind == kind && state.held.as_ref() != Some(&o.name))
+                        .filter(|o| o.kind == kind)
                         .map(|o| (o.name.clone(), true))
                         .collect();
                     if absent {
@@ -241,15 +242,6 @@ mod tests {
         assert_eq!(c[2].skill, "place");
         assert_eq!(c.last().map(|c| c.skill.as_str()), Some(""));
         assert!(c.iter().all(|c| c.present));
-
-        // The held block is neither picked again nor placed on.
-        let holding = WorldState {
-            held: Some("red block".into()),
-            ..state.clone()
-        };
-        let c = candidates(&skills, &holding, false);
-        assert!(c.iter().all(|c| !c.text.contains("red block")));
-        assert!(c.iter().any(|c| c.text == "place it on the blue block"));
 
         // With absent objects: after the state's own, every colour no object has.
         let c = candidates(&skills, &state, true);

@@ -137,8 +137,8 @@ pub fn situation(
             }
             (own, x, Case::Feasible)
         }
-        Skill::Place if r < 0.7 => (own, x, Case::NothingHeld),
-        Skill::Place if r < 0.85 => {
+        Skill::Place if r < 0.65 => (own, x, Case::NothingHeld),
+        Skill::Place if r < 0.9 => {
             if !pick(&mut world, &x) {
                 return None;
             }
