@@ -77,7 +77,7 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
         header: Header::new("test"),
         candidates: vec![
             "pick up the blue block".into(),
-            "pick up the purple block".into(),
+            "pick up the red block".into(),
             "place it in the green bowl".into(),
         ],
     };
@@ -94,13 +94,16 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
         "{:?}",
         reply.values
     );
+    // (An absent block is not asked: the planner's candidates are the objects of
+    // `sim/state`, and the value network is not taught absence; docs/SKILLS.md.)
     assert!(
-        reply.values[0] > 0.5 && reply.values[1] < 0.5,
-        "present block {:.3}, absent block {:.3}",
+        reply.values[0] > 0.5 && reply.values[1] > 0.5,
+        "blue block {:.3}, red block {:.3}",
         reply.values[0],
         reply.values[1]
     );
     assert_eq!(reply.values[2], 0.0, "a place text is not a pick");
+    let mut holding_value = None;
     let mut held = 0;
     for (k, text) in ["pick up the blue block", "pick up the red block"]
         .iter()
@@ -112,6 +115,22 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
         let target = if k == 0 { "blue block" } else { "red block" };
         if result.outcome == Outcome::Succeeded && Predicate::Held(target.into()).holds(&state) {
             held += 1;
+            if k == 0 {
+                // Holding the blue block, another pick cannot succeed: the value says so.
+                tokio::time::sleep(Duration::from_millis(300)).await;
+                let req = AffordanceRequest {
+                    header: Header::new("test"),
+                    candidates: vec!["pick up the red block".into()],
+                };
+                let reply: AffordanceReply = bus::request(
+                    &client,
+                    &keys.skill_affordance("pick"),
+                    &req,
+                    Duration::from_secs(10),
+                )
+                .await?;
+                holding_value = reply.values.first().copied();
+            }
         }
         // Put the world back for the next instruction.
         let _: WorldState =
@@ -121,6 +140,11 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
     assert_eq!(
         held, 2,
         "the learned pick held its block in {held} of 2 goals"
+    );
+    let v = holding_value.unwrap_or(f64::NAN);
+    assert!(
+        v < 0.5,
+        "a pick while holding another block is rated {v:.3}"
     );
     Ok(())
 }
