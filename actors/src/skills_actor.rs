@@ -298,19 +298,20 @@ async fn run_goal(
                             Ok(o) => o,
                             Err(e) => { tracing::warn!("{actor}: refused: {e}"); continue; }
                         };
-                        if ticks >= TICK_BUDGET {
-                            // Out of ticks: back off above the scene before failing, so
-                            // that a retry starts over instead of where this try hovered.
+                        // Out of ticks: back off above the scene before failing, so that
+                        // a retry starts over instead of where this try hovered.
+                        let backing_off = ticks >= TICK_BUDGET;
+                        if backing_off {
                             match runner::back_off(&obs) {
                                 Some(a) if ticks < TICK_BUDGET + u64::from(runner::BACK_OFF_TICKS) => (a, obs.tick, "back-off".to_string()),
                                 _ => break (Outcome::Failed, format!("tick budget of {TICK_BUDGET} ran out before the policy said done (backed off)")),
                             }
                         } else {
-                        match policy.act(&obs, cond) {
-                            Ok((_, done)) if done > policy.terminate_threshold => break (Outcome::Succeeded, format!("terminate head fired (p = {done:.2})")),
-                            Ok((a, _)) => (a, obs.tick, "policy".to_string()),
-                            Err(e) => break (Outcome::Failed, format!("policy: {e}")),
-                        }
+                            match policy.act(&obs, cond) {
+                                Ok((_, done)) if done > policy.terminate_threshold => break (Outcome::Succeeded, format!("terminate head fired (p = {done:.2})")),
+                                Ok((a, _)) => (a, obs.tick, "policy".to_string()),
+                                Err(e) => break (Outcome::Failed, format!("policy: {e}")),
+                            }
                         }
                     }
                     _ => {

@@ -510,21 +510,17 @@ pub fn retrain_values(
             skill,
             ..spec.clone()
         };
-        let [weights, config, report_path, _] = paths(dir, skill, spec.variant);
-        let text = std::fs::read_to_string(&config)
-            .map_err(|e| msg(format!("{}: {e}", config.display())))?;
-        let file: PolicyFile =
-            serde_json::from_str(&text).map_err(|e| msg(format!("{}: {e}", config.display())))?;
-        if file.config.head != crate::policy::Head::Action || file.config.variant != spec.variant {
+        let [weights, _, report_path, _] = paths(dir, skill, spec.variant);
+        let (net, params) = SkillPolicy::load_with_params(&weights)?;
+        let cfg = net.config();
+        if cfg.head != crate::policy::Head::Action || cfg.variant != spec.variant {
             return Err(msg(format!(
                 "{} is not a {} policy",
-                config.display(),
+                weights.display(),
                 spec.variant.name()
             )));
         }
-        let mut params = crate::params::Params::load(&weights)
-            .map_err(|e| msg(format!("{}: {e}", weights.display())))?;
-        let policy = SkillPolicy::new(crate::policy::Policy::new(&file.config, &mut params)?);
+        let policy = SkillPolicy::new(net);
         let value = run_value(&spec, &policy, &params, encoder, dir, progress)?;
         // The report keeps its policy figures; only the value section is new.
         let mut report: serde_json::Value = std::fs::read_to_string(&report_path)

@@ -80,6 +80,12 @@ impl SkillPolicy {
 
     /// The network of `<stem>.safetensors` and its `<stem>.json`, whatever its head.
     pub fn load_network(weights: &Path) -> Result<Policy> {
+        Ok(SkillPolicy::load_with_params(weights)?.0)
+    }
+
+    /// [`SkillPolicy::load_network`], with the parameters it was built from (what a value
+    /// network starts from).
+    pub fn load_with_params(weights: &Path) -> Result<(Policy, Params)> {
         let cfg_path = weights.with_extension("json");
         let text = std::fs::read_to_string(&cfg_path)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
@@ -87,7 +93,8 @@ impl SkillPolicy {
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
         let mut p = Params::load(weights)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", weights.display())))?;
-        Policy::new(&file.config, &mut p)
+        let net = Policy::new(&file.config, &mut p)?;
+        Ok((net, p))
     }
 
     /// The network itself.

@@ -9,14 +9,15 @@
 //!   what this skill will do, not what is possible in principle);
 //! - a pick of a block that is not on the table, a pick while already holding another
 //!   block, a pick of a block with another on top; a place with nothing held, a place
-//!   on the held block itself, a place in or on something that is not on the table. The goal predicate cannot hold
-//!   there, so these are labelled 0 without a rollout. Absent-object situations are
-//!   measured but, by default, not learned from (`TrainSpec::value_absent`): the
-//!   planner's candidates are the objects of `sim/state`, and an image cannot tell an
-//!   absent bowl from one the arm hides. With training colours the
-//!   absent object is never a held-out one (a purple block, an orange bowl): those
-//!   words would otherwise reach the network only as "infeasible", and it learned to
-//!   rate every purple-block pick near 0, pickable or not.
+//!   on the held block itself, a place in or on something that is not on the table.
+//!   The goal predicate cannot hold there, so these are labelled 0 without a rollout.
+//!   Absent-object situations are measured but, by default, not learned from
+//!   (`TrainSpec::value_absent`): the planner's candidates are the objects of
+//!   `sim/state`, and an image cannot tell an absent bowl from one the arm hides. With
+//!   training colours the absent object is never a held-out one (a purple block, an
+//!   orange bowl): those words would otherwise reach the network only as
+//!   "infeasible", and it learned to rate every purple-block pick near 0, pickable or
+//!   not.
 //!
 //! Quality is measured on fresh seeds: ROC AUC between feasible and infeasible
 //! situations, and calibration against the rollouts' outcomes.

@@ -1,8 +1,8 @@
 //! The shipped pick policy, as a skill actor over zenoh, picks a block: the goal goes
 //! out on `skills/pick/goal`, the policy reads `sim/obs` and sends `sim/cmd` until its
 //! terminate head fires, and the sim's `held` predicate says whether it worked. Its
-//! learned affordance, asked over zenoh, rates a block on the table above one that is
-//! not.
+//! learned affordance, asked over zenoh, rates a pick of a block on the table high, and
+//! low while another block is held.
 
 use std::time::Duration;
 
@@ -73,36 +73,27 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
         bus::request(&client, &keys.sim_reset(), &spec, Duration::from_secs(5)).await?;
     // Give the skill actor a few observations to answer from.
     tokio::time::sleep(Duration::from_millis(500)).await;
-    let req = AffordanceRequest {
-        header: Header::new("test"),
-        candidates: vec![
-            "pick up the blue block".into(),
-            "pick up the red block".into(),
-            "place it in the green bowl".into(),
-        ],
-    };
-    let reply: AffordanceReply = bus::request(
+    let values = affordances(
         &client,
-        &keys.skill_affordance("pick"),
-        &req,
-        Duration::from_secs(10),
+        &keys,
+        &[
+            "pick up the blue block",
+            "pick up the red block",
+            "place it in the green bowl",
+        ],
     )
     .await?;
-    assert_eq!(reply.values.len(), 3);
-    assert!(
-        reply.values.iter().all(|v| (0.0..=1.0).contains(v)),
-        "{:?}",
-        reply.values
-    );
+    assert_eq!(values.len(), 3);
+    assert!(values.iter().all(|v| (0.0..=1.0).contains(v)), "{values:?}");
     // (An absent block is not asked: the planner's candidates are the objects of
     // `sim/state`, and the value network is not taught absence; docs/SKILLS.md.)
     assert!(
-        reply.values[0] > 0.5 && reply.values[1] > 0.5,
+        values[0] > 0.5 && values[1] > 0.5,
         "blue block {:.3}, red block {:.3}",
-        reply.values[0],
-        reply.values[1]
+        values[0],
+        values[1]
     );
-    assert_eq!(reply.values[2], 0.0, "a place text is not a pick");
+    assert_eq!(values[2], 0.0, "a place text is not a pick");
     let mut holding_value = None;
     let mut held = 0;
     for (k, text) in ["pick up the blue block", "pick up the red block"]
@@ -118,18 +109,10 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
             if k == 0 {
                 // Holding the blue block, another pick cannot succeed: the value says so.
                 tokio::time::sleep(Duration::from_millis(300)).await;
-                let req = AffordanceRequest {
-                    header: Header::new("test"),
-                    candidates: vec!["pick up the red block".into()],
-                };
-                let reply: AffordanceReply = bus::request(
-                    &client,
-                    &keys.skill_affordance("pick"),
-                    &req,
-                    Duration::from_secs(10),
-                )
-                .await?;
-                holding_value = reply.values.first().copied();
+                holding_value = affordances(&client, &keys, &["pick up the red block"])
+                    .await?
+                    .first()
+                    .copied();
             }
         }
         // Put the world back for the next instruction.
@@ -147,4 +130,24 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
         "a pick while holding another block is rated {v:.3}"
     );
     Ok(())
+}
+
+/// The pick skill's affordance of each of `texts`, asked over zenoh.
+async fn affordances(
+    client: &zenoh::Session,
+    keys: &sayzen_schemas::Keys,
+    texts: &[&str],
+) -> anyhow::Result<Vec<f64>> {
+    let req = AffordanceRequest {
+        header: Header::new("test"),
+        candidates: texts.iter().map(|t| t.to_string()).collect(),
+    };
+    let reply: AffordanceReply = bus::request(
+        client,
+        &keys.skill_affordance("pick"),
+        &req,
+        Duration::from_secs(10),
+    )
+    .await?;
+    Ok(reply.values)
 }
