@@ -90,7 +90,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if std::env::var_os("SCORE_BATCHED_ONLY").is_some() {
         println!("batched: p50 {:.3} s over {reps}", p50(batched));
-        return Ok(());
+        return write_json(
+            &llm.name,
+            &prefix,
+            &conts,
+            &result,
+            &pre_toks,
+            &prefix_toks,
+            &toks,
+        );
     }
     let mut sequential = Vec::new();
     let mut seq: Vec<CandidateLp> = Vec::new();
@@ -153,9 +161,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &i in order.iter().take(5) {
         println!("  {:8.3}  {}", result[i].logprob, texts[i]);
     }
-    let prompt_tokens: Vec<u32> = pre_toks.iter().chain(&prefix_toks).copied().collect();
+    write_json(
+        &llm.name,
+        &prefix,
+        &conts,
+        &result,
+        &pre_toks,
+        &prefix_toks,
+        &toks,
+    )?;
+    Ok(())
+}
+
+/// The candidates and their log-probs as JSON in `target/score-candidates.json`, what
+/// `scripts/llama_reference.py` compares against.
+fn write_json(
+    model: &str,
+    prefix: &str,
+    conts: &[String],
+    result: &[CandidateLp],
+    pre_toks: &[u32],
+    prefix_toks: &[u32],
+    toks: &[Vec<u32>],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let prompt_tokens: Vec<u32> = pre_toks.iter().chain(prefix_toks).copied().collect();
     let json = serde_json::json!({
-        "model": llm.name,
+        "model": model,
         "prompt": format!("{PREAMBLE}{prefix}"),
         "candidates": conts,
         "logprobs": result.iter().map(|c| c.logprob).collect::<Vec<_>>(),

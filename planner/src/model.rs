@@ -17,18 +17,21 @@ use candle_core::quantized::gguf_file;
 use candle_core::{DType, Device, Tensor, D};
 
 /// One transformer block's weights; the matrices are stored `(in, out)`, contiguous, so
-/// that `x · W` needs no transposed copy.
+/// that `x · W` needs no transposed copy. Products that read the same input are joined
+/// into one matrix (fewer, larger products: at a step's 30–100 rows the cost of a
+/// product is mostly its fixed overhead).
 #[derive(Clone, Debug)]
 struct Layer {
     attn_norm: Tensor,
-    wq: Tensor,
-    wk: Tensor,
-    wv: Tensor,
+    /// Query (pre-scaled by 1/√head_dim), key and value projections side by side:
+    /// `(d, (n_head + 2·n_kv)·head_dim)`.
+    wqkv: Tensor,
     wo: Tensor,
     ffn_norm: Tensor,
-    gate: Tensor,
-    up: Tensor,
+    /// Gate and up projections side by side: `(d, 2·ffn)`.
+    gate_up: Tensor,
     down: Tensor,
+    ffn: usize,
 }
 
 /// The model's weights and shape.
@@ -110,18 +113,29 @@ impl Weights {
         };
         let norm = t("output_norm.weight", false)?;
         let mut layers = Vec::with_capacity(n_layer);
+        // The attention's 1/√head_dim folded into the query weights (the rotary embedding
+        // is linear, so scaling before it is scaling after; for SmolLM2's 64 it is 1/8,
+        // exact in floating point).
+        let scale = 1.0 / (head_dim as f64).sqrt();
         for i in 0..n_layer {
             let p = |s: &str| format!("blk.{i}.{s}.weight");
+            let wq = (t(&p("attn_q"), true)? * scale)?;
+            let wqkv = Tensor::cat(&[&wq, &t(&p("attn_k"), true)?, &t(&p("attn_v"), true)?], 1)?;
+            let gate = t(&p("ffn_gate"), true)?;
+            let ffn = gate.dim(1)?;
+            let gate_up = Tensor::cat(&[&gate, &t(&p("ffn_up"), true)?], 1)?;
+            if wqkv.dims() != [d, (n_head + 2 * n_kv) * head_dim] || gate_up.dims() != [d, 2 * ffn]
+            {
+                candle_core::bail!("layer {i}: projection shapes do not fit the metadata");
+            }
             layers.push(Layer {
                 attn_norm: t(&p("attn_norm"), false)?,
-                wq: t(&p("attn_q"), true)?,
-                wk: t(&p("attn_k"), true)?,
-                wv: t(&p("attn_v"), true)?,
+                wqkv,
                 wo: t(&p("attn_output"), true)?,
                 ffn_norm: t(&p("ffn_norm"), false)?,
-                gate: t(&p("ffn_gate"), true)?,
-                up: t(&p("ffn_up"), true)?,
+                gate_up,
                 down: t(&p("ffn_down"), true)?,
+                ffn,
             });
         }
         let vocab = embed.dim(0)?;
@@ -157,14 +171,14 @@ impl Weights {
         Cache::default()
     }
 
-    fn rope(&self, x: &Tensor, positions: &Tensor) -> candle_core::Result<Tensor> {
-        let cos = self.cos.index_select(positions, 0)?;
-        let sin = self.sin.index_select(positions, 0)?;
+    /// The rotary embedding at the positions whose tables are `cos`, `sin` (rows of
+    /// [`Weights::cos`], [`Weights::sin`], selected once per forward).
+    fn rope(&self, x: &Tensor, cos: &Tensor, sin: &Tensor) -> candle_core::Result<Tensor> {
         let x = x.contiguous()?;
         if self.neox {
-            candle_nn::rotary_emb::rope(&x, &cos, &sin)
+            candle_nn::rotary_emb::rope(&x, cos, sin)
         } else {
-            candle_nn::rotary_emb::rope_i(&x, &cos, &sin)
+            candle_nn::rotary_emb::rope_i(&x, cos, sin)
         }
     }
 
@@ -183,52 +197,64 @@ impl Weights {
         let ids = Tensor::new(tokens, &dev)?;
         let pos = Tensor::new(positions, &dev)?;
         let mut x = self.embed.index_select(&ids, 0)?;
+        let (cos, sin) = (
+            self.cos.index_select(&pos, 0)?,
+            self.sin.index_select(&pos, 0)?,
+        );
         let (mut ks, mut vs) = (Vec::new(), Vec::new());
-        let scale = 1.0 / (self.head_dim as f64).sqrt();
         let rep = self.n_head / self.n_kv;
+        let (hd, nq, nkv) = (
+            self.head_dim,
+            self.n_head * self.head_dim,
+            self.n_kv * self.head_dim,
+        );
+        // Grouped-query attention without copying keys and values per query head: the
+        // `rep` query heads of one key/value head are stacked as `rep·m` rows of one
+        // product, so the mask is stacked `rep` times too (once per forward).
+        let mask = match rep {
+            1 => mask.clone(),
+            _ => Tensor::cat(&vec![mask; rep], 0)?,
+        };
         for (i, l) in self.layers.iter().enumerate() {
             let h = candle_nn::ops::rms_norm(&x, &l.attn_norm, self.eps)?;
-            let q = h.matmul(&l.wq)?;
-            let k = h.matmul(&l.wk)?;
-            let v = h.matmul(&l.wv)?;
-            let q = q
-                .reshape((1, m, self.n_head, self.head_dim))?
+            let qkv = h.matmul(&l.wqkv)?;
+            let q = qkv
+                .narrow(1, 0, nq)?
+                .reshape((1, m, self.n_head, hd))?
                 .transpose(1, 2)?;
-            let k = k
-                .reshape((1, m, self.n_kv, self.head_dim))?
+            let k = qkv
+                .narrow(1, nq, nkv)?
+                .reshape((1, m, self.n_kv, hd))?
                 .transpose(1, 2)?;
-            let v = v
-                .reshape((1, m, self.n_kv, self.head_dim))?
+            let v = qkv
+                .narrow(1, nq + nkv, nkv)?
+                .reshape((1, m, self.n_kv, hd))?
                 .transpose(1, 2)?
                 .contiguous()?;
-            let q = self.rope(&q, &pos)?;
-            let k = self.rope(&k, &pos)?;
+            // (1, n_head, m, hd) contiguous: heads h = g·rep + r, so this is
+            // (1, n_kv, rep·m, hd) with no copy.
+            let q = self
+                .rope(&q, &cos, &sin)?
+                .reshape((1, self.n_kv, rep * m, hd))?;
+            let k = self.rope(&k, &cos, &sin)?;
             let (k_all, v_all) = match (cache.k.get(i), cache.v.get(i)) {
                 (Some(kc), Some(vc)) => (Tensor::cat(&[kc, &k], 2)?, Tensor::cat(&[vc, &v], 2)?),
                 _ => (k.clone(), v.clone()),
             };
             ks.push(k);
             vs.push(v);
-            let t = k_all.dim(2)?;
-            // Grouped-query attention: each key/value head serves `rep` query heads.
-            let k_all = k_all
-                .unsqueeze(2)?
-                .expand((1, self.n_kv, rep, t, self.head_dim))?
-                .reshape((1, self.n_head, t, self.head_dim))?;
-            let v_all = v_all
-                .unsqueeze(2)?
-                .expand((1, self.n_kv, rep, t, self.head_dim))?
-                .reshape((1, self.n_head, t, self.head_dim))?;
-            let att = (q.matmul(&k_all.t()?)? * scale)?.broadcast_add(mask)?;
+            let att = q.matmul(&k_all.t()?)?.broadcast_add(&mask)?;
             let att = candle_nn::ops::softmax_last_dim(&att)?;
-            let y = att.matmul(&v_all)?;
-            let y = y
+            let y = att
+                .matmul(&v_all)?
+                .reshape((1, self.n_head, m, hd))?
                 .transpose(1, 2)?
-                .reshape((m, self.n_head * self.head_dim))?;
+                .reshape((m, nq))?;
             x = (x + y.matmul(&l.wo)?)?;
             let h = candle_nn::ops::rms_norm(&x, &l.ffn_norm, self.eps)?;
-            let g = candle_nn::ops::silu(&h.matmul(&l.gate)?)?;
-            let u = h.matmul(&l.up)?;
+            let gu = h.matmul(&l.gate_up)?;
+            let g = candle_nn::ops::silu(&gu.narrow(1, 0, l.ffn)?)?;
+            let u = gu.narrow(1, l.ffn, l.ffn)?;
             x = (x + (g * u)?.matmul(&l.down)?)?;
         }
         let x = candle_nn::ops::rms_norm(&x, &self.norm, self.eps)?;
