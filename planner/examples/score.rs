@@ -1,7 +1,7 @@
 //! One planning step's scoring, three ways, in one process, on the same GGUF: 50
 //! candidates after the planner's preamble and a step prefix.
-//! - batched: the step prefix run once on the kept preamble cache, then the candidates'
-//!   trie as one tree-attention batch (what the planner does);
+//! - batched: on the kept preamble cache, the step prefix and the candidates' trie as
+//!   one tree-attention batch (what the planner does);
 //! - sequential: the same trie, one forward per node, copying the cache at branches;
 //! - naive: the whole prompt (preamble, prefix, candidate) re-run for every candidate.
 //!
@@ -84,10 +84,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut result: Vec<CandidateLp> = Vec::new();
     for _ in 0..reps {
         let t = Instant::now();
-        let state = llm.extend(&base, &prefix_toks)?;
-        result = llm.score_detailed(&state, &toks)?;
+        result = llm.score_after(&base, &prefix_toks, &toks)?;
         batched.push(t.elapsed().as_secs_f64());
     }
+    // The step before the prefix joined the trie's batch: prefix forward, then trie.
+    let mut two = Vec::new();
+    let mut two_lp: Vec<CandidateLp> = Vec::new();
+    for _ in 0..reps {
+        let t = Instant::now();
+        let state = llm.extend(&base, &prefix_toks)?;
+        two_lp = llm.score_detailed(&state, &toks)?;
+        two.push(t.elapsed().as_secs_f64());
+    }
+    println!(
+        "prefix forward, then trie forward: p50 {:.3} s over {reps}; largest |Δ log-prob| vs batched {:.2e}",
+        p50(two),
+        result
+            .iter()
+            .zip(&two_lp)
+            .map(|(r, x)| (r.logprob - x.logprob).abs())
+            .fold(0.0, f64::max)
+    );
     if std::env::var_os("SCORE_BATCHED_ONLY").is_some() {
         println!("batched: p50 {:.3} s over {reps}", p50(batched));
         return write_json(

@@ -355,39 +355,67 @@ impl Llm {
         prefix: &Primed,
         candidates: &[Tokens],
     ) -> Result<Vec<CandidateLp>, LlmError> {
+        self.score_tree(&prefix.cache, &[], Some(&prefix.next), candidates)
+    }
+
+    /// Scores `candidates` after `cache` and then `head` (tokens not yet run), in one
+    /// forward: `head` as a chain, the candidates' trie hanging from its last token.
+    /// `next`: the distribution after the cache, given when `head` is empty.
+    fn score_tree(
+        &mut self,
+        cache: &Cache,
+        head: &[u32],
+        next: Option<&[f32]>,
+        candidates: &[Tokens],
+    ) -> Result<Vec<CandidateLp>, LlmError> {
         let trie = Trie::new(candidates)?;
         let longest = candidates.iter().map(|c| c.len()).max().unwrap_or(0);
-        if prefix.len + longest > self.context {
+        if cache.len + head.len() + longest > self.context {
             return Err(LlmError::TooLong {
-                tokens: prefix.len + longest,
+                tokens: cache.len + head.len() + longest,
                 context: self.context,
             });
         }
-        // The nodes that have children are run (a leaf's distribution is not needed);
-        // node ids are in creation order, so parents come first.
+        // The head's tokens, then the trie's nodes that have children (a leaf's
+        // distribution is not needed); node ids are in creation order, so parents come
+        // first.
         let inner: Vec<usize> = (1..trie.children.len())
             .filter(|&n| !trie.children[n].is_empty())
             .collect();
+        let h = head.len();
         let mut row = vec![usize::MAX; trie.children.len()];
         for (r, &n) in inner.iter().enumerate() {
-            row[n] = r;
+            row[n] = h + r;
         }
-        let tokens: Vec<u32> = inner.iter().map(|&n| trie.token[n]).collect();
-        let parent: Vec<Option<usize>> = inner
-            .iter()
-            .map(|&n| Some(trie.parent[n]).filter(|&p| p != 0).map(|p| row[p]))
-            .collect();
-        let dists = if inner.is_empty() {
-            Vec::new()
-        } else {
-            self.forwards += 1;
-            self.weights.tree(&prefix.cache, &tokens, &parent)?
+        let root = h.checked_sub(1);
+        let mut tokens: Vec<u32> = head.to_vec();
+        tokens.extend(inner.iter().map(|&n| trie.token[n]));
+        let mut parent: Vec<Option<usize>> = (0..h).map(|i| i.checked_sub(1)).collect();
+        parent.extend(inner.iter().map(|&n| match trie.parent[n] {
+            0 => root,
+            p => Some(row[p]),
+        }));
+        // Rows whose distributions are read: the trie's root (the head's last token, if
+        // any) and every inner node.
+        let wanted: Vec<usize> = root.into_iter().chain(h..tokens.len()).collect();
+        let dists = match (tokens.is_empty(), next) {
+            (true, Some(_)) => Vec::new(),
+            (true, None) => return Err(LlmError::Tokenize("nothing to score after".into())),
+            (false, _) => {
+                self.forwards += 1;
+                self.weights.tree(cache, &tokens, &parent, &wanted)?
+            }
+        };
+        let first = root.map_or(0, |_| 1);
+        let root_dist: &[f32] = match root {
+            Some(_) => &dists[0],
+            None => next.unwrap_or(&[]),
         };
         let dist = |n: usize| -> &[f32] {
             if n == 0 {
-                &prefix.next
+                root_dist
             } else {
-                &dists[row[n]]
+                &dists[first + row[n] - h]
             }
         };
         Ok(trie.walk(candidates, dist))
@@ -425,12 +453,28 @@ impl Llm {
         candidates: &[String],
     ) -> Result<Vec<CandidateLp>, LlmError> {
         let p = self.tokenize(prefix)?;
-        let state = self.extend(base, &p)?;
         let toks: Vec<Tokens> = candidates
             .iter()
             .map(|c| self.tokenize(c))
             .collect::<Result<_, _>>()?;
-        self.score_detailed(&state, &toks)
+        self.score_after(base, &p, &toks)
+    }
+
+    /// The scores of [`Llm::score_detailed`] after `base` and then `head`: when the step's
+    /// prefix and the candidates' tokens fit one batch, one forward runs both (the prefix
+    /// as a chain, the trie after it: fewer, larger products than a forward for each).
+    pub fn score_after(
+        &mut self,
+        base: &Primed,
+        head: &[u32],
+        candidates: &[Tokens],
+    ) -> Result<Vec<CandidateLp>, LlmError> {
+        let total = head.len() + candidates.iter().map(|c| c.len()).sum::<usize>();
+        if head.is_empty() || total > MAX_BATCH_NODES {
+            let state = self.extend(base, head)?;
+            return self.score_detailed(&state, candidates);
+        }
+        self.score_tree(&base.cache, head, None, candidates)
     }
 }
 

@@ -325,12 +325,14 @@ impl Weights {
 
     /// Runs a prefix tree after `cache`: node `i` is token `tokens[i]` whose parent is
     /// `parent[i]` (`None`: it follows the cache directly; parents come before their
-    /// children). Returns, for each node, the log-probabilities of the token after it.
+    /// children). Returns, for each node of `wanted`, the log-probabilities of the token
+    /// after it.
     pub fn tree(
         &self,
         cache: &Cache,
         tokens: &[u32],
         parent: &[Option<usize>],
+        wanted: &[usize],
     ) -> candle_core::Result<Vec<Vec<f32>>> {
         let m = tokens.len();
         if m == 0 {
@@ -362,8 +364,11 @@ impl Weights {
         self.check_positions(last)?;
         let positions: Vec<u32> = depth.iter().map(|d| (t0 + d) as u32).collect();
         let mask = Tensor::from_vec(mask, (m, t0 + m), &Device::Cpu)?;
+        if let Some(&w) = wanted.iter().find(|&&w| w >= m) {
+            candle_core::bail!("node {w} wanted of {m}");
+        }
         let (hidden, _, _) = self.forward(cache, tokens, &positions, &mask)?;
-        let rows: Vec<u32> = (0..m as u32).collect();
+        let rows: Vec<u32> = wanted.iter().map(|&w| w as u32).collect();
         self.log_probs(&hidden, &rows)
     }
 }

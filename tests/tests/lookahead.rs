@@ -60,3 +60,59 @@ fn the_look_ahead_plans_what_it_can_and_refuses_absent_objects() {
     assert_eq!(steps.first().map(String::as_str), Some("done"));
     assert!(refusal.is_some());
 }
+
+/// The planner's step runs the step's prefix and the candidates' trie as one forward;
+/// its scores are those of the prefix run first and the trie after it (up to the order
+/// of float sums in larger products), and larger candidate sets fall back to that.
+#[test]
+fn one_forward_for_prefix_and_trie_scores_as_two() {
+    let model = PlannerArgs::default().model_path().expect("SmolLM2");
+    let mut llm = Llm::load(&model).expect("load");
+    let base = llm
+        .prime(&llm.tokenize(PREAMBLE).expect("tokens"))
+        .expect("preamble");
+    let head = llm
+        .tokenize(&prompt::step_prompt(
+            "stack the yellow block on the green one",
+            &["pick up the yellow block".to_string()],
+        ))
+        .expect("tokens");
+    let texts = [
+        "pick up the green block",
+        "place it on the green block",
+        "place it in the red bowl",
+        "place it at the left side",
+        "done",
+    ];
+    let cands: Vec<Vec<u32>> = texts
+        .iter()
+        .map(|t| llm.tokenize(&prompt::continuation(t)).expect("tokens"))
+        .collect();
+    let before = llm.forwards;
+    let one = llm.score_after(&base, &head, &cands).expect("one forward");
+    assert_eq!(llm.forwards - before, 1);
+    let state = llm.extend(&base, &head).expect("prefix");
+    let two = llm.score_detailed(&state, &cands).expect("trie");
+    for ((a, b), t) in one.iter().zip(&two).zip(texts) {
+        assert!((a.logprob - b.logprob).abs() < 1e-3, "{t}: {a:?} vs {b:?}");
+        assert!((a.constrained - b.constrained).abs() < 1e-3, "{t}");
+        assert_eq!(a.tokens, b.tokens);
+    }
+    let best = |v: &[sayzen_planner::llm::CandidateLp]| {
+        (0..v.len())
+            .max_by(|&i, &j| v[i].logprob.total_cmp(&v[j].logprob))
+            .expect("candidates")
+    };
+    assert_eq!(best(&one), best(&two));
+
+    // More tokens than one batch holds: the prefix first, then groups.
+    let many: Vec<Vec<u32>> = (0..sayzen_planner::llm::MAX_BATCH_NODES / cands[0].len() + 1)
+        .map(|_| cands[0].clone())
+        .collect();
+    let before = llm.forwards;
+    let grouped = llm.score_after(&base, &head, &many).expect("groups");
+    assert!(llm.forwards - before >= 3, "prefix and at least two groups");
+    assert!(grouped
+        .iter()
+        .all(|c| (c.logprob - two[0].logprob).abs() < 1e-3));
+}
