@@ -67,11 +67,11 @@ impl TrainSpec {
             skill,
             variant,
             seed,
-            episodes: 4000,
+            episodes: 6000,
             noisy_share: 0.5,
             noise: 0.3,
             train: TrainConfig {
-                steps: 2500,
+                steps: 4000,
                 seed,
                 ..TrainConfig::default()
             },
