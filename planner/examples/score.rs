@@ -105,17 +105,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(|(r, x)| (r.logprob - x.logprob).abs())
             .fold(0.0, f64::max)
     );
+    write_json(
+        &llm.name,
+        &prefix,
+        &conts,
+        &result,
+        &pre_toks,
+        &prefix_toks,
+        &toks,
+    )?;
     if std::env::var_os("SCORE_BATCHED_ONLY").is_some() {
         println!("batched: p50 {:.3} s over {reps}", p50(batched));
-        return write_json(
-            &llm.name,
-            &prefix,
-            &conts,
-            &result,
-            &pre_toks,
-            &prefix_toks,
-            &toks,
-        );
+        return Ok(());
     }
     let mut sequential = Vec::new();
     let mut seq: Vec<CandidateLp> = Vec::new();
@@ -178,15 +179,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &i in order.iter().take(5) {
         println!("  {:8.3}  {}", result[i].logprob, texts[i]);
     }
-    write_json(
-        &llm.name,
-        &prefix,
-        &conts,
-        &result,
-        &pre_toks,
-        &prefix_toks,
-        &toks,
-    )?;
     Ok(())
 }
 
