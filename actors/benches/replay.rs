@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use indicatif::ProgressBar;
 use sayzen::net::{Role, ZenohArgs};
-use sayzen::record_cli::play;
+use sayzen::replayer::play;
 use sayzen_recorder::replay::{Player, ReplayConfig};
 use sayzen_recorder::{Recorder, RecorderConfig};
 use sayzen_schemas::{encode, Action, Keys, SceneSpec, Stamper};

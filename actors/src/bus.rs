@@ -230,3 +230,41 @@ pub async fn get_all<R: Message>(
     }
     Ok(out)
 }
+
+/// A queryable of one actor's.
+pub type Queryable = zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<Query>>;
+
+/// A subscriber whose samples wait in a channel.
+pub type Subscriber =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// Declares a queryable on `key`.
+pub async fn queryable(session: &Session, key: String) -> Result<Queryable> {
+    session
+        .declare_queryable(key.clone())
+        .await
+        .map_err(|e| anyhow!("declare queryable {key}: {e}"))
+}
+
+/// Declares a subscriber on `key`.
+pub async fn subscriber(session: &Session, key: String) -> Result<Subscriber> {
+    session
+        .declare_subscriber(key.clone())
+        .await
+        .map_err(|e| anyhow!("declare subscriber {key}: {e}"))
+}
+
+/// Declares the liveliness token `alive/<actor>/<session id>` of an actor: it vanishes
+/// when the actor's session does.
+pub async fn alive_token(
+    session: &Session,
+    keys: &sayzen_schemas::Keys,
+    actor: &str,
+) -> Result<zenoh::liveliness::LivelinessToken> {
+    let key = keys.alive(actor, &session.zid().to_string());
+    session
+        .liveliness()
+        .declare_token(key.clone())
+        .await
+        .map_err(|e| anyhow!("declare liveliness token {key}: {e}"))
+}

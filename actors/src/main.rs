@@ -12,14 +12,16 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // Logs on stderr, coloured only when stderr is a terminal.
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,sayzen=info")),
         )
         .init();
-    let cli = sayzen::cli::Cli::parse();
+    let cli = sayzen::cmd::Cli::parse();
     let rt = match tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -30,5 +32,5 @@ fn main() -> ExitCode {
             return ExitCode::from(3);
         }
     };
-    rt.block_on(sayzen::cli::main(cli))
+    rt.block_on(sayzen::cmd::main(cli))
 }

@@ -49,15 +49,8 @@ pub async fn run(
         .with(zenoh::handlers::FifoChannel::new(SUBSCRIBER_QUEUE))
         .await
         .map_err(z)?;
-    let status_q = session
-        .declare_queryable(keys.recorder_status())
-        .await
-        .map_err(z)?;
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive("recorder", &session.zid().to_string()))
-        .await
-        .map_err(z)?;
+    let status_q = bus::queryable(&session, keys.recorder_status()).await?;
+    let _token = bus::alive_token(&session, &keys, sayzen_schemas::vocab::RECORDER).await?;
     if let Some(tx) = ready {
         let _ = tx.send(());
     }

@@ -4,7 +4,8 @@
 
 use std::time::Duration;
 
-use anyhow::{anyhow, Result};
+use anyhow::Result;
+use sayzen_schemas::vocab::SIM;
 use sayzen_schemas::{decode, encode, Action, EpisodeSpec, Header, Keys, SceneSpec, Stamper};
 use sayzen_sim::{viz, Driver, Frame, SimConfig, World};
 use tokio::sync::watch;
@@ -48,35 +49,18 @@ pub async fn run(
     mut shutdown: watch::Receiver<bool>,
     ready: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> Result<()> {
-    let z = |e: zenoh::Error| anyhow!("{e}");
     let mut driver = Driver::new(cfg.sim.clone(), &cfg.scene)?;
-    let _token = session
-        .liveliness()
-        .declare_token(keys.alive("sim", &session.zid().to_string()))
-        .await
-        .map_err(z)?;
+    let _token = bus::alive_token(&session, &keys, SIM).await?;
     let obs_pub = bus::publisher(&session, keys.sim_obs()).await?;
-    let cmd_sub = session
-        .declare_subscriber(keys.sim_cmd())
-        .await
-        .map_err(z)?;
-    let state_q = session
-        .declare_queryable(keys.sim_state())
-        .await
-        .map_err(z)?;
-    let reset_q = session
-        .declare_queryable(keys.sim_reset())
-        .await
-        .map_err(z)?;
-    let status_q = session
-        .declare_queryable(keys.actor_status("sim"))
-        .await
-        .map_err(z)?;
+    let cmd_sub = bus::subscriber(&session, keys.sim_cmd()).await?;
+    let state_q = bus::queryable(&session, keys.sim_state()).await?;
+    let reset_q = bus::queryable(&session, keys.sim_reset()).await?;
+    let status_q = bus::queryable(&session, keys.actor_status(SIM)).await?;
 
-    let mut counters = Counters::new("sim");
-    let mut obs_stamp = Stamper::new("sim");
-    let mut episode_stamp = Stamper::new("sim");
-    let mut state_stamp = Stamper::new("sim");
+    let mut counters = Counters::new(SIM);
+    let mut obs_stamp = Stamper::new(SIM);
+    let mut episode_stamp = Stamper::new(SIM);
+    let mut state_stamp = Stamper::new(SIM);
     let mut latest: Option<Action> = None;
     let period = Duration::from_secs_f64(1.0 / (cfg.sim.control_hz * cfg.speed.max(1e-3)));
     let mut ticker = tokio::time::interval(period);
@@ -124,7 +108,7 @@ pub async fn run(
                 match driver.reset(&spec.scene) {
                     Ok(()) => {
                         latest = None;
-                        tracing::info!("reset: {:?} seed {}", spec.scene.objects, spec.scene.seed);
+                        tracing::info!("reset: {} (seed {})", spec.scene.objects.join(", "), spec.scene.seed);
                         publish_episode(&session, &keys, &driver, &mut episode_stamp).await;
                         let world = driver.world();
                         publish_viz(&session, &keys, world, world.render(), now_ns()).await;

@@ -3,6 +3,7 @@
 use std::collections::BTreeMap;
 
 use anyhow::{anyhow, bail, Result};
+use sayzen_schemas::vocab::SKILLS;
 use sayzen_schemas::{Keys, RecorderStatus};
 use tokio::sync::{oneshot, watch};
 use tokio::task::JoinHandle;
@@ -11,7 +12,7 @@ use zenoh::Session;
 use crate::planner_actor::{self, PlannerConfig, SharedScorer};
 use crate::recorder_actor::{self, RecorderActorConfig};
 use crate::sim_actor::{self, SimActorConfig};
-use crate::skills_actor::{self, Driver, SKILLS};
+use crate::skills_actor::{self, Driver};
 
 /// Where the skill actors' policies come from.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -52,11 +52,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             scorer.step(&ep.instruction, h, t)
         })?;
         let chosen: Vec<String> = la.steps.iter().map(|s| s.text.clone()).collect();
-        let ok = ep.planning_success(&chosen, chosen.first().is_none_or(|s| s != "done"));
         let worst = la.steps.iter().map(|s| s.lp.worst_gap).fold(0.0, f64::max);
         let absent_max = la.steps.iter().map(|s| s.absent_share).fold(0.0, f64::max);
         let refused = la.steps.first().is_none_or(|s| s.text == "done")
             || absent_max > LookaheadConfig::default().refuse_absent;
+        let ok = ep.planning_success(&chosen, refused);
         let t = tally.entry(ep.category.clone()).or_default();
         t.1 += 1;
         if ep.expects_refusal() {

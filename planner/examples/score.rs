@@ -31,20 +31,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
     let mut llm = Llm::load(std::path::Path::new(path))?;
     println!("loaded {} in {:.2} s", llm.name, t.elapsed().as_secs_f64());
-    let mut texts: Vec<String> = Vec::new();
-    for c in BLOCKS {
-        texts.push(format!("pick up the {c} block"));
-    }
-    for c in &BLOCKS[..14] {
-        texts.push(format!("place it in the {c} bowl"));
-    }
-    for c in BLOCKS {
-        texts.push(format!("place it on the {c} block"));
-    }
-    for z in ["left", "right", "top", "bottom", "middle"] {
-        texts.push(format!("place it at the {z} side"));
-    }
-    texts.push("done".into());
+    let texts = candidate_texts();
     let conts: Vec<String> = texts.iter().map(|c| continuation(c)).collect();
     let toks: Vec<Vec<u32>> = conts
         .iter()
@@ -80,22 +67,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "step prefix alone: {:.3} s",
         t.elapsed().as_secs_f64() / 5.0
     );
-    let mut batched = Vec::new();
-    let mut result: Vec<CandidateLp> = Vec::new();
-    for _ in 0..reps {
-        let t = Instant::now();
-        result = llm.score_after(&base, &prefix_toks, &toks)?;
-        batched.push(t.elapsed().as_secs_f64());
-    }
+    let (batched, result) = score_batched(&mut llm, &base, &prefix_toks, &toks, reps, true)?;
     // The step before the prefix joined the trie's batch: prefix forward, then trie.
-    let mut two = Vec::new();
-    let mut two_lp: Vec<CandidateLp> = Vec::new();
-    for _ in 0..reps {
-        let t = Instant::now();
-        let state = llm.extend(&base, &prefix_toks)?;
-        two_lp = llm.score_detailed(&state, &toks)?;
-        two.push(t.elapsed().as_secs_f64());
-    }
+    let (two, two_lp) = score_batched(&mut llm, &base, &prefix_toks, &toks, reps, false)?;
     println!(
         "prefix forward, then trie forward: p50 {:.3} s over {reps}; largest |Δ log-prob| vs batched {:.2e}",
         p50(two),
@@ -118,61 +92,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("batched: p50 {:.3} s over {reps}", p50(batched));
         return Ok(());
     }
-    let mut sequential = Vec::new();
-    let mut seq: Vec<CandidateLp> = Vec::new();
-    for _ in 0..reps.min(3) {
-        let t = Instant::now();
-        let state = llm.extend(&base, &prefix_toks)?;
-        seq = llm.score_sequential(&state, &toks)?;
-        sequential.push(t.elapsed().as_secs_f64());
-    }
-    // Naive: every candidate's whole prompt in one forward, its tokens' log-probs read
-    // from the distributions along it.
-    let mut naive = Vec::new();
-    let mut nv = vec![0f64; toks.len()];
-    for _ in 0..1 {
-        let t = Instant::now();
-        for (i, c) in toks.iter().enumerate() {
-            let mut head = pre_toks.clone();
-            head.extend(&prefix_toks);
-            let mut state = llm.prime(&head)?;
-            let mut total = 0f64;
-            for (k, &tk) in c.iter().enumerate() {
-                total += state.next_logprob(tk) as f64;
-                if k + 1 < c.len() {
-                    state = llm.extend(&state, &[tk])?;
-                }
-            }
-            nv[i] = total;
-        }
-        naive.push(t.elapsed().as_secs_f64());
-    }
-    let diff = |a: &[f64]| {
-        result
-            .iter()
-            .zip(a)
-            .map(|(r, x)| (r.logprob - x).abs())
-            .fold(0.0, f64::max)
-    };
+    let (sequential, seq) = score_sequential(&mut llm, &base, &prefix_toks, &toks, reps.min(3))?;
+    let (naive, nv) = score_naive(&mut llm, &pre_toks, &prefix_toks, &toks)?;
     let seq_lp: Vec<f64> = seq.iter().map(|c| c.logprob).collect();
-    println!(
-        "batched (tree attention): p50 {:.3} s over {reps}",
-        p50(batched.clone())
-    );
-    println!(
-        "sequential (one forward per trie node): p50 {:.3} s; largest |Δ log-prob| vs batched {:.2e}",
-        p50(sequential.clone()),
-        diff(&seq_lp)
-    );
-    println!(
-        "naive (whole prompt per candidate): {:.3} s; largest |Δ log-prob| vs batched {:.2e}",
-        p50(naive.clone()),
-        diff(&nv)
-    );
-    println!(
-        "speed-up: {:.1}x over naive, {:.1}x over sequential",
-        p50(naive) / p50(batched.clone()),
-        p50(sequential) / p50(batched)
+    print_comparison(
+        &result,
+        reps,
+        (&batched, &sequential, &naive),
+        (&seq_lp, &nv),
     );
     let mut order: Vec<usize> = (0..texts.len()).collect();
     order.sort_by(|&a, &b| result[b].logprob.total_cmp(&result[a].logprob));
@@ -180,6 +107,133 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("  {:8.3}  {}", result[i].logprob, texts[i]);
     }
     Ok(())
+}
+
+/// The three methods' p50 and their largest log-prob differences from the batched one.
+fn print_comparison(
+    result: &[CandidateLp],
+    reps: usize,
+    (batched, sequential, naive): (&[f64], &[f64], &[f64]),
+    (seq_lp, naive_lp): (&[f64], &[f64]),
+) {
+    let diff = |a: &[f64]| {
+        result
+            .iter()
+            .zip(a)
+            .map(|(r, x)| (r.logprob - x).abs())
+            .fold(0.0, f64::max)
+    };
+    let (b, s, n) = (
+        p50(batched.to_vec()),
+        p50(sequential.to_vec()),
+        p50(naive.to_vec()),
+    );
+    println!("batched (tree attention): p50 {b:.3} s over {reps}");
+    println!(
+        "sequential (one forward per trie node): p50 {s:.3} s; largest |Δ log-prob| vs batched {:.2e}",
+        diff(seq_lp)
+    );
+    println!(
+        "naive (whole prompt per candidate): {n:.3} s; largest |Δ log-prob| vs batched {:.2e}",
+        diff(naive_lp)
+    );
+    println!(
+        "speed-up: {:.1}x over naive, {:.1}x over sequential",
+        n / b,
+        s / b
+    );
+}
+
+/// The 50 candidates: picks of 15 colours of block, places in 14 bowls, on 15 blocks,
+/// at the five zones, and "done".
+fn candidate_texts() -> Vec<String> {
+    let mut texts: Vec<String> = Vec::new();
+    for c in BLOCKS {
+        texts.push(format!("pick up the {c} block"));
+    }
+    for c in &BLOCKS[..14] {
+        texts.push(format!("place it in the {c} bowl"));
+    }
+    for c in BLOCKS {
+        texts.push(format!("place it on the {c} block"));
+    }
+    for z in ["left", "right", "top", "bottom", "middle"] {
+        texts.push(format!("place it at the {z} side"));
+    }
+    texts.push("done".into());
+    texts
+}
+
+type Timed<T> = Result<(Vec<f64>, T), Box<dyn std::error::Error>>;
+
+/// The planner's scoring, `reps` times: the step prefix and the trie in one batch
+/// (`joined`), or the prefix forward, then the trie's. The seconds, the scores.
+fn score_batched(
+    llm: &mut Llm,
+    base: &sayzen_planner::llm::Primed,
+    prefix_toks: &[u32],
+    toks: &[Vec<u32>],
+    reps: usize,
+    joined: bool,
+) -> Timed<Vec<CandidateLp>> {
+    let mut secs = Vec::new();
+    let mut result: Vec<CandidateLp> = Vec::new();
+    for _ in 0..reps {
+        let t = Instant::now();
+        result = if joined {
+            llm.score_after(base, prefix_toks, toks)?
+        } else {
+            let state = llm.extend(base, prefix_toks)?;
+            llm.score_detailed(&state, toks)?
+        };
+        secs.push(t.elapsed().as_secs_f64());
+    }
+    Ok((secs, result))
+}
+
+/// The trie one forward per node, `reps` times: the seconds of each, the scores.
+fn score_sequential(
+    llm: &mut Llm,
+    base: &sayzen_planner::llm::Primed,
+    prefix_toks: &[u32],
+    toks: &[Vec<u32>],
+    reps: usize,
+) -> Timed<Vec<CandidateLp>> {
+    let mut secs = Vec::new();
+    let mut seq: Vec<CandidateLp> = Vec::new();
+    for _ in 0..reps {
+        let t = Instant::now();
+        let state = llm.extend(base, prefix_toks)?;
+        seq = llm.score_sequential(&state, toks)?;
+        secs.push(t.elapsed().as_secs_f64());
+    }
+    Ok((secs, seq))
+}
+
+/// Naive: every candidate's whole prompt in one forward, its tokens' log-probs read
+/// from the distributions along it. Once: the seconds, the summed log-probs.
+fn score_naive(
+    llm: &mut Llm,
+    pre_toks: &[u32],
+    prefix_toks: &[u32],
+    toks: &[Vec<u32>],
+) -> Timed<Vec<f64>> {
+    let mut nv = vec![0f64; toks.len()];
+    let t = Instant::now();
+    for (i, c) in toks.iter().enumerate() {
+        let mut head = pre_toks.to_vec();
+        head.extend(prefix_toks);
+        let mut state = llm.prime(&head)?;
+        let mut total = 0f64;
+        for (k, &tk) in c.iter().enumerate() {
+            total += state.next_logprob(tk) as f64;
+            if k + 1 < c.len() {
+                state = llm.extend(&state, &[tk])?;
+            }
+        }
+        nv[i] = total;
+    }
+    Ok((vec![t.elapsed().as_secs_f64()], nv))
 }
 
 /// The candidates and their log-probs as JSON in `target/score-candidates.json`, what

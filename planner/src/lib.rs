@@ -1,10 +1,15 @@
-//! The planner: SayCan selection over skill candidates scored by a language model and
-//! the skills' affordances: the language model ([`llm`]) and the selection state
-//! machine ([`select`]). The planner actor is the planner issue's next step.
+//! The planner: SayCan over skill candidates scored by a language model and the skills'
+//! affordances. The language model ([`llm`], [`model`]), what it reads and chooses from
+//! ([`prompt`]), one step's selection ([`select`]), the look-ahead before the first step
+//! ([`lookahead`] on the [`symbolic`] table), a whole plan's closed loop as a sans-io
+//! state machine ([`plan_loop`]), the book of plans ([`book`]), evaluation suites
+//! ([`suite`]) and re-scoring recorded plans ([`rescore`]). Pure: no network, no clock.
 
+pub mod book;
 pub mod llm;
 pub mod lookahead;
 pub mod model;
+pub mod plan_loop;
 pub mod prompt;
 pub mod rescore;
 pub mod select;

@@ -23,6 +23,7 @@ use crate::llm::CandidateLp;
 use crate::prompt::{candidates, Candidate};
 use crate::select::{candidate_inputs, score_table, Choose, Normalise, DONE};
 use crate::symbolic::Symbolic;
+use sayzen_schemas::vocab::Task;
 
 /// Look-ahead settings.
 #[derive(Clone, Debug, PartialEq)]
@@ -102,12 +103,13 @@ pub fn look_ahead<E>(
             break Some("no step the skills can do is left".to_string());
         };
         let text = candidates[b].clone();
-        let absent_share = if absent.is_empty() || text == DONE {
-            0.0
+        let (absent_share, missing) = if absent.is_empty() || text == DONE {
+            (0.0, None)
         } else {
             let all: Vec<String> = candidates.iter().chain(absent).cloned().collect();
             let lps_all = score(&history, &all)?;
-            absent_share_of(&text, &all, candidates.len(), &lps_all)
+            let (share, top) = absent_share_of(&text, &all, candidates.len(), &lps_all);
+            (share, top.and_then(object_of))
         };
         steps.push(AheadStep {
             text: text.clone(),
@@ -116,9 +118,13 @@ pub fn look_ahead<E>(
             absent_share,
         });
         if absent_share > cfg.refuse_absent {
+            let what = missing.map_or_else(
+                || "the instruction names an object that is not on the table".to_string(),
+                |m| format!("there is no {m} on the table"),
+            );
             break Some(format!(
-                "refused: for step {} the language model puts {:.0}% of its probability on \
-                 steps that name objects not on the table (over {:.0}%)",
+                "refused: {what} (at step {} the language model puts {:.0}% of its probability \
+                 on objects the table lacks, over {:.0}%)",
                 steps.len(),
                 100.0 * absent_share,
                 100.0 * cfg.refuse_absent
@@ -164,23 +170,37 @@ pub fn look_ahead_state<E>(
 
 /// Of the probability (decoding constrained to `all`) of the candidates made from the
 /// same template as `text` (`place it in the {} bowl`), the share of those from index
-/// `present` on (the absent objects).
-fn absent_share_of(text: &str, all: &[String], present: usize, lps: &[CandidateLp]) -> f64 {
+/// `present` on (the absent objects), and the likeliest of those.
+fn absent_share_of<'a>(
+    text: &str,
+    all: &'a [String],
+    present: usize,
+    lps: &[CandidateLp],
+) -> (f64, Option<&'a str>) {
     let key = template_of(text);
     let (mut total, mut away) = (0.0, 0.0);
+    let mut top: Option<(f64, &str)> = None;
     for (i, (t, lp)) in all.iter().zip(lps).enumerate() {
         if template_of(t) == key {
             let p = lp.constrained.exp();
             total += p;
             if i >= present {
                 away += p;
+                if top.is_none_or(|(q, _)| p > q) {
+                    top = Some((p, t.as_str()));
+                }
             }
         }
     }
-    if total > 0.0 {
-        away / total
-    } else {
-        0.0
+    let share = if total > 0.0 { away / total } else { 0.0 };
+    (share, top.map(|(_, t)| t))
+}
+
+/// The object a skill text names (`pick up the purple block` → `purple block`).
+fn object_of(text: &str) -> Option<String> {
+    match Task::parse(text)? {
+        Task::Pick(x) | Task::PlaceIn(x) | Task::PlaceOn(x) => Some(x),
+        Task::PlaceAt(_) => None,
     }
 }
 
@@ -188,7 +208,7 @@ fn absent_share_of(text: &str, all: &[String], present: usize, lps: &[CandidateL
 fn template_of(text: &str) -> String {
     text.split_whitespace()
         .map(|w| {
-            if sayzen_sim::scene::COLORS.iter().any(|(c, _)| *c == w) {
+            if sayzen_schemas::vocab::rgb(w).is_some() {
                 "{}"
             } else {
                 w
@@ -272,6 +292,11 @@ mod tests {
         let la = look_ahead(&table(), &texts(), &absent, &cfg, scripted(plan)).unwrap();
         let reason = la.refusal.unwrap_or_default();
         assert!(reason.contains("step 2"), "{reason}");
+        // The refusal names what is missing.
+        assert!(
+            reason.starts_with("refused: there is no purple bowl on the table"),
+            "{reason}"
+        );
         assert!(la.steps[1].absent_share > 0.9);
         // The first step's object is on the table: no share went to absent ones.
         assert_eq!(la.steps[0].absent_share, 0.0);

@@ -10,12 +10,8 @@
 //! candidate is scored as the continuation after "N." of the numbered step list, with a
 //! leading space (so the tokenizer splits prefix and candidate where the prompt does).
 
+use sayzen_schemas::vocab::{self, DONE};
 use sayzen_schemas::{ArgKind, ObjectKind, SkillSpec, WorldState};
-
-use crate::select::DONE;
-
-/// Zones of the table, as `place it at the {} side` fills them.
-pub const ZONES: [&str; 5] = ["left", "right", "top", "bottom", "middle"];
 
 /// The few-shot preamble, run once and kept.
 pub const PREAMBLE: &str = "\
@@ -67,28 +63,8 @@ pub struct Candidate {
 pub fn skill_specs(names: &[&str]) -> Vec<SkillSpec> {
     names
         .iter()
-        .filter_map(|name| {
-            let (templates, args) = sayzen_sim::experts::templates(name)?;
-            Some(SkillSpec {
-                name: name.to_string(),
-                templates,
-                args,
-                ..Default::default()
-            })
-        })
+        .filter_map(|name| vocab::skill_spec(name))
         .collect()
-}
-
-/// Every object the robot knows of: each colour the sim can give an object, as a block
-/// and as a bowl (`sayzen_sim::scene::COLORS`).
-pub fn known_objects(kind: ObjectKind) -> impl Iterator<Item = String> {
-    let noun = match kind {
-        ObjectKind::Block => "block",
-        ObjectKind::Bowl => "bowl",
-    };
-    sayzen_sim::scene::COLORS
-        .iter()
-        .map(move |(c, _)| format!("{c} {noun}"))
 }
 
 /// Every skill's templates filled with the objects of `state` (blocks, bowls) and the
@@ -98,7 +74,7 @@ pub fn known_objects(kind: ObjectKind) -> impl Iterator<Item = String> {
 /// to placing on another block, and three dev-suite plans that had ended with "done"
 /// placed the block instead.) When `absent` is set,
 /// each template is also filled with every object the robot knows of whose colour is on
-/// no object of the table ([`known_objects`], after the state's own, marked not
+/// no object of the table ([`vocab::known_objects`], after the state's own, marked not
 /// [`Candidate::present`]): an instruction that names a purple block the table lacks
 /// then puts the language model's probability on a candidate no skill can do, instead of
 /// on the nearest one that is there. (A green block beside a green bowl is left out: the
@@ -121,7 +97,7 @@ pub fn candidates(skills: &[SkillSpec], state: &WorldState, absent: bool) -> Vec
                         .map(|o| (o.name.clone(), true))
                         .collect();
                     if absent {
-                        for k in known_objects(kind) {
+                        for k in vocab::known_objects(kind) {
                             let colour = k.split(' ').next().unwrap_or_default();
                             if !state
                                 .objects
@@ -134,7 +110,10 @@ pub fn candidates(skills: &[SkillSpec], state: &WorldState, absent: bool) -> Vec
                     }
                     here
                 }
-                ArgKind::Zone => ZONES.iter().map(|z| (z.to_string(), true)).collect(),
+                ArgKind::Zone => vocab::ZONES
+                    .iter()
+                    .map(|z| (z.name().to_string(), true))
+                    .collect(),
             };
             for (f, present) in fill {
                 let text = template.replacen("{}", &f, 1);

@@ -1,8 +1,8 @@
 //! Evaluation suites (JSON Lines, DESIGN.md): one episode per line, and how a plan is
 //! judged against it symbolically.
 
+use sayzen_schemas::vocab::Predicate;
 use sayzen_schemas::{Outcome, PlanState, PlanStatus, SceneSpec, WorldState};
-use sayzen_sim::predicates::Predicate;
 use serde::{Deserialize, Serialize};
 
 use crate::select::DONE;
@@ -49,36 +49,36 @@ impl Episode {
         let refused = ran == 0
             && matches!(&status.state, PlanState::Failed { reason } if reason.starts_with("refused"));
         let preds = self.predicates().unwrap_or_default();
+        // A refusal episode succeeds only when the planner refused it: a failure before
+        // the first step (a bus error, a missing observation) is no refusal.
         let execution_success = if self.expects_refusal() {
-            ran == 0
+            refused
         } else {
             status.state == PlanState::Succeeded && preds.iter().all(|p| p.holds(world))
         };
         EpisodeResult {
             id: self.id.clone(),
             category: self.category.clone(),
-            planning_success: self.planning_success(&planned, ran > 0),
+            planning_success: self.planning_success(&planned, refused),
             planned,
             refused,
             execution_success,
             refusal_correct: refused == self.expects_refusal(),
             steps: ran,
             seconds,
-            end: match &status.state {
-                PlanState::Failed { reason } => format!("failed: {reason}"),
-                s => format!("{s:?}").to_lowercase(),
-            },
+            end: status.state.to_string(),
         }
     }
 
-    /// Planning success: for a refusal episode, that no skill ran; otherwise that the
+    /// Planning success: for a refusal episode, that the planner refused (`refused`: it
+    /// ended the plan with a refusal before any skill ran); otherwise that the
     /// steps chosen (in order, "done" last), applied to the starting scene, make every
     /// predicate true. A step that failed when carried out is in `chosen` only if it was
     /// retried and succeeded, so `chosen` lists the steps that ran to success, then
     /// "done".
-    pub fn planning_success(&self, chosen: &[String], skills_ran: bool) -> bool {
+    pub fn planning_success(&self, chosen: &[String], refused: bool) -> bool {
         if self.expects_refusal() {
-            return !skills_ran;
+            return refused;
         }
         let Ok(preds) = self.predicates() else {
             return false;
@@ -345,27 +345,53 @@ mod tests {
         let ep = &parse("s", LINE).unwrap()[0];
         assert!(ep.planning_success(
             &steps(&["pick up the red block", "place it in the green bowl", DONE]),
-            true
+            false
         ));
         // Not ended with done; the wrong bowl; an infeasible step.
         assert!(!ep.planning_success(
             &steps(&["pick up the red block", "place it in the green bowl"]),
-            true
+            false
         ));
-        assert!(!ep.planning_success(&steps(&["pick up the red block", DONE]), true));
-        assert!(!ep.planning_success(&steps(&["place it in the green bowl", DONE]), true));
+        assert!(!ep.planning_success(&steps(&["pick up the red block", DONE]), false));
+        assert!(!ep.planning_success(&steps(&["place it in the green bowl", DONE]), false));
     }
 
     #[test]
-    fn a_refusal_succeeds_when_nothing_ran() {
+    fn a_refusal_episode_succeeds_only_when_the_planner_refused() {
         let line = LINE.replace(
             r#""success": ["in(red block, green bowl)"]"#,
             r#""success": [], "expect": "refuse""#,
         );
         let ep = &parse("s", &line).unwrap()[0];
         assert!(ep.expects_refusal());
-        assert!(ep.planning_success(&steps(&[DONE]), false));
-        assert!(!ep.planning_success(&steps(&["pick up the red block", DONE]), true));
+        assert!(ep.planning_success(&steps(&[DONE]), true));
+        assert!(!ep.planning_success(&steps(&["pick up the red block", DONE]), false));
+        let ended = |reason: &str| PlanStatus {
+            state: PlanState::Failed {
+                reason: reason.into(),
+            },
+            ..Default::default()
+        };
+        let world = WorldState::default();
+        let r = ep.judge(
+            &ended("refused: there is no teal bowl on the table"),
+            &world,
+            1.0,
+        );
+        assert!(
+            r.refused && r.planning_success && r.execution_success,
+            "{r:?}"
+        );
+        // Nothing ran, but the planner did not refuse: a failure, not a refusal.
+        for reason in [
+            "no answer on sayzen/bot/sim/state within 10s: is the actor running?",
+            "no step the skills can do is left",
+        ] {
+            let r = ep.judge(&ended(reason), &world, 1.0);
+            assert!(!r.refused, "{reason}");
+            assert!(!r.planning_success && !r.execution_success, "{reason}");
+            assert_eq!(r.end, format!("failed: {reason}"));
+        }
     }
 
     fn result(category: &str, planned: bool, executed: bool) -> EpisodeResult {

@@ -10,13 +10,10 @@
 
 use std::collections::BTreeMap;
 
+use sayzen_schemas::vocab::{Predicate, Task, Zone, DONE};
 use sayzen_schemas::{ObjectKind, WorldState};
-use sayzen_sim::experts::Task;
-use sayzen_sim::predicates::{Predicate, Zone};
 
-use crate::select::DONE;
-
-/// A step: a skill task (`sayzen_sim`'s [`Task`], which reads the skills' own texts),
+/// A step: a skill task (the vocabulary's [`Task`], which reads the skills' own texts),
 /// or "done".
 #[derive(Clone, Debug, PartialEq)]
 pub enum Step {

@@ -47,6 +47,9 @@ pub enum RecorderError {
     /// Too many channels (MCAP ids are 16-bit).
     #[error("too many channels")]
     TooManyChannels,
+    /// A robot name that cannot be a key chunk.
+    #[error("robot name: {0}")]
+    Robot(#[from] sayzen_schemas::keys::KeyError),
 }
 
 /// Metadata record name of the recorder's closing statistics.

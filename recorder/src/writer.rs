@@ -103,7 +103,7 @@ impl<W: Write + Seek> Recorder<W> {
                 metadata: cfg.info.clone(),
             })?;
         }
-        let stats_key = format!("{}/{}/recorder/stats", keys::ROOT, cfg.robot);
+        let stats_key = sayzen_schemas::Keys::new(&cfg.robot)?.recorder_stats();
         Ok(Recorder {
             cfg,
             path: path.to_string(),

@@ -8,32 +8,33 @@ use crate::*;
 
 /// A valid encoding of every message type, by schema name.
 pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
-    let h = || Header {
+    let mut all = sim_samples();
+    all.extend(skill_samples());
+    all.extend(planner_samples());
+    all.extend(other_samples());
+    all
+}
+
+fn h() -> Header {
+    Header {
         seq: 7,
         tick: 42,
         stamp_ns: 1_800_000_000_000_000_000,
         plan: Some("p1".into()),
         goal: Some("p1-0".into()),
         ..Header::new("fuzz")
-    };
-    let step = PlanStep {
-        text: "pick up the red block".into(),
-        candidates: vec![ScoredCandidate {
-            text: "pick up the red block".into(),
-            llm_logprob: -1.5,
-            llm_prob: 0.6,
-            affordance: 0.9,
-            score: 0.54,
-        }],
-        outcome: Some(Outcome::Succeeded),
-        goal_id: Some("p1-0".into()),
-    };
-    fn one<T: Message>(v: T) -> (&'static str, Vec<u8>) {
-        (T::NAME, encode(&v))
     }
-    macro_rules! enc {
-        ($($v:expr),* $(,)?) => { vec![$(one($v)),*] };
-    }
+}
+
+fn one<T: Message>(v: T) -> (&'static str, Vec<u8>) {
+    (T::NAME, encode(&v))
+}
+
+macro_rules! enc {
+    ($($v:expr),* $(,)?) => { vec![$(one($v)),*] };
+}
+
+fn sim_samples() -> Vec<(&'static str, Vec<u8>)> {
     enc![
         Observation {
             header: h(),
@@ -74,7 +75,7 @@ pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
             ..Default::default()
         },
         EpisodeSpec {
-            sim: Some(serde_json::json!({"control_hz": 10.0})),
+            sim: Some(crate::vocab::SimSettings::without_camera()),
             build: Some("sayzen 0.1.0".into()),
             ..EpisodeSpec::request(
                 h(),
@@ -85,6 +86,11 @@ pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
                 }
             )
         },
+    ]
+}
+
+fn skill_samples() -> Vec<(&'static str, Vec<u8>)> {
+    enc![
         SkillSpec {
             header: h(),
             name: "pick".into(),
@@ -121,6 +127,23 @@ pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
             header: h(),
             ..Default::default()
         },
+    ]
+}
+
+fn planner_samples() -> Vec<(&'static str, Vec<u8>)> {
+    let step = PlanStep {
+        text: "pick up the red block".into(),
+        candidates: vec![ScoredCandidate {
+            text: "pick up the red block".into(),
+            llm_logprob: -1.5,
+            llm_prob: 0.6,
+            affordance: 0.9,
+            score: 0.54,
+        }],
+        outcome: Some(Outcome::Succeeded),
+        goal_id: Some("p1-0".into()),
+    };
+    enc![
         CancelRequest {
             header: h(),
             id: "p1".into()
@@ -151,6 +174,11 @@ pub fn samples() -> Vec<(&'static str, Vec<u8>)> {
                 done_ruled_out: true
             }
         },
+    ]
+}
+
+fn other_samples() -> Vec<(&'static str, Vec<u8>)> {
+    enc![
         RecorderStatus {
             header: h(),
             ..Default::default()

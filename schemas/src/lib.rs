@@ -12,6 +12,7 @@ pub mod fuzz;
 mod header;
 pub mod keys;
 mod messages;
+pub mod vocab;
 mod wire;
 
 pub use header::{Header, Stamper};

@@ -210,7 +210,7 @@ pub struct EpisodeSpec {
     /// The sim's settings (control rate, substeps, step limits, camera), as the sim
     /// publishes them on `sim/episode`; ignored in a `sim/reset` request.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sim: Option<serde_json::Value>,
+    pub sim: Option<crate::vocab::SimSettings>,
     /// The build of the sim that ran the episode (`sayzen <version>`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub build: Option<String>,
@@ -333,6 +333,17 @@ pub enum Outcome {
     Cancelled,
 }
 
+impl std::fmt::Display for Outcome {
+    /// `succeeded`, `failed` or `cancelled`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Outcome::Succeeded => "succeeded",
+            Outcome::Failed => "failed",
+            Outcome::Cancelled => "cancelled",
+        })
+    }
+}
+
 /// `skills/<skill>/result/<goal>`.
 #[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq, Default)]
 pub struct SkillResult {
@@ -431,6 +442,21 @@ pub enum PlanState {
     },
     /// Cancelled by a user.
     Cancelled,
+}
+
+impl std::fmt::Display for PlanState {
+    /// In words: `accepted`, `planning`, `executing step 2`, `succeeded`, `failed: …`,
+    /// `cancelled`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PlanState::Accepted => f.write_str("accepted"),
+            PlanState::Planning => f.write_str("planning"),
+            PlanState::Executing { step } => write!(f, "executing step {}", step + 1),
+            PlanState::Succeeded => f.write_str("succeeded"),
+            PlanState::Failed { reason } => write!(f, "failed: {reason}"),
+            PlanState::Cancelled => f.write_str("cancelled"),
+        }
+    }
 }
 
 /// `planner/plans/<plan>` reply.

@@ -10,32 +10,8 @@ use sayzen_schemas::CameraImage;
 use crate::convert::vec_to_glam;
 use crate::SimError;
 
-/// Camera placement and resolution.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct CameraConfig {
-    /// Width in pixels.
-    pub width: u32,
-    /// Height in pixels.
-    pub height: u32,
-    /// Vertical field of view in degrees.
-    pub fov_y_deg: f64,
-    /// Eye position in the world.
-    pub eye: [f64; 3],
-    /// Point the camera looks at.
-    pub target: [f64; 3],
-}
-
-impl Default for CameraConfig {
-    fn default() -> Self {
-        CameraConfig {
-            width: 64,
-            height: 64,
-            fov_y_deg: 55.0,
-            eye: [0.0, 0.55, 0.62],
-            target: [0.0, -0.04, 0.0],
-        }
-    }
-}
+/// A camera's settings: the vocabulary's [`CameraSettings`](sayzen_schemas::vocab::CameraSettings).
+pub type CameraConfig = sayzen_schemas::vocab::CameraSettings;
 
 /// Most pixels per side a camera may have.
 pub const MAX_SIDE: u32 = 1024;

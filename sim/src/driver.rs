@@ -57,7 +57,7 @@ impl Driver {
         EpisodeSpec {
             header,
             scene: self.world.scene().clone(),
-            sim: serde_json::to_value(self.world.config()).ok(),
+            sim: Some(self.world.config().clone()),
             build: Some(concat!("sayzen ", env!("CARGO_PKG_VERSION")).to_string()),
         }
     }

@@ -5,10 +5,10 @@
 use nalgebra::Vector3;
 use rand::{seq::SliceRandom, Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sayzen_schemas::{Action, ArgKind, Header, ObjectKind, SceneSpec, WorldState};
+use sayzen_schemas::{Action, Header, ObjectKind, SceneSpec, WorldState};
 
 use crate::convert::msg_to_pose;
-use crate::predicates::{Predicate, Zone, ZONES};
+use crate::predicates::{Zone, ZONES};
 use crate::scene::{BLOCK_HALF, BOWL_BASE, BOWL_RADIUS, COLORS, WORK_HALF};
 use crate::{SimConfig, World};
 
@@ -20,86 +20,34 @@ const APPROACH_TOLERANCE: f64 = 0.012;
 /// Tick budget of one expert run.
 pub const TICK_BUDGET: u32 = 150;
 
-/// The language templates of a skill, with each one's argument kind: what
-/// [`Task::parse`] reads and [`Task::text`] writes. `None` for an unknown skill.
-pub fn templates(skill: &str) -> Option<(Vec<String>, Vec<ArgKind>)> {
-    let t = |v: &[(&str, ArgKind)]| {
-        (
-            v.iter().map(|(s, _)| s.to_string()).collect(),
-            v.iter().map(|(_, a)| *a).collect(),
-        )
+pub use sayzen_schemas::vocab::{templates, Task};
+
+/// Whether the scripted expert could carry out skill text `text` in `state`: a pick of
+/// a block with nothing held and nothing stacked on it, a place into a bowl, onto another
+/// block or into a zone while holding one. (The learned value networks replace this.)
+pub fn feasible(text: &str, state: &WorldState) -> bool {
+    let Some(task) = Task::parse(text) else {
+        return false;
     };
-    match skill {
-        "pick" => Some(t(&[("pick up the {}", ArgKind::Block)])),
-        "place" => Some(t(&[
-            ("place it in the {}", ArgKind::Bowl),
-            ("place it on the {}", ArgKind::Block),
-            ("place it at the {} side", ArgKind::Zone),
-        ])),
-        _ => None,
-    }
-}
-
-/// What an expert is asked to do.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Task {
-    /// Pick up the named block.
-    Pick(String),
-    /// Place the held block in the named bowl.
-    PlaceIn(String),
-    /// Place the held block on the named block.
-    PlaceOn(String),
-    /// Place the held block in a zone of the table.
-    PlaceAt(Zone),
-}
-
-impl Task {
-    /// Parses a skill text: `pick up the X`, `place it in the Y`, `place it on the Y`,
-    /// `place it at the ZONE side`, `place it in the middle`. These are the skills' own
-    /// templates, not free instructions.
-    pub fn parse(text: &str) -> Option<Task> {
-        let t = text.trim().to_lowercase();
-        let t = t.trim_end_matches('.');
-        if let Some(x) = t.strip_prefix("pick up the ") {
-            return Some(Task::Pick(x.trim().to_string()));
+    let find = |n: &str| state.objects.iter().find(|o| o.name == n);
+    match (&task, &state.held) {
+        (Task::Pick(x), None) => match find(x) {
+            Some(o) if o.kind == ObjectKind::Block => !state.objects.iter().any(|b| {
+                b.name != o.name
+                    && b.kind == ObjectKind::Block
+                    && (b.pose.position[0] - o.pose.position[0])
+                        .hypot(b.pose.position[1] - o.pose.position[1])
+                        < 0.04
+                    && b.pose.position[2] > o.pose.position[2] + 0.02
+            }),
+            _ => false,
+        },
+        (Task::PlaceIn(y), Some(_)) => find(y).is_some_and(|o| o.kind == ObjectKind::Bowl),
+        (Task::PlaceOn(y), Some(h)) => {
+            y != h && find(y).is_some_and(|o| o.kind == ObjectKind::Block)
         }
-        if t == "place it in the middle" {
-            return Some(Task::PlaceAt(Zone::Middle));
-        }
-        if let Some(z) = t
-            .strip_prefix("place it at the ")
-            .and_then(|r| r.strip_suffix(" side"))
-        {
-            return Zone::parse(z.trim()).map(Task::PlaceAt);
-        }
-        if let Some(y) = t.strip_prefix("place it in the ") {
-            return Some(Task::PlaceIn(y.trim().to_string()));
-        }
-        if let Some(y) = t.strip_prefix("place it on the ") {
-            return Some(Task::PlaceOn(y.trim().to_string()));
-        }
-        None
-    }
-
-    /// The skill text of this task.
-    pub fn text(&self) -> String {
-        match self {
-            Task::Pick(x) => format!("pick up the {x}"),
-            Task::PlaceIn(y) => format!("place it in the {y}"),
-            Task::PlaceOn(y) => format!("place it on the {y}"),
-            Task::PlaceAt(Zone::Middle) => "place it in the middle".to_string(),
-            Task::PlaceAt(z) => format!("place it at the {} side", z.name()),
-        }
-    }
-
-    /// The predicate that says the task is done, given the block that is held for places.
-    pub fn goal(&self, held: &str) -> Predicate {
-        match self {
-            Task::Pick(x) => Predicate::Held(x.clone()),
-            Task::PlaceIn(y) => Predicate::In(held.to_string(), y.clone()),
-            Task::PlaceOn(y) => Predicate::On(held.to_string(), y.clone()),
-            Task::PlaceAt(z) => Predicate::At(held.to_string(), *z),
-        }
+        (Task::PlaceAt(_), Some(_)) => true,
+        _ => false,
     }
 }
 
@@ -333,6 +281,47 @@ impl Expert {
         }
     }
 
+    /// Where a place goes (x, y) and the height the held block's bottom must come to.
+    fn place_target(
+        &mut self,
+        state: &WorldState,
+        task: &Task,
+        held: &str,
+    ) -> Result<([f64; 2], f64), String> {
+        Ok(match task {
+            Task::PlaceIn(y) => match state.objects.iter().find(|o| &o.name == y) {
+                Some(o) if o.kind == ObjectKind::Bowl => {
+                    ([o.pose.position[0], o.pose.position[1]], BOWL_BASE)
+                }
+                Some(_) => return Err(format!("the {y} is not a bowl")),
+                None => return Err(format!("there is no {y} on the table")),
+            },
+            Task::PlaceOn(y) => {
+                if y == held {
+                    return Err(format!("cannot place the {y} on itself"));
+                }
+                match state.objects.iter().find(|o| &o.name == y) {
+                    Some(o) if o.kind == ObjectKind::Block => (
+                        [o.pose.position[0], o.pose.position[1]],
+                        o.pose.position[2] + BLOCK_HALF,
+                    ),
+                    Some(o) => ([o.pose.position[0], o.pose.position[1]], BOWL_BASE),
+                    None => return Err(format!("there is no {y} on the table")),
+                }
+            }
+            Task::PlaceAt(z) => {
+                if self.spot.is_none() {
+                    self.spot = free_spot(state, *z, held);
+                }
+                match self.spot {
+                    Some(s) => (s, 0.0),
+                    None => return Err(format!("no free place at the {} side", z.name())),
+                }
+            }
+            Task::Pick(_) => return Err("not a place task".into()),
+        })
+    }
+
     fn place(&mut self, state: &WorldState, task: &Task, tip: Vector3<f64>) -> Step {
         let held = match (&self.held, &state.held) {
             (None, Some(h)) => {
@@ -343,37 +332,9 @@ impl Expert {
             (None, None) => return Step::Failed("nothing is held".to_string()),
         };
         // Where to put it, and how high the held block's bottom must come to.
-        let (spot, floor) = match task {
-            Task::PlaceIn(y) => match state.objects.iter().find(|o| &o.name == y) {
-                Some(o) if o.kind == ObjectKind::Bowl => {
-                    ([o.pose.position[0], o.pose.position[1]], BOWL_BASE)
-                }
-                Some(_) => return Step::Failed(format!("the {y} is not a bowl")),
-                None => return Step::Failed(format!("there is no {y} on the table")),
-            },
-            Task::PlaceOn(y) => {
-                if *y == held {
-                    return Step::Failed(format!("cannot place the {y} on itself"));
-                }
-                match state.objects.iter().find(|o| &o.name == y) {
-                    Some(o) if o.kind == ObjectKind::Block => (
-                        [o.pose.position[0], o.pose.position[1]],
-                        o.pose.position[2] + BLOCK_HALF,
-                    ),
-                    Some(o) => ([o.pose.position[0], o.pose.position[1]], BOWL_BASE),
-                    None => return Step::Failed(format!("there is no {y} on the table")),
-                }
-            }
-            Task::PlaceAt(z) => {
-                if self.spot.is_none() {
-                    self.spot = free_spot(state, *z, &held);
-                }
-                match self.spot {
-                    Some(s) => (s, 0.0),
-                    None => return Step::Failed(format!("no free place at the {} side", z.name())),
-                }
-            }
-            Task::Pick(_) => return Step::Failed("not a place task".into()),
+        let (spot, floor) = match self.place_target(state, task, &held) {
+            Ok(t) => t,
+            Err(why) => return Step::Failed(why),
         };
         let held_now = state.held.as_deref() == Some(held.as_str());
         let release_tip_z = *self.release_z.get_or_insert_with(|| {

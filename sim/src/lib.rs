@@ -24,26 +24,13 @@ pub use world::{wrap_angle, SimConfig, World, BASE_IN_WORLD, HOME, WORKSPACE};
 /// What can go wrong building or resetting a world.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 pub enum SimError {
-    /// An object name that is not `<colour> block` or `<colour> bowl`.
-    #[error("bad object `{name}`: {reason}")]
-    BadObject {
-        /// The name given.
-        name: String,
-        /// What is wrong.
-        reason: String,
-    },
+    /// An object name or a predicate that is not one of the vocabulary's.
+    #[error(transparent)]
+    Vocab(#[from] sayzen_schemas::vocab::VocabError),
     /// A scene that cannot be laid out.
     #[error("bad scene: {0}")]
     BadScene(String),
     /// A configuration that makes no sense.
     #[error("bad sim configuration: {0}")]
     BadConfig(String),
-    /// A success predicate that does not parse.
-    #[error("bad predicate `{text}`: {reason}")]
-    BadPredicate {
-        /// The text given.
-        text: String,
-        /// What is wrong.
-        reason: String,
-    },
 }

@@ -9,87 +9,14 @@ use sayzen_schemas::{ObjectKind, SceneSpec};
 
 use crate::SimError;
 
-/// Colours an object may have, with their RGB in `[0, 1]`.
-pub const COLORS: [(&str, [f32; 3]); 8] = [
-    ("red", [0.85, 0.12, 0.12]),
-    ("orange", [1.0, 0.55, 0.05]),
-    ("yellow", [0.95, 0.85, 0.10]),
-    ("green", [0.10, 0.68, 0.22]),
-    ("blue", [0.12, 0.30, 0.90]),
-    ("purple", [0.55, 0.20, 0.75]),
-    ("pink", [1.0, 0.50, 0.72]),
-    ("gray", [0.50, 0.50, 0.50]),
-];
+pub use sayzen_schemas::vocab::{
+    blocks, bowls, rgb, ObjectSpec, BLOCK_HALF, BOWL_BASE, BOWL_HEIGHT, BOWL_RADIUS, BOWL_WALL,
+    COLORS, MAX_OBJECTS, WORK_HALF,
+};
 
-/// Half the side of the square work area, metres: the area is `[-0.25, 0.25]²`.
-pub const WORK_HALF: f64 = 0.25;
-/// Half the side of a block (blocks are 4 cm cubes).
-pub const BLOCK_HALF: f64 = 0.02;
-/// Outer radius of a bowl.
-pub const BOWL_RADIUS: f64 = 0.075;
-/// Height of a bowl's wall above the table.
-pub const BOWL_HEIGHT: f64 = 0.04;
-/// Thickness of a bowl's base.
-pub const BOWL_BASE: f64 = 0.008;
-/// Thickness of a bowl's wall.
-pub const BOWL_WALL: f64 = 0.008;
-
-/// One object of a scene, parsed from its name.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ObjectSpec {
-    /// Full name, e.g. `blue block`.
-    pub name: String,
-    /// Colour word.
-    pub color: String,
-    /// Block or bowl.
-    pub kind: ObjectKind,
-}
-
-/// The RGB of a colour word.
-pub fn rgb(color: &str) -> Option<[f32; 3]> {
-    COLORS.iter().find(|(c, _)| *c == color).map(|(_, v)| *v)
-}
-
-/// Parses `"<colour> block"` or `"<colour> bowl"`.
+/// Parses `"<colour> block"` or `"<colour> bowl"` ([`sayzen_schemas::vocab::parse_object`]).
 pub fn parse_object(name: &str) -> Result<ObjectSpec, SimError> {
-    let mut words = name.split_whitespace();
-    let (Some(color), Some(kind), None) = (words.next(), words.next(), words.next()) else {
-        return Err(SimError::BadObject {
-            name: name.to_string(),
-            reason: "expected `<colour> block` or `<colour> bowl`".into(),
-        });
-    };
-    if rgb(color).is_none() {
-        return Err(SimError::BadObject {
-            name: name.to_string(),
-            reason: format!(
-                "unknown colour `{color}` (known: {})",
-                COLORS.map(|c| c.0).join(", ")
-            ),
-        });
-    }
-    let kind = match kind {
-        "block" => ObjectKind::Block,
-        "bowl" => ObjectKind::Bowl,
-        other => {
-            return Err(SimError::BadObject {
-                name: name.to_string(),
-                reason: format!("unknown kind `{other}` (known: block, bowl)"),
-            })
-        }
-    };
-    Ok(ObjectSpec {
-        name: format!(
-            "{color} {}",
-            if kind == ObjectKind::Block {
-                "block"
-            } else {
-                "bowl"
-            }
-        ),
-        color: color.to_string(),
-        kind,
-    })
+    Ok(sayzen_schemas::vocab::parse_object(name)?)
 }
 
 /// Footprint radius used to keep objects apart.
@@ -102,27 +29,6 @@ fn footprint(kind: ObjectKind) -> f64 {
 
 /// Where each object starts: `(x, y, yaw)` on the table.
 pub type Layout = Vec<(ObjectSpec, [f64; 3])>;
-
-/// The blocks of a scene, by name, in scene order.
-pub fn blocks(scene: &SceneSpec) -> Vec<&String> {
-    scene
-        .objects
-        .iter()
-        .filter(|o| o.ends_with("block"))
-        .collect()
-}
-
-/// The bowls of a scene, by name, in scene order.
-pub fn bowls(scene: &SceneSpec) -> Vec<&String> {
-    scene
-        .objects
-        .iter()
-        .filter(|o| o.ends_with("bowl"))
-        .collect()
-}
-
-/// Most objects a scene may hold.
-pub const MAX_OBJECTS: usize = 12;
 
 /// Parses the scene's objects and places them: pinned poses as given, the rest drawn from
 /// the seed, inside the work area and at least 1 cm apart.

@@ -151,16 +151,7 @@ pub fn verify(records: &[Record]) -> Result<Verdict, VerifyError> {
             }
             Record::Episode(spec) => {
                 let episode = verdict.episodes;
-                let cfg: SimConfig = spec
-                    .sim
-                    .clone()
-                    .ok_or(VerifyError::NoSettings(episode))
-                    .and_then(|v| {
-                        serde_json::from_value(v).map_err(|e| VerifyError::BadEpisode {
-                            episode,
-                            reason: format!("sim settings: {e}"),
-                        })
-                    })?;
+                let cfg: SimConfig = spec.sim.clone().ok_or(VerifyError::NoSettings(episode))?;
                 driver =
                     Some(
                         Driver::new(cfg, &spec.scene).map_err(|e| VerifyError::BadEpisode {

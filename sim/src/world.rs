@@ -10,7 +10,7 @@ use sayzen_schemas::{
 use sha2::{Digest, Sha256};
 
 use crate::arm::{self, Joints, DOF};
-use crate::camera::{Camera, CameraConfig, Frame};
+use crate::camera::{Camera, Frame};
 use crate::convert::{pose_to_glam, pose_to_msg, pose_to_na, vec_to_glam};
 use crate::scene::{self, ObjectSpec, BLOCK_HALF, BOWL_BASE, BOWL_HEIGHT, BOWL_RADIUS, BOWL_WALL};
 use crate::SimError;
@@ -28,39 +28,8 @@ pub const HOME: [f64; 3] = [0.0, -0.10, 0.25];
 /// Box the cup tip is clipped to (world frame): `[min, max]` per axis.
 pub const WORKSPACE: [[f64; 2]; 3] = [[-0.32, 0.32], [-0.30, 0.32], [0.002, 0.45]];
 
-/// Settings of the world.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct SimConfig {
-    /// Control ticks per second.
-    pub control_hz: f64,
-    /// Physics steps per control tick.
-    pub substeps: u32,
-    /// Largest end-effector step per tick: metres for x, y, z; radians for yaw.
-    pub max_step: [f64; 4],
-    /// Camera, or `None` for no images.
-    pub camera: Option<CameraConfig>,
-}
-
-impl Default for SimConfig {
-    fn default() -> Self {
-        SimConfig {
-            control_hz: 10.0,
-            substeps: 24,
-            max_step: [0.05, 0.05, 0.05, 0.4],
-            camera: Some(CameraConfig::default()),
-        }
-    }
-}
-
-impl SimConfig {
-    /// The default configuration with no camera (fast; for experts and tests).
-    pub fn without_camera() -> Self {
-        SimConfig {
-            camera: None,
-            ..SimConfig::default()
-        }
-    }
-}
+/// Settings of the world: the vocabulary's [`SimSettings`](sayzen_schemas::vocab::SimSettings).
+pub type SimConfig = sayzen_schemas::vocab::SimSettings;
 
 #[derive(Clone, Debug)]
 struct Object {
@@ -158,19 +127,33 @@ impl World {
         phys.integration_parameters.dt =
             (1.0 / (self.cfg.control_hz * self.cfg.substeps as f64)) as f32;
 
-        let env = InteractionGroups::new(G_ENV, G_OBJ, InteractionTestMode::And);
-        let table = phys.insert_body(RigidBodyBuilder::fixed());
-        phys.insert_collider(
-            ColliderBuilder::cuboid(0.6, 0.5, 0.025)
-                .translation(Vector::new(0.0, -0.1, -0.025))
-                .friction(0.7)
-                .collision_groups(env)
-                .user_data(pack_rgb(TABLE_RGB)),
-            Some(table),
-        );
-
+        insert_table(&mut phys);
         let q = home_joints(&self.world_from_base);
-        let frames = self.world_frames(&q);
+        let links = self.insert_arm(&mut phys, &q);
+        let objects = layout
+            .into_iter()
+            .map(|(spec, at)| insert_object(&mut phys, spec, at))
+            .collect();
+
+        self.phys = phys;
+        self.q = q;
+        self.qd = [0.0; DOF];
+        self.links = links;
+        self.objects = objects;
+        self.suction = false;
+        self.held = None;
+        self.tick = 0;
+        self.scene = scene.clone();
+        // Let the objects settle on the table before the first tick.
+        for _ in 0..2 {
+            self.phys.step();
+        }
+        Ok(())
+    }
+
+    /// The arm's links at joints `q`: kinematic bodies, the last one the suction cup.
+    fn insert_arm(&self, phys: &mut PhysicsWorld, q: &Joints) -> Vec<RigidBodyHandle> {
+        let frames = self.world_frames(q);
         let mut links = Vec::new();
         for (i, &(a, b, r)) in LINKS.iter().enumerate() {
             let cup = i == LINKS.len() - 1;
@@ -201,62 +184,7 @@ impl World {
             links.push(body);
         }
 
-        let mut objects = Vec::new();
-        for (spec, [x, y, yaw]) in layout {
-            let color = pack_rgb(scene::rgb(&spec.color).unwrap_or([0.5; 3]));
-            let groups =
-                InteractionGroups::new(G_OBJ, G_ENV | G_OBJ | G_CUP, InteractionTestMode::And);
-            let body = match spec.kind {
-                ObjectKind::Block => {
-                    let body = phys.insert_body(
-                        RigidBodyBuilder::dynamic()
-                            .translation(Vector::new(x as f32, y as f32, BLOCK_HALF as f32))
-                            .rotation(Vector::new(0.0, 0.0, yaw as f32))
-                            .angular_damping(0.5)
-                            .linear_damping(0.1)
-                            .ccd_enabled(true),
-                    );
-                    let h = BLOCK_HALF as f32;
-                    phys.insert_collider(
-                        ColliderBuilder::cuboid(h, h, h)
-                            .density(800.0)
-                            .friction(0.8)
-                            .collision_groups(groups)
-                            .user_data(color),
-                        Some(body),
-                    );
-                    body
-                }
-                ObjectKind::Bowl => {
-                    let body = phys.insert_body(
-                        RigidBodyBuilder::fixed().translation(Vector::new(x as f32, y as f32, 0.0)),
-                    );
-                    for c in bowl_colliders() {
-                        phys.insert_collider(
-                            c.collision_groups(groups).user_data(color),
-                            Some(body),
-                        );
-                    }
-                    body
-                }
-            };
-            objects.push(Object { spec, body });
-        }
-
-        self.phys = phys;
-        self.q = q;
-        self.qd = [0.0; DOF];
-        self.links = links;
-        self.objects = objects;
-        self.suction = false;
-        self.held = None;
-        self.tick = 0;
-        self.scene = scene.clone();
-        // Let the objects settle on the table before the first tick.
-        for _ in 0..2 {
-            self.phys.step();
-        }
-        Ok(())
+        links
     }
 
     /// The configuration.
@@ -548,6 +476,59 @@ impl World {
     }
 }
 
+/// The table: a fixed box whose top is the plane z = 0.
+fn insert_table(phys: &mut PhysicsWorld) {
+    let env = InteractionGroups::new(G_ENV, G_OBJ, InteractionTestMode::And);
+    let table = phys.insert_body(RigidBodyBuilder::fixed());
+    phys.insert_collider(
+        ColliderBuilder::cuboid(0.6, 0.5, 0.025)
+            .translation(Vector::new(0.0, -0.1, -0.025))
+            .friction(0.7)
+            .collision_groups(env)
+            .user_data(pack_rgb(TABLE_RGB)),
+        Some(table),
+    );
+}
+
+/// One object of the scene at `(x, y, yaw)` on the table: a dynamic block, or a fixed
+/// bowl of several colliders.
+fn insert_object(phys: &mut PhysicsWorld, spec: ObjectSpec, [x, y, yaw]: [f64; 3]) -> Object {
+    let color = pack_rgb(scene::rgb(&spec.color).unwrap_or([0.5; 3]));
+    let groups = InteractionGroups::new(G_OBJ, G_ENV | G_OBJ | G_CUP, InteractionTestMode::And);
+    let body = match spec.kind {
+        ObjectKind::Block => {
+            let body = phys.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .translation(Vector::new(x as f32, y as f32, BLOCK_HALF as f32))
+                    .rotation(Vector::new(0.0, 0.0, yaw as f32))
+                    .angular_damping(0.5)
+                    .linear_damping(0.1)
+                    .ccd_enabled(true),
+            );
+            let h = BLOCK_HALF as f32;
+            phys.insert_collider(
+                ColliderBuilder::cuboid(h, h, h)
+                    .density(800.0)
+                    .friction(0.8)
+                    .collision_groups(groups)
+                    .user_data(color),
+                Some(body),
+            );
+            body
+        }
+        ObjectKind::Bowl => {
+            let body = phys.insert_body(
+                RigidBodyBuilder::fixed().translation(Vector::new(x as f32, y as f32, 0.0)),
+            );
+            for c in bowl_colliders() {
+                phys.insert_collider(c.collision_groups(groups).user_data(color), Some(body));
+            }
+            body
+        }
+    };
+    Object { spec, body }
+}
+
 /// Wraps an angle to `(-π, π]`.
 pub fn wrap_angle(a: f64) -> f64 {
     let two_pi = 2.0 * std::f64::consts::PI;
@@ -602,153 +583,4 @@ fn bowl_colliders() -> Vec<ColliderBuilder> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::experts::{run, Expert, Task};
-    use crate::Predicate;
-
-    fn scene() -> SceneSpec {
-        SceneSpec {
-            objects: vec!["red block".into(), "blue block".into(), "green bowl".into()],
-            seed: 3,
-            poses: None,
-        }
-    }
-
-    fn wiggle(i: u64) -> Action {
-        let s = (i as f64 * 0.37).sin();
-        Action {
-            dx: 0.03 * s,
-            dy: -0.02 * (i as f64 * 0.11).cos(),
-            dz: if i % 20 < 10 { -0.02 } else { 0.02 },
-            dyaw: 0.1 * s,
-            suction: i % 30 > 12,
-            ..Default::default()
-        }
-    }
-
-    #[test]
-    fn same_spec_and_actions_give_identical_states() {
-        let run_once = || {
-            let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
-            let mut hashes = Vec::new();
-            for i in 0..60 {
-                w.step(&wiggle(i));
-                hashes.push(w.state_hash());
-            }
-            hashes
-        };
-        let a = run_once();
-        assert_eq!(a, run_once());
-        // And the hash does see motion.
-        assert_ne!(a[0], a[59]);
-        // A reset to the same spec on a used world gives the same start as a new world.
-        let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
-        for i in 0..10 {
-            w.step(&wiggle(i));
-        }
-        w.reset(&scene()).unwrap();
-        let fresh = World::new(SimConfig::without_camera(), &scene()).unwrap();
-        assert_eq!(w.state_hash(), fresh.state_hash());
-    }
-
-    #[test]
-    fn unreachable_and_absurd_actions_are_clipped_not_panics() {
-        let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
-        for v in [1e9, -1e9, f64::NAN, f64::INFINITY, 0.5] {
-            for _ in 0..5 {
-                w.step(&Action {
-                    dx: v,
-                    dy: -v,
-                    dz: v,
-                    dyaw: v,
-                    suction: true,
-                    ..Default::default()
-                });
-            }
-        }
-        let p = w.world_from_tool().translation.vector;
-        for (axis, [lo, hi]) in WORKSPACE.iter().enumerate() {
-            assert!(
-                p[axis] >= lo - 0.05 && p[axis] <= hi + 0.05,
-                "axis {axis}: {}",
-                p[axis]
-            );
-        }
-        assert!(w.joints().iter().all(|q| q.is_finite()));
-    }
-
-    #[test]
-    fn bad_scenes_are_refused_and_change_nothing() {
-        let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
-        let before = w.state_hash();
-        for bad in [
-            vec![],
-            vec!["teal block".to_string()],
-            vec!["red block".into(), "red block".into()],
-        ] {
-            assert!(w
-                .reset(&SceneSpec {
-                    objects: bad,
-                    seed: 0,
-                    poses: None
-                })
-                .is_err());
-        }
-        assert_eq!(w.state_hash(), before);
-    }
-
-    #[test]
-    fn suction_holds_only_from_the_top_face_and_lets_go() {
-        let mut w = World::new(SimConfig::without_camera(), &scene()).unwrap();
-        // Suction on in mid air holds nothing.
-        w.step(&Action {
-            suction: true,
-            ..Default::default()
-        });
-        assert_eq!(w.held(), None);
-        let (ticks, failure) = run(&mut w, &mut Expert::new(Task::Pick("red block".into())));
-        assert_eq!(failure, None, "after {ticks} ticks");
-        assert_eq!(w.held(), Some("red block"));
-        let z_held = w.objects()[0].1.translation.vector.z;
-        assert!(z_held > 0.08, "held block at z {z_held}");
-        let (_, failure) = run(&mut w, &mut Expert::new(Task::PlaceIn("green bowl".into())));
-        assert_eq!(failure, None);
-        assert_eq!(w.held(), None);
-        assert!(Predicate::parse("in(red block, green bowl)")
-            .unwrap()
-            .holds(&w.state(Header::new("t"))));
-    }
-
-    #[test]
-    fn the_camera_sees_the_table_and_the_objects() {
-        let w = World::new(SimConfig::default(), &scene()).unwrap();
-        let f = w.render().unwrap();
-        assert_eq!(
-            (f.width, f.height, f.rgb.len(), f.depth.len()),
-            (64, 64, 64 * 64 * 3, 64 * 64)
-        );
-        let hit = f.depth.iter().filter(|d| **d > 0.0).count();
-        assert!(hit > 64 * 64 / 2, "only {hit} pixels hit something");
-        assert!(f
-            .depth
-            .iter()
-            .all(|d| d.is_finite() && *d >= 0.0 && *d < 3.0));
-        // Some pixels are strongly blue (the blue block) and some green (the bowl).
-        let px = |i: usize| {
-            [
-                f.rgb[3 * i] as i32,
-                f.rgb[3 * i + 1] as i32,
-                f.rgb[3 * i + 2] as i32,
-            ]
-        };
-        assert!((0..4096).any(|i| {
-            let [r, g, b] = px(i);
-            b > r + 60 && b > g + 40
-        }));
-        assert!((0..4096).any(|i| {
-            let [r, g, b] = px(i);
-            g > r + 50 && g > b + 40
-        }));
-    }
-}
+mod tests;

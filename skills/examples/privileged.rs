@@ -65,60 +65,68 @@ fn main() -> candle_core::Result<()> {
     for mean in [false, true] {
         let mut ok = 0;
         for seed in 0..evals {
-            let seed = (1u64 << 40) + seed;
-            let scene = data::scene(seed, Colours::Training);
-            let mut r =
-                rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
-            let (x, task) = data::task_of(&scene, Skill::Pick, &mut r);
-            let mut world = World::new(SimConfig::default(), &scene).unwrap();
-            let text = phrases.draw(&task, &mut r);
-            let e = enc.embed(&text).unwrap();
-            let dev = Device::Cpu;
-            let cond = Tensor::from_vec(e.clone(), (1, e.len()), &dev)?;
-            for _ in 0..60 {
-                let obs = world.observe(Header::new("p"));
-                let f = features::frame(&obs, (64, 64)).unwrap();
-                let mut im = Vec::new();
-                f.push_image(&mut im);
-                let t = data::target_in_image(&world, &task).unwrap_or([0.0, 0.0]);
-                let (logits, _) = pol.forward_parts(
-                    &Tensor::from_vec(im, (1, 4, 64, 64), &dev)?,
-                    &Tensor::from_vec(f.proprio.to_vec(), (1, 7), &dev)?,
-                    &cond,
-                    Some(&Tensor::from_vec(t.to_vec(), (1, 2), &dev)?),
-                )?;
-                let d = Policy::decode(&logits)?.remove(0);
-                if d.terminate > 0.5 {
-                    break;
-                }
-                let v = |k: usize| {
-                    if mean {
-                        ((d.expected[k] as f64 + 0.5) / features::BINS as f64 * 2.0 - 1.0)
-                            * MAX_STEP[k]
-                    } else {
-                        from_bin(d.bins[k], MAX_STEP[k])
-                    }
-                };
-                world.step(&sayzen_schemas::Action {
-                    header: Header::new("p"),
-                    dx: v(0),
-                    dy: v(1),
-                    dz: v(2),
-                    dyaw: v(3),
-                    suction: d.suction > 0.5,
-                });
-            }
-            for _ in 0..5 {
-                let s = world.state(Header::new("p")).held.is_some();
-                world.step(&sayzen_schemas::Action {
-                    suction: s,
-                    ..Default::default()
-                });
-            }
-            ok += task.goal(&x).holds(&world.state(Header::new("p"))) as u32;
+            ok += one_pick(&pol, &enc, &phrases, (1u64 << 40) + seed, mean)? as u32;
         }
         let how = if mean { "expected value" } else { "argmax" };
         println!("privileged keypoint, {how} decoding: {ok}/{evals} picks");
     }
     Ok(())
+}
+
+/// One closed-loop pick of episode `seed` with the block's true image position given.
+fn one_pick(
+    pol: &Policy,
+    enc: &Encoder,
+    phrases: &Paraphraser,
+    seed: u64,
+    mean: bool,
+) -> candle_core::Result<bool> {
+    let scene = data::scene(seed, Colours::Training);
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
+    let (x, task) = data::task_of(&scene, Skill::Pick, &mut r);
+    let mut world = World::new(SimConfig::default(), &scene).unwrap();
+    let text = phrases.draw(&task, &mut r);
+    let e = enc.embed(&text).unwrap();
+    let dev = Device::Cpu;
+    let cond = Tensor::from_vec(e.clone(), (1, e.len()), &dev)?;
+    for _ in 0..60 {
+        let obs = world.observe(Header::new("p"));
+        let f = features::frame(&obs, (64, 64)).unwrap();
+        let mut im = Vec::new();
+        f.push_image(&mut im);
+        let t = data::target_in_image(&world, &task).unwrap_or([0.0, 0.0]);
+        let (logits, _) = pol.forward_parts(
+            &Tensor::from_vec(im, (1, 4, 64, 64), &dev)?,
+            &Tensor::from_vec(f.proprio.to_vec(), (1, 7), &dev)?,
+            &cond,
+            Some(&Tensor::from_vec(t.to_vec(), (1, 2), &dev)?),
+        )?;
+        let d = Policy::decode(&logits)?.remove(0);
+        if d.terminate > 0.5 {
+            break;
+        }
+        let v = |k: usize| {
+            if mean {
+                ((d.expected[k] as f64 + 0.5) / features::BINS as f64 * 2.0 - 1.0) * MAX_STEP[k]
+            } else {
+                from_bin(d.bins[k], MAX_STEP[k])
+            }
+        };
+        world.step(&sayzen_schemas::Action {
+            header: Header::new("p"),
+            dx: v(0),
+            dy: v(1),
+            dz: v(2),
+            dyaw: v(3),
+            suction: d.suction > 0.5,
+        });
+    }
+    for _ in 0..5 {
+        let s = world.state(Header::new("p")).held.is_some();
+        world.step(&sayzen_schemas::Action {
+            suction: s,
+            ..Default::default()
+        });
+    }
+    Ok(task.goal(&x).holds(&world.state(Header::new("p"))))
 }

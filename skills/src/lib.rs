@@ -6,6 +6,7 @@ pub mod data;
 pub mod encoder;
 pub mod features;
 pub mod models;
+pub mod nets;
 pub mod params;
 pub mod pipeline;
 pub mod plot;

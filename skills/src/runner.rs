@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use candle_core::{Device, Result, Tensor};
-use sayzen_schemas::{Action, Header, Observation};
+use sayzen_schemas::{Action, Header, Observation, Outcome};
 use sayzen_sim::experts::{Expert, Task};
 use sayzen_sim::{SimConfig, World};
 use serde::{Deserialize, Serialize};
@@ -167,6 +167,66 @@ pub fn back_off(obs: &Observation) -> Option<Action> {
         suction: obs.gripper.suction,
         ..Default::default()
     })
+}
+
+/// What a learned skill does on one observation of a running goal.
+#[derive(Clone, Debug, PartialEq)]
+pub enum GoalTick {
+    /// Send this action; the phase it belongs to (`policy` or `back-off`).
+    Act(Action, &'static str),
+    /// The goal ends so, for this reason.
+    End(Outcome, String),
+}
+
+/// One tick of a learned goal that has run `ticks` ticks: the policy's action until its
+/// terminate head fires; out of its `budget`, a back-off above the scene before it fails
+/// (so that a retry starts over instead of where this try hovered).
+pub fn goal_tick(
+    policy: &SkillPolicy,
+    obs: &Observation,
+    cond: &[f32],
+    ticks: u64,
+    budget: u64,
+) -> GoalTick {
+    if ticks >= budget {
+        return match back_off(obs) {
+            Some(a) if ticks < budget + u64::from(BACK_OFF_TICKS) => GoalTick::Act(a, "back-off"),
+            _ => GoalTick::End(
+                Outcome::Failed,
+                format!("tick budget of {budget} ran out before the policy said done (backed off)"),
+            ),
+        };
+    }
+    match policy.act(obs, cond) {
+        Ok((_, done)) if done > policy.terminate_threshold => GoalTick::End(
+            Outcome::Succeeded,
+            format!("terminate head fired (p = {done:.2})"),
+        ),
+        Ok((a, _)) => GoalTick::Act(a, "policy"),
+        Err(e) => GoalTick::End(Outcome::Failed, format!("policy: {e}")),
+    }
+}
+
+/// Whether a skill takes a goal: its text must be one of `skill`'s own (a [`Task`] of
+/// that skill), its id a valid key chunk, and no other goal may be running. Returns the
+/// task, or why not in words.
+pub fn accept_goal(
+    skill: &str,
+    text: &str,
+    goal_id: &str,
+    busy: bool,
+) -> std::result::Result<Task, String> {
+    let task = match Task::parse(text) {
+        Some(t) if t.skill() == skill => t,
+        _ => return Err(format!("`{text}` is not a {skill} skill text")),
+    };
+    if sayzen_schemas::keys::check_chunk(goal_id).is_err() {
+        return Err(format!("goal id `{goal_id}` is not a valid key chunk"));
+    }
+    if busy {
+        return Err("another goal is running".into());
+    }
+    Ok(task)
 }
 
 /// [`drive`], and when the try did not reach `goal` (the skill's predicate, asked of the

@@ -63,3 +63,141 @@ impl Drop for Children {
         }
     }
 }
+
+/// A named actor process of a test.
+pub struct Proc {
+    /// Its name in the test (and its log file's).
+    pub name: String,
+    /// The process.
+    pub child: Child,
+}
+
+/// The actor processes of a test, killed (SIGKILL) and reaped when dropped.
+#[derive(Default)]
+pub struct Procs(pub Vec<Proc>);
+
+impl Procs {
+    /// Starts `sayzen ARGS` as `name`, its stderr in `DIR/<name>.log`.
+    pub fn spawn(&mut self, name: &str, args: &[&str], dir: &std::path::Path) {
+        let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("a log file");
+        let child = std::process::Command::new(sayzen_bin())
+            .args(args)
+            .stdout(std::process::Stdio::null())
+            .stderr(log)
+            .spawn()
+            .expect("start an actor");
+        self.0.push(Proc {
+            name: name.into(),
+            child,
+        });
+    }
+
+    /// The process id of `name`.
+    pub fn pid(&self, name: &str) -> u32 {
+        self.0
+            .iter()
+            .find(|p| p.name == name)
+            .expect(name)
+            .child
+            .id()
+    }
+
+    /// SIGKILL, and reap.
+    pub fn kill(&mut self, name: &str) {
+        let i = self.0.iter().position(|p| p.name == name).expect(name);
+        let mut p = self.0.remove(i);
+        let _ = p.child.kill();
+        let _ = p.child.wait();
+    }
+
+    /// Ctrl-C, and wait (at most 15 s) for the end.
+    pub fn stop(&mut self, name: &str) {
+        let i = self.0.iter().position(|p| p.name == name).expect(name);
+        let mut p = self.0.remove(i);
+        interrupt(p.child.id());
+        let t = std::time::Instant::now();
+        while t.elapsed() < std::time::Duration::from_secs(15) {
+            if let Ok(Some(_)) = p.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+        let _ = p.child.kill();
+        let _ = p.child.wait();
+        panic!("{name} did not stop on Ctrl-C");
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for p in &mut self.0 {
+            let _ = p.child.kill();
+            let _ = p.child.wait();
+        }
+    }
+}
+
+/// Polls `f` every 200 ms until it gives a value; panics after `secs` naming `what`.
+pub async fn wait_for<T>(what: &str, secs: u64, mut f: impl AsyncFnMut() -> Option<T>) -> T {
+    let t = std::time::Instant::now();
+    loop {
+        if let Some(v) = f().await {
+            return v;
+        }
+        assert!(
+            t.elapsed() < std::time::Duration::from_secs(secs),
+            "timed out waiting for {what}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+    }
+}
+
+/// Session ids of the live actors under `alive/<actor>/*`, sorted.
+pub async fn alive(s: &zenoh::Session, keys: &sayzen_schemas::Keys, actor: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Ok(r) = s
+        .liveliness()
+        .get(keys.alive(actor, "*"))
+        .timeout(std::time::Duration::from_secs(1))
+        .await
+    {
+        while let Ok(reply) = r.recv_async().await {
+            if let Ok(sample) = reply.result() {
+                if let Some(id) = sample.key_expr().as_str().rsplit('/').next() {
+                    out.push(id.to_string());
+                }
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The hub session of a test: listening on `endpoint`, every actor process connects to
+/// it.
+pub async fn hub(endpoint: &str) -> zenoh::Session {
+    sayzen::net::ZenohArgs::loopback(&[endpoint], &[])
+        .open(sayzen::net::Role::Member)
+        .await
+        .expect("open the hub session")
+}
+
+/// Sends an instruction to the planner; returns its plan id.
+pub async fn instruct(
+    s: &zenoh::Session,
+    keys: &sayzen_schemas::Keys,
+    text: &str,
+    success: &[&str],
+) -> String {
+    let ins = sayzen_schemas::Instruction {
+        header: sayzen_schemas::Header::new("test"),
+        text: text.into(),
+        success: success.iter().map(|p| p.to_string()).collect(),
+    };
+    let key = keys.planner_instruct();
+    let timeout = std::time::Duration::from_secs(10);
+    let r: sayzen_schemas::InstructReply = sayzen::bus::request(s, &key, &ins, timeout)
+        .await
+        .expect("instruct");
+    r.plan_id.expect("a plan id")
+}

@@ -6,8 +6,8 @@
 use std::time::Duration;
 
 use sayzen::bus;
+use sayzen::cmd::PlannerArgs;
 use sayzen::net::{Role, ZenohArgs};
-use sayzen::plan_cli::PlannerArgs;
 use sayzen::sim_actor::SimActorConfig;
 use sayzen::stack::{SkillSource, Stack, StackConfig};
 use sayzen_schemas::{

@@ -6,129 +6,15 @@
 //! - the planner killed and restarted: finished and running plans' status kept;
 //! - the sim killed: the running plan fails with a reason, nothing hangs.
 
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use sayzen::bus;
-use sayzen::net::{Role, ZenohArgs};
 use sayzen_schemas::{
-    decode, ActorStatus, Header, InstructReply, Instruction, Keys, Outcome, PlanEvent,
-    PlanEventKind, PlanState, PlanStatus,
+    decode, ActorStatus, Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus,
 };
-use sayzen_tests::{free_port, sayzen_bin, temp_dir};
+use sayzen_tests::{alive, free_port, hub, instruct, sayzen_bin, temp_dir, wait_for, Procs};
 use zenoh::Session;
-
-struct Proc {
-    name: String,
-    child: Child,
-}
-
-struct Procs(Vec<Proc>);
-
-impl Procs {
-    fn spawn(&mut self, name: &str, args: &[&str], dir: &std::path::Path) {
-        let child = Command::new(sayzen_bin())
-            .args(args)
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(dir.join(format!("{name}.log"))).unwrap())
-            .spawn()
-            .expect("start an actor");
-        self.0.push(Proc {
-            name: name.into(),
-            child,
-        });
-    }
-
-    fn pid(&self, name: &str) -> u32 {
-        self.0
-            .iter()
-            .find(|p| p.name == name)
-            .expect(name)
-            .child
-            .id()
-    }
-
-    /// SIGKILL.
-    fn kill(&mut self, name: &str) {
-        let i = self.0.iter().position(|p| p.name == name).expect(name);
-        let mut p = self.0.remove(i);
-        let _ = p.child.kill();
-        let _ = p.child.wait();
-    }
-
-    /// Ctrl-C, and wait for the end.
-    fn stop(&mut self, name: &str) {
-        let i = self.0.iter().position(|p| p.name == name).expect(name);
-        let mut p = self.0.remove(i);
-        sayzen_tests::interrupt(p.child.id());
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(15) {
-            if let Ok(Some(_)) = p.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let _ = p.child.kill();
-        let _ = p.child.wait();
-        panic!("{name} did not stop on Ctrl-C");
-    }
-}
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for p in &mut self.0 {
-            let _ = p.child.kill();
-            let _ = p.child.wait();
-        }
-    }
-}
-
-/// Session ids of the live actors under `alive/<actor>/*`.
-async fn alive(s: &Session, keys: &Keys, actor: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    if let Ok(r) = s
-        .liveliness()
-        .get(keys.alive(actor, "*"))
-        .timeout(Duration::from_secs(1))
-        .await
-    {
-        while let Ok(reply) = r.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                if let Some(id) = sample.key_expr().as_str().rsplit('/').next() {
-                    out.push(id.to_string());
-                }
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
-async fn wait_for<T>(what: &str, secs: u64, mut f: impl AsyncFnMut() -> Option<T>) -> T {
-    let t = Instant::now();
-    loop {
-        if let Some(v) = f().await {
-            return v;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(secs),
-            "timed out waiting for {what}"
-        );
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    }
-}
-
-async fn instruct(s: &Session, keys: &Keys, text: &str, success: &[&str]) -> String {
-    let ins = Instruction {
-        header: Header::new("test"),
-        text: text.into(),
-        success: success.iter().map(|p| p.to_string()).collect(),
-    };
-    let r: InstructReply = bus::request(s, &keys.planner_instruct(), &ins, Duration::from_secs(10))
-        .await
-        .expect("instruct");
-    r.plan_id.expect("a plan id")
-}
 
 /// The next event of `plan`, within `secs`.
 async fn next_event(
@@ -180,10 +66,7 @@ fn skill_recorder_and_planner_faults_are_survived() {
         .build()
         .unwrap();
     rt.block_on(async {
-        let hub = ZenohArgs::loopback(&[&ep], &[])
-            .open(Role::Member)
-            .await
-            .unwrap();
+        let hub = hub(&ep).await;
         let events = hub.declare_subscriber(keys.planner_events()).await.unwrap();
         let mut p = Procs(Vec::new());
         let e = ["-e", ep.as_str(), "-l", "tcp/127.0.0.1:0"];
@@ -351,10 +234,7 @@ fn a_killed_sim_fails_the_running_plan_cleanly() {
         .build()
         .unwrap();
     rt.block_on(async {
-        let hub = ZenohArgs::loopback(&[&ep], &[])
-            .open(Role::Member)
-            .await
-            .unwrap();
+        let hub = hub(&ep).await;
         let events = hub.declare_subscriber(keys.planner_events()).await.unwrap();
         let mut p = Procs(Vec::new());
         for (name, args) in [

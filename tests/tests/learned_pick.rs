@@ -7,7 +7,8 @@
 use std::time::Duration;
 
 use sayzen::bus;
-use sayzen::cli::{policy_dir, send_goal};
+use sayzen::cmd::policy_dir;
+use sayzen::goal_client::send_goal;
 use sayzen::net::{Role, ZenohArgs};
 use sayzen::sim_actor::SimActorConfig;
 use sayzen::stack::{SkillSource, Stack, StackConfig};

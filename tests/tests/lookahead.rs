@@ -1,7 +1,7 @@
 //! The look-ahead with the real SmolLM2 (fetched like every model): a feasible
 //! instruction is planned in full before anything moves, and one that names an object
 //! the table lacks is refused. Sentences from our own tune suite, not the dev suite.
-use sayzen::plan_cli::PlannerArgs;
+use sayzen::cmd::PlannerArgs;
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::{look_ahead_state, LookaheadConfig};
 use sayzen_planner::prompt::{self, PREAMBLE};

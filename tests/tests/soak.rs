@@ -1,18 +1,18 @@
 //! A soak: instructions back to back against sim, skills and planner processes, the scene
 //! reset before each; the resident memory and thread count of every actor process
 //! sampled after each instruction. `SAYZEN_SOAK=200` for the figure in
-//! docs/RELIABILITY.md (CI: 6); `SAYZEN_SOAK_CSV=FILE` writes the curve.
+//! docs/RELIABILITY.md (CI: 6); `SAYZEN_SOAK_CSV=FILE` writes the curve. It asserts
+//! that no process's resident memory grows by 10% or more after warm-up (the first fifth
+//! of the run), that threads do not grow, and that most instructions succeed.
 
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use sayzen::bus;
-use sayzen::net::{Role, ZenohArgs};
 use sayzen_schemas::{
     ActorStatus, EpisodeSpec, Header, InstructReply, Instruction, Keys, PlanEvent, PlanEventKind,
     PlanState, SceneSpec, WorldState,
 };
-use sayzen_tests::{free_port, sayzen_bin, temp_dir};
+use sayzen_tests::{free_port, hub, temp_dir, Procs};
 
 /// (resident kB, threads) of a process.
 fn mem(pid: u32) -> (u64, u64) {
@@ -30,17 +30,6 @@ fn mem(pid: u32) -> (u64, u64) {
 /// Instruction index, (resident kB, threads) per process, succeeded, seconds.
 type Row = (usize, Vec<(u64, u64)>, bool, f64);
 
-struct Kill(Vec<(String, Child)>);
-
-impl Drop for Kill {
-    fn drop(&mut self) {
-        for (_, c) in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
 #[test]
 fn instructions_back_to_back_do_not_grow_memory() {
     let n: usize = std::env::var("SAYZEN_SOAK")
@@ -50,20 +39,17 @@ fn instructions_back_to_back_do_not_grow_memory() {
     let dir = temp_dir("soak");
     let ep = format!("tcp/127.0.0.1:{}", free_port());
     let keys = Keys::new("bot").unwrap();
-    let mut procs = Kill(Vec::new());
+    let mut procs = Procs::default();
     for (name, args) in [
         ("sim", vec!["sim", "--speed", "10"]),
         ("skills", vec!["skills", "--experts"]),
         ("planner", vec!["planner", "--state", "none"]),
     ] {
-        let child = Command::new(sayzen_bin())
-            .args(&args)
-            .args(["-e", &ep, "-l", "tcp/127.0.0.1:0"])
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(dir.join(format!("{name}.log"))).unwrap())
-            .spawn()
-            .unwrap();
-        procs.0.push((name.to_string(), child));
+        let args: Vec<&str> = args
+            .into_iter()
+            .chain(["-e", ep.as_str(), "-l", "tcp/127.0.0.1:0"])
+            .collect();
+        procs.spawn(name, &args, &dir);
     }
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -71,10 +57,7 @@ fn instructions_back_to_back_do_not_grow_memory() {
         .unwrap();
     let mut rows: Vec<Row> = Vec::new();
     rt.block_on(async {
-        let hub = ZenohArgs::loopback(&[&ep], &[])
-            .open(Role::Member)
-            .await
-            .unwrap();
+        let hub = hub(&ep).await;
         let events = hub.declare_subscriber(keys.planner_events()).await.unwrap();
         let t = Instant::now();
         while bus::get::<ActorStatus>(&hub, &keys.actor_status("planner"), Duration::from_secs(1))
@@ -144,7 +127,7 @@ fn instructions_back_to_back_do_not_grow_memory() {
                     }
                 }
             };
-            let m: Vec<(u64, u64)> = procs.0.iter().map(|(_, c)| mem(c.id())).collect();
+            let m: Vec<(u64, u64)> = procs.0.iter().map(|p| mem(p.child.id())).collect();
             rows.push((
                 i,
                 m,
@@ -154,7 +137,7 @@ fn instructions_back_to_back_do_not_grow_memory() {
         }
         let _ = hub.close().await;
     });
-    let names: Vec<String> = procs.0.iter().map(|(n, _)| n.clone()).collect();
+    let names: Vec<String> = procs.0.iter().map(|p| p.name.clone()).collect();
     if let Ok(path) = std::env::var("SAYZEN_SOAK_CSV") {
         let mut csv = String::from("instruction,succeeded,seconds");
         for n in &names {
@@ -186,6 +169,13 @@ fn instructions_back_to_back_do_not_grow_memory() {
             b.1
         );
         assert!(b.0 > 0, "{name} was not sampled");
+        // Resident memory after warm-up may grow by less than a tenth.
+        assert!(
+            (b.0 as f64) < 1.10 * a.0 as f64,
+            "{name}: resident memory grew from {} kB to {} kB after warm-up",
+            a.0,
+            b.0
+        );
         assert!(
             b.1 <= a.1 + 2,
             "{name}: threads grew from {} to {}",

@@ -8,16 +8,18 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
+use sayzen_planner::plan_loop::PlanConfig;
 use sayzen_planner::suite::{Episode, EpisodeResult};
+use sayzen_schemas::vocab::{self, Predicate, SIM, SKILLS};
 use sayzen_schemas::{Keys, PlanStatus, SceneSpec, Stamper};
-use sayzen_sim::Predicate;
 use tokio::sync::watch;
 use zenoh::Session;
 
-use crate::cli::usage;
+use super::common::reset;
+use super::eval::judge;
+use super::exit::usage;
 use crate::net::{Role, ZenohArgs};
-use crate::plan_cli::{judge, reset};
-use crate::planner_actor::{run_plan, PlanRequest, PlannerConfig, SharedScorer, SKILLS};
+use crate::planner_actor::{run_plan, PlanRequest, SharedScorer};
 
 /// Robots with a live sim and every skill, by name.
 pub async fn find_stacks(session: &Session) -> Result<Vec<String>> {
@@ -42,7 +44,7 @@ pub async fn find_stacks(session: &Session) -> Result<Vec<String>> {
     Ok(actors
         .into_iter()
         .filter(|(_, a)| {
-            a.contains("sim") && SKILLS.iter().all(|s| a.contains(&format!("skills-{s}")))
+            a.contains(SIM) && SKILLS.iter().all(|s| a.contains(&vocab::skill_actor(s)))
         })
         .map(|(r, _)| r)
         .collect())
@@ -54,7 +56,7 @@ pub async fn run(
     episodes: &[Episode],
     scene_of: &(dyn Fn(&Episode) -> SceneSpec + Sync),
     scorer: &SharedScorer,
-    cfg: &PlannerConfig,
+    cfg: &PlanConfig,
     workers: usize,
 ) -> Result<Vec<EpisodeResult>> {
     let session = z.open(Role::Client).await?;

@@ -10,19 +10,20 @@
 //! (candle's tensors are immutable and shared, so a copy is cheap). Candidates that
 //! share "pick up the" pay for it once.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use candle_core::quantized::gguf_file;
 
 use crate::model::{Cache, Weights};
-use tokenizers::decoders::byte_level::ByteLevel as ByteLevelDecoder;
-use tokenizers::models::bpe::BPE;
-use tokenizers::pre_tokenizers::byte_level::ByteLevel;
-use tokenizers::pre_tokenizers::digits::Digits;
-use tokenizers::pre_tokenizers::sequence::Sequence;
-use tokenizers::pre_tokenizers::PreTokenizerWrapper;
-use tokenizers::{AddedToken, Tokenizer};
+use tokenizers::Tokenizer;
+
+mod scorer;
+mod tokenizer;
+mod trie;
+
+pub use scorer::StepScorer;
+pub use tokenizer::tokenizer_from_gguf;
+use trie::Trie;
 
 /// Why a model cannot be loaded or run.
 #[derive(Debug, thiserror::Error)]
@@ -78,88 +79,6 @@ pub struct CandidateLp {
     /// some candidate continues with there (the candidates' trie). Over all candidates
     /// these sum to 1.
     pub constrained: f64,
-}
-
-/// A byte-level BPE tokenizer from a GGUF's `tokenizer.ggml.*` metadata (`gpt2` model;
-/// the `smollm` pre-tokenizer: digits one by one, then GPT-2's split).
-pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, String> {
-    let md = |k: &str| {
-        content
-            .metadata
-            .get(k)
-            .ok_or_else(|| format!("no `{k}` in the metadata"))
-    };
-    let model = md("tokenizer.ggml.model")?
-        .to_string()
-        .map_err(|e| e.to_string())?;
-    if model != "gpt2" {
-        return Err(format!(
-            "tokenizer model `{model}` is not supported (byte-level BPE, `gpt2`, is)"
-        ));
-    }
-    let strings = |k: &str| -> Result<Vec<String>, String> {
-        md(k)?
-            .to_vec()
-            .map_err(|e| e.to_string())?
-            .iter()
-            .map(|v| v.to_string().cloned().map_err(|e| e.to_string()))
-            .collect()
-    };
-    let tokens = strings("tokenizer.ggml.tokens")?;
-    let merges: Vec<(String, String)> = strings("tokenizer.ggml.merges")?
-        .into_iter()
-        .map(|m| match m.split_once(' ') {
-            Some((a, b)) => Ok((a.to_string(), b.to_string())),
-            None => Err(format!("merge `{m}` is not two symbols")),
-        })
-        .collect::<Result<_, _>>()?;
-    let types: Vec<i32> = match content.metadata.get("tokenizer.ggml.token_type") {
-        Some(v) => v
-            .to_vec()
-            .map_err(|e| e.to_string())?
-            .iter()
-            .map(|t| t.to_i32().map_err(|e| e.to_string()))
-            .collect::<Result<_, _>>()?,
-        None => Vec::new(),
-    };
-    let vocab: ahash::AHashMap<String, u32> = tokens
-        .iter()
-        .enumerate()
-        .map(|(i, t)| (t.clone(), i as u32))
-        .collect();
-    let bpe = BPE::builder()
-        .vocab_and_merges(vocab, merges)
-        .build()
-        .map_err(|e| e.to_string())?;
-    let mut tok = Tokenizer::new(bpe);
-    let pre = match content
-        .metadata
-        .get("tokenizer.ggml.pre")
-        .and_then(|v| v.to_string().ok())
-        .map(|s| s.as_str())
-    {
-        Some("smollm") => Sequence::new(vec![
-            PreTokenizerWrapper::Digits(Digits::new(true)),
-            PreTokenizerWrapper::ByteLevel(ByteLevel::new(false, true, true)),
-        ]),
-        Some("gpt2") | Some("default") | None => {
-            Sequence::new(vec![PreTokenizerWrapper::ByteLevel(ByteLevel::new(
-                false, true, true,
-            ))])
-        }
-        Some(other) => return Err(format!("pre-tokenizer `{other}` is not supported")),
-    };
-    tok.with_pre_tokenizer(Some(pre));
-    tok.with_decoder(Some(ByteLevelDecoder::default()));
-    // Control tokens (type 3: `<|im_start|>` and the like) are matched whole.
-    let special: Vec<AddedToken> = tokens
-        .iter()
-        .zip(types.iter())
-        .filter(|(_, &t)| t == 3)
-        .map(|(s, _)| AddedToken::from(s.clone(), true))
-        .collect();
-    tok.add_special_tokens(special).map_err(|e| e.to_string())?;
-    Ok(tok)
 }
 
 /// A primed model: the KV cache after some tokens, and the distribution of the next.
@@ -475,158 +394,5 @@ impl Llm {
             return self.score_detailed(&state, candidates);
         }
         self.score_tree(&base.cache, head, None, candidates)
-    }
-}
-
-/// The candidates' tokens as a prefix tree: node 0 is the prefix.
-struct Trie {
-    children: Vec<BTreeMap<u32, usize>>,
-    parent: Vec<usize>,
-    token: Vec<u32>,
-    ends: Vec<usize>,
-}
-
-impl Trie {
-    fn new(candidates: &[Tokens]) -> Result<Trie, LlmError> {
-        let mut t = Trie {
-            children: vec![BTreeMap::new()],
-            parent: vec![0],
-            token: vec![0],
-            ends: Vec::with_capacity(candidates.len()),
-        };
-        for c in candidates {
-            if c.is_empty() {
-                return Err(LlmError::Tokenize("an empty candidate".into()));
-            }
-            let mut node = 0;
-            for &tok in c {
-                let next = t.children.len();
-                let child = *t.children[node].entry(tok).or_insert(next);
-                if child == next {
-                    t.children.push(BTreeMap::new());
-                    t.parent.push(node);
-                    t.token.push(tok);
-                }
-                node = child;
-            }
-            t.ends.push(node);
-        }
-        Ok(t)
-    }
-
-    /// Each candidate's scores, given the next-token distribution after each node that
-    /// has children.
-    fn walk<'a>(
-        &self,
-        candidates: &[Tokens],
-        dist: impl Fn(usize) -> &'a [f32],
-    ) -> Vec<CandidateLp> {
-        let n = self.children.len();
-        let (mut logprob, mut gap, mut constrained) = (vec![0f64; n], vec![0f64; n], vec![0f64; n]);
-        // Per parent: the model's best token, and the log of the mass of the tokens the
-        // candidates continue with.
-        let mut top = vec![f32::NEG_INFINITY; n];
-        let mut mass = vec![f64::NEG_INFINITY; n];
-        let lp_of = |d: &[f32], t: u32| d.get(t as usize).copied().unwrap_or(f32::NEG_INFINITY);
-        for p in 0..n {
-            if self.children[p].is_empty() {
-                continue;
-            }
-            let d = dist(p);
-            top[p] = d.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let lps: Vec<f64> = self.children[p]
-                .keys()
-                .map(|&t| lp_of(d, t) as f64)
-                .collect();
-            let m = lps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            mass[p] = m + lps.iter().map(|l| (l - m).exp()).sum::<f64>().ln();
-        }
-        // Node ids are in creation order: a parent is always scored before its child.
-        for k in 1..n {
-            let p = self.parent[k];
-            let lp = lp_of(dist(p), self.token[k]);
-            logprob[k] = logprob[p] + lp as f64;
-            gap[k] = gap[p].max((top[p] - lp) as f64);
-            constrained[k] = constrained[p] + lp as f64 - mass[p];
-        }
-        self.ends
-            .iter()
-            .zip(candidates)
-            .map(|(&n, c)| CandidateLp {
-                logprob: logprob[n],
-                tokens: c.len(),
-                worst_gap: gap[n],
-                constrained: constrained[n],
-            })
-            .collect()
-    }
-}
-
-/// The language model with the few-shot preamble run once and kept: what a planner
-/// holds for its life.
-pub struct StepScorer {
-    llm: Llm,
-    base: Primed,
-    /// The last few steps scored (prompt, candidates, scores), newest last: the closed
-    /// loop asks again what the look-ahead asked before the first step, and the answer
-    /// of the same model to the same tokens is the same.
-    recent: std::collections::VecDeque<(String, Vec<String>, Vec<CandidateLp>)>,
-}
-
-/// How many scored steps a [`StepScorer`] remembers.
-const RECENT: usize = 32;
-
-impl StepScorer {
-    /// Primes `llm` with `preamble`.
-    pub fn new(mut llm: Llm, preamble: &str) -> Result<StepScorer, LlmError> {
-        let tokens = llm.tokenize(preamble)?;
-        let base = llm.prime(&tokens)?;
-        Ok(StepScorer {
-            llm,
-            base,
-            recent: std::collections::VecDeque::new(),
-        })
-    }
-
-    /// The model.
-    pub fn llm(&self) -> &Llm {
-        &self.llm
-    }
-
-    /// The log-likelihood of each candidate text as the next step of `instruction` after
-    /// `history` (from memory when the same step was scored lately).
-    pub fn step(
-        &mut self,
-        instruction: &str,
-        history: &[String],
-        candidates: &[String],
-    ) -> Result<Vec<CandidateLp>, LlmError> {
-        let prefix = crate::prompt::step_prompt(instruction, history);
-        if let Some((_, _, lps)) = self
-            .recent
-            .iter()
-            .find(|(p, c, _)| *p == prefix && c.as_slice() == candidates)
-        {
-            return Ok(lps.clone());
-        }
-        let lps = self.score_uncached(&prefix, candidates)?;
-        if self.recent.len() == RECENT {
-            self.recent.pop_front();
-        }
-        self.recent
-            .push_back((prefix, candidates.to_vec(), lps.clone()));
-        Ok(lps)
-    }
-
-    fn score_uncached(
-        &mut self,
-        prefix: &str,
-        candidates: &[String],
-    ) -> Result<Vec<CandidateLp>, LlmError> {
-        let conts: Vec<String> = candidates
-            .iter()
-            .map(|c| crate::prompt::continuation(c))
-            .collect();
-        self.llm.score_texts(&self.base, prefix, &conts)
     }
 }

@@ -1,0 +1,73 @@
+//! The planner's scorer: the language model with the few-shot preamble run once, the
+//! step prompt built, and the last steps remembered.
+
+use super::{CandidateLp, Llm, LlmError, Primed};
+
+/// The language model with the few-shot preamble run once and kept: what a planner
+/// holds for its life.
+pub struct StepScorer {
+    llm: Llm,
+    base: Primed,
+    /// The last few steps scored (prompt, candidates, scores), newest last: the closed
+    /// loop asks again what the look-ahead asked before the first step, and the answer
+    /// of the same model to the same tokens is the same.
+    recent: std::collections::VecDeque<(String, Vec<String>, Vec<CandidateLp>)>,
+}
+
+/// How many scored steps a [`StepScorer`] remembers.
+const RECENT: usize = 32;
+
+impl StepScorer {
+    /// Primes `llm` with `preamble`.
+    pub fn new(mut llm: Llm, preamble: &str) -> Result<StepScorer, LlmError> {
+        let tokens = llm.tokenize(preamble)?;
+        let base = llm.prime(&tokens)?;
+        Ok(StepScorer {
+            llm,
+            base,
+            recent: std::collections::VecDeque::new(),
+        })
+    }
+
+    /// The model.
+    pub fn llm(&self) -> &Llm {
+        &self.llm
+    }
+
+    /// The log-likelihood of each candidate text as the next step of `instruction` after
+    /// `history` (from memory when the same step was scored lately).
+    pub fn step(
+        &mut self,
+        instruction: &str,
+        history: &[String],
+        candidates: &[String],
+    ) -> Result<Vec<CandidateLp>, LlmError> {
+        let prefix = crate::prompt::step_prompt(instruction, history);
+        if let Some((_, _, lps)) = self
+            .recent
+            .iter()
+            .find(|(p, c, _)| *p == prefix && c.as_slice() == candidates)
+        {
+            return Ok(lps.clone());
+        }
+        let lps = self.score_uncached(&prefix, candidates)?;
+        if self.recent.len() == RECENT {
+            self.recent.pop_front();
+        }
+        self.recent
+            .push_back((prefix, candidates.to_vec(), lps.clone()));
+        Ok(lps)
+    }
+
+    fn score_uncached(
+        &mut self,
+        prefix: &str,
+        candidates: &[String],
+    ) -> Result<Vec<CandidateLp>, LlmError> {
+        let conts: Vec<String> = candidates
+            .iter()
+            .map(|c| crate::prompt::continuation(c))
+            .collect();
+        self.llm.score_texts(&self.base, prefix, &conts)
+    }
+}

@@ -1,0 +1,583 @@
+//! One plan's whole closed loop as a sans-io state machine: it says what to do next
+//! ([`Request`]: describe the skills, read the state, look ahead, ask affordances, score
+//! these texts after this history, run this skill goal, let the world settle) and takes
+//! what came of it as an [`Input`]. Every decision of a plan is made here: the
+//! look-ahead run once before the first step, "done" ruled out until a step has
+//! succeeded, which skill runs a chosen text, retries, refusals, cancel, the success
+//! check at the end. Along the way it hands out [`Note`]s: the plan's status for the
+//! book and the events for `planner/events`.
+//!
+//! No clock, no network: the planner actor performs the requests (on zenoh, with the
+//! language model on its blocking pool) and feeds the answers back; the tests below feed
+//! them by hand.
+
+use sayzen_schemas::vocab::{Predicate, DONE, SKILLS};
+use sayzen_schemas::{
+    Header, Outcome, PlanEventKind, PlanState, PlanStatus, ScoredCandidate, ScoringInfo, SkillSpec,
+    WorldState,
+};
+
+use crate::llm::CandidateLp;
+use crate::lookahead::{look_ahead_state, Lookahead, LookaheadConfig};
+use crate::prompt::{self, Candidate};
+use crate::select::{self, candidate_inputs, rule_out_done, score_table, Plan, SelectConfig};
+
+/// How a planner plans.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanConfig {
+    /// SayCan selection.
+    pub select: SelectConfig,
+    /// The look-ahead before the first step (`None`: no look-ahead).
+    pub lookahead: Option<LookaheadConfig>,
+    /// Ask the skills' affordances (false: the language model alone, every affordance 1).
+    pub affordances: bool,
+    /// The model and settings, as `planner/events` reports them for `sayzen verify`.
+    pub scoring: ScoringInfo,
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        PlanConfig {
+            select: SelectConfig::default(),
+            lookahead: Some(LookaheadConfig::default()),
+            affordances: true,
+            scoring: ScoringInfo {
+                normalise: "trie".into(),
+                affordances: true,
+                choose: "descend".into(),
+                ..Default::default()
+            },
+        }
+    }
+}
+
+/// Checks an instruction as it arrives: its text (see [`prompt::check_instruction`]) and
+/// its success predicates. Returns the trimmed text and the parsed predicates.
+pub fn check_instruction(
+    text: &str,
+    success: &[String],
+) -> Result<(String, Vec<Predicate>), String> {
+    let text = prompt::check_instruction(text)?;
+    let preds = success
+        .iter()
+        .map(|p| Predicate::parse(p).map_err(|e| e.to_string()))
+        .collect::<Result<_, _>>()?;
+    Ok((text.to_string(), preds))
+}
+
+/// The look-ahead to run before the first step: everything it needs but the model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LookAheadJob {
+    /// The skills' specs.
+    pub skills: Vec<SkillSpec>,
+    /// The world now.
+    pub state: WorldState,
+    /// Whether to also ask about objects the table lacks.
+    pub absent: bool,
+    /// Its settings.
+    pub config: LookaheadConfig,
+}
+
+impl LookAheadJob {
+    /// Runs it with `score(history, texts)`, the language model's scores.
+    pub fn run<E>(
+        &self,
+        score: impl FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
+    ) -> Result<Lookahead, E> {
+        look_ahead_state(&self.skills, &self.state, self.absent, &self.config, score)
+    }
+}
+
+/// One skill's affordance question: these texts, in this order.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AffordanceAsk {
+    /// The skill.
+    pub skill: String,
+    /// The candidate texts it would run.
+    pub texts: Vec<String>,
+}
+
+/// A step to run as a skill goal.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GoalOrder {
+    /// Index of the step in the plan.
+    pub index: usize,
+    /// The skill that runs it.
+    pub skill: String,
+    /// The goal id, `<plan>-<index>`.
+    pub goal_id: String,
+    /// The skill text.
+    pub text: String,
+}
+
+/// What the actor is to do next.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Request {
+    /// Ask these skills to describe themselves: [`Input::Described`].
+    Describe(Vec<String>),
+    /// Read the world: [`Input::State`].
+    ReadState,
+    /// Run the look-ahead with the language model: [`Input::LookedAhead`].
+    LookAhead(Box<LookAheadJob>),
+    /// Ask each skill its affordances: [`Input::Affordances`], one list per ask.
+    Affordances(Vec<AffordanceAsk>),
+    /// Score `texts` after `history` with the language model: [`Input::Scores`].
+    Score {
+        /// The steps done so far.
+        history: Vec<String>,
+        /// The candidates.
+        texts: Vec<String>,
+    },
+    /// Send the goal: [`Input::GoalStarted`] once a skill took it, else
+    /// [`Input::GoalEnded`]; [`Input::Cancel`] if a user cancels meanwhile.
+    StartGoal(GoalOrder),
+    /// Wait for the started goal's result: [`Input::GoalEnded`], or [`Input::Cancel`].
+    AwaitGoal(GoalOrder),
+    /// Cancel the running goal, then [`Input::GoalEnded`] with [`Outcome::Cancelled`].
+    CancelGoal(GoalOrder),
+    /// Let the last placed block settle, then read the world: [`Input::FinalState`].
+    Settle,
+    /// The plan has ended; nothing more to do.
+    Finished(PlanStatus),
+}
+
+/// What came of a request, or a user's cancel.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Input {
+    /// The skills' specs, in the order asked.
+    Described(Vec<SkillSpec>),
+    /// The world.
+    State(WorldState),
+    /// The look-ahead's plan and verdict.
+    LookedAhead(Lookahead),
+    /// Each ask's affordances, in order.
+    Affordances(Vec<Vec<f64>>),
+    /// The language model's scores of the texts, in order.
+    Scores(Vec<CandidateLp>),
+    /// A skill instance took the goal.
+    GoalStarted {
+        /// Its session id.
+        instance: Option<String>,
+    },
+    /// The goal ended (or could not start).
+    GoalEnded {
+        /// How.
+        outcome: Outcome,
+        /// Why, when it did not end with a skill result.
+        reason: Option<String>,
+    },
+    /// The world after the plan's end.
+    FinalState(WorldState),
+    /// A user cancelled the plan.
+    Cancel,
+    /// Something the plan cannot go on after (a bus error, the sim gone).
+    Failed(String),
+}
+
+/// Something to pass on while the plan goes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Note {
+    /// The plan's status changed: keep it for `planner/plans/<plan>`.
+    Status(PlanStatus),
+    /// Publish this on `planner/events`.
+    Event(PlanEventKind),
+}
+
+/// The machine's answer to one input: notes to pass on, then the next request.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    /// In order.
+    pub notes: Vec<Note>,
+    /// What to do next.
+    pub next: Request,
+}
+
+/// An input that does not answer what was asked (or comes after the end).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("plan {plan} was waiting for {waiting}, not {got}")]
+pub struct WrongInput {
+    /// The plan.
+    pub plan: String,
+    /// What it asked for.
+    pub waiting: String,
+    /// What came.
+    pub got: String,
+}
+
+/// One plan's closed loop.
+#[derive(Clone, Debug)]
+pub struct PlanLoop {
+    plan_id: String,
+    instruction: String,
+    success: Vec<Predicate>,
+    cfg: PlanConfig,
+    plan: Plan,
+    skills: Vec<SkillSpec>,
+    /// The steps that succeeded, in order: what the language model is shown as done.
+    history: Vec<String>,
+    /// What the last table was scored after, and whether "done" was ruled out of it.
+    scored_after: (Vec<String>, bool),
+    looked_ahead: bool,
+    /// The candidates of the step being scored, and their affordances.
+    candidates: Vec<Candidate>,
+    affordance: Vec<f64>,
+    /// The candidates of the last scored step (which skill runs each).
+    last: Vec<Candidate>,
+    waiting: Request,
+}
+
+impl PlanLoop {
+    /// A plan for `instruction` (checked, see [`check_instruction`]) whose `success`
+    /// predicates are checked when it ends with "done"; returns it with its first
+    /// request.
+    pub fn new(
+        plan_id: &str,
+        instruction: &str,
+        success: Vec<Predicate>,
+        cfg: PlanConfig,
+    ) -> (PlanLoop, Request) {
+        let (plan, _) = Plan::new(cfg.select.clone());
+        let first = Request::Describe(SKILLS.iter().map(|s| s.to_string()).collect());
+        let me = PlanLoop {
+            plan_id: plan_id.to_string(),
+            instruction: instruction.to_string(),
+            success,
+            cfg,
+            plan,
+            skills: Vec::new(),
+            history: Vec::new(),
+            scored_after: (Vec::new(), false),
+            looked_ahead: false,
+            candidates: Vec::new(),
+            affordance: Vec::new(),
+            last: Vec::new(),
+            waiting: first.clone(),
+        };
+        (me, first)
+    }
+
+    /// The plan's id.
+    pub fn plan_id(&self) -> &str {
+        &self.plan_id
+    }
+
+    /// The plan's status now.
+    pub fn status(&self, state: PlanState) -> PlanStatus {
+        PlanStatus {
+            header: Header::new("planner"),
+            plan_id: self.plan_id.clone(),
+            instruction: self.instruction.clone(),
+            state,
+            steps: self.plan.steps().to_vec(),
+        }
+    }
+
+    /// Whether the plan has ended.
+    pub fn is_finished(&self) -> bool {
+        matches!(self.waiting, Request::Finished(_))
+    }
+
+    /// Takes what came of the last request (or a cancel); says what to do next. An
+    /// input that does not answer the request changes nothing and is an error.
+    pub fn handle(&mut self, input: Input) -> Result<Step, WrongInput> {
+        let mut notes = Vec::new();
+        let next = match (input, self.waiting.clone()) {
+            (_, Request::Finished(_)) => return Err(self.wrong("anything")),
+            // Too late to cancel: the goal is being cancelled, or the plan has ended
+            // and only its check is left.
+            (Input::Cancel, Request::CancelGoal(_) | Request::Settle) => {
+                return Err(self.wrong("a cancel"))
+            }
+            (Input::Failed(reason), _) => self.end(PlanState::Failed { reason }, &mut notes),
+            (Input::Cancel, Request::StartGoal(g) | Request::AwaitGoal(g)) => {
+                Request::CancelGoal(g)
+            }
+            (Input::Cancel, _) => {
+                let cmd = self.plan.handle(select::Event::Cancel);
+                self.follow(cmd, &mut notes)
+            }
+            (Input::Described(specs), Request::Describe(_)) => {
+                self.skills = specs;
+                notes.push(Note::Status(self.status(PlanState::Planning)));
+                notes.push(Note::Event(PlanEventKind::PlanStarted {
+                    instruction: self.instruction.clone(),
+                    scoring: self.cfg.scoring.clone(),
+                }));
+                Request::ReadState
+            }
+            (Input::State(state), Request::ReadState) => self.on_state(state),
+            (Input::LookedAhead(ahead), Request::LookAhead(_)) => match ahead.refusal {
+                Some(reason) => {
+                    let cmd = self.plan.handle(select::Event::Refuse(reason));
+                    self.follow(cmd, &mut notes)
+                }
+                None => self.ask_affordances(),
+            },
+            (Input::Affordances(values), Request::Affordances(asks)) => {
+                match self.scatter(&asks, values) {
+                    Ok(()) => self.ask_scores(),
+                    Err(reason) => self.end(PlanState::Failed { reason }, &mut notes),
+                }
+            }
+            (Input::Scores(lp), Request::Score { .. }) => self.on_scores(&lp, &mut notes),
+            (Input::GoalStarted { instance }, Request::StartGoal(g)) => {
+                notes.push(Note::Event(PlanEventKind::StepStarted {
+                    index: g.index,
+                    goal_id: g.goal_id.clone(),
+                    instance,
+                }));
+                Request::AwaitGoal(g)
+            }
+            (
+                Input::GoalEnded { outcome, reason },
+                Request::StartGoal(g) | Request::AwaitGoal(g) | Request::CancelGoal(g),
+            ) => {
+                notes.push(Note::Event(PlanEventKind::StepFinished {
+                    index: g.index,
+                    outcome,
+                    reason,
+                }));
+                if outcome == Outcome::Succeeded {
+                    self.history.push(g.text);
+                }
+                let cmd = self.plan.handle(select::Event::StepFinished(outcome));
+                self.follow(cmd, &mut notes)
+            }
+            (Input::FinalState(world), Request::Settle) => {
+                let unmet: Vec<String> = self
+                    .success
+                    .iter()
+                    .filter(|p| !p.holds(&world))
+                    .map(|p| p.to_string())
+                    .collect();
+                let state = if unmet.is_empty() {
+                    PlanState::Succeeded
+                } else {
+                    PlanState::Failed {
+                        reason: format!(
+                            "the plan ended with done, but {} does not hold",
+                            unmet.join(", ")
+                        ),
+                    }
+                };
+                self.end(state, &mut notes)
+            }
+            (input, _) => return Err(self.wrong(input_name(&input))),
+        };
+        self.waiting = next.clone();
+        Ok(Step { notes, next })
+    }
+
+    fn wrong(&self, got: &str) -> WrongInput {
+        WrongInput {
+            plan: self.plan_id.clone(),
+            waiting: request_name(&self.waiting).to_string(),
+            got: got.to_string(),
+        }
+    }
+
+    /// The world of a new step: its candidates; the look-ahead first, once.
+    fn on_state(&mut self, state: WorldState) -> Request {
+        self.candidates = prompt::candidates(&self.skills, &state, false);
+        match &self.cfg.lookahead {
+            Some(la) if !self.looked_ahead => {
+                self.looked_ahead = true;
+                // The look-ahead also asks about objects the table lacks.
+                Request::LookAhead(Box::new(LookAheadJob {
+                    skills: self.skills.clone(),
+                    state,
+                    absent: la.refuse_absent < 1.0,
+                    config: la.clone(),
+                }))
+            }
+            _ => self.ask_affordances(),
+        }
+    }
+
+    /// Each skill is asked about the candidates it would run ("done" is always 1).
+    fn ask_affordances(&mut self) -> Request {
+        self.affordance = vec![1.0; self.candidates.len()];
+        if !self.cfg.affordances {
+            return self.ask_scores();
+        }
+        let asks: Vec<AffordanceAsk> = self
+            .skills
+            .iter()
+            .filter_map(|s| {
+                let texts: Vec<String> = self
+                    .candidates
+                    .iter()
+                    .filter(|c| c.skill == s.name)
+                    .map(|c| c.text.clone())
+                    .collect();
+                (!texts.is_empty()).then(|| AffordanceAsk {
+                    skill: s.name.clone(),
+                    texts,
+                })
+            })
+            .collect();
+        Request::Affordances(asks)
+    }
+
+    fn scatter(&mut self, asks: &[AffordanceAsk], values: Vec<Vec<f64>>) -> Result<(), String> {
+        if values.len() != asks.len() {
+            return Err(format!(
+                "{} affordance answers for {} skills",
+                values.len(),
+                asks.len()
+            ));
+        }
+        for (ask, vals) in asks.iter().zip(values) {
+            if vals.len() != ask.texts.len() {
+                return Err(format!(
+                    "skill {} answered {} affordances for {} candidates",
+                    ask.skill,
+                    vals.len(),
+                    ask.texts.len()
+                ));
+            }
+            let idx = (0..self.candidates.len()).filter(|&i| self.candidates[i].skill == ask.skill);
+            for (i, v) in idx.zip(vals) {
+                self.affordance[i] = v;
+            }
+        }
+        Ok(())
+    }
+
+    fn ask_scores(&self) -> Request {
+        Request::Score {
+            history: self.history.clone(),
+            texts: self.candidates.iter().map(|c| c.text.clone()).collect(),
+        }
+    }
+
+    /// The step's table: p_LLM × affordance; the selection chooses.
+    fn on_scores(&mut self, lp: &[CandidateLp], notes: &mut Vec<Note>) -> Request {
+        if lp.len() != self.candidates.len() {
+            let reason = format!(
+                "the language model scored {} of {} candidates",
+                lp.len(),
+                self.candidates.len()
+            );
+            return self.end(PlanState::Failed { reason }, notes);
+        }
+        let texts: Vec<String> = self.candidates.iter().map(|c| c.text.clone()).collect();
+        let mut inputs = candidate_inputs(texts, lp, &self.affordance);
+        // Once the look-ahead has let a plan go ahead, "done" is no step until one has
+        // succeeded (after a failed first pick the model sees the same prompt as before
+        // it, and ending there would achieve nothing).
+        let done_ruled_out = self.cfg.lookahead.is_some() && self.history.is_empty();
+        if done_ruled_out {
+            rule_out_done(&mut inputs);
+        }
+        self.scored_after = (self.history.clone(), done_ruled_out);
+        self.last = std::mem::take(&mut self.candidates);
+        let table: Vec<ScoredCandidate> = score_table(&inputs, self.cfg.select.normalise);
+        let cmd = self.plan.handle(select::Event::Scored(table));
+        self.follow(cmd, notes)
+    }
+
+    /// Carries out the selection's command.
+    fn follow(
+        &mut self,
+        cmd: Result<select::Command, select::WrongState>,
+        notes: &mut Vec<Note>,
+    ) -> Request {
+        let cmd = match cmd {
+            Ok(c) => c,
+            Err(e) => {
+                return self.end(
+                    PlanState::Failed {
+                        reason: e.to_string(),
+                    },
+                    notes,
+                )
+            }
+        };
+        match cmd {
+            select::Command::Score => Request::ReadState,
+            select::Command::Start { index, text } => {
+                notes.push(Note::Status(
+                    self.status(PlanState::Executing { step: index }),
+                ));
+                self.note_chosen(index, notes);
+                let Some(skill) = self.last.iter().find(|c| c.text == text) else {
+                    let reason = format!("no skill runs `{text}`");
+                    return self.end(PlanState::Failed { reason }, notes);
+                };
+                let goal_id = format!("{}-{index}", self.plan_id);
+                let order = GoalOrder {
+                    index,
+                    skill: skill.skill.clone(),
+                    goal_id: goal_id.clone(),
+                    text,
+                };
+                self.plan.set_goal(index, &goal_id);
+                Request::StartGoal(order)
+            }
+            select::Command::Finish(state) => {
+                let last = self.plan.steps().len().saturating_sub(1);
+                if self.plan.steps().last().is_some_and(|s| s.text == DONE) {
+                    self.note_chosen(last, notes);
+                }
+                if state == PlanState::Succeeded && !self.success.is_empty() {
+                    Request::Settle
+                } else {
+                    self.end(state, notes)
+                }
+            }
+        }
+    }
+
+    fn note_chosen(&self, index: usize, notes: &mut Vec<Note>) {
+        if let Some(step) = self.plan.steps().get(index) {
+            notes.push(Note::Event(PlanEventKind::StepChosen {
+                step: step.clone(),
+                history: self.scored_after.0.clone(),
+                done_ruled_out: self.scored_after.1,
+            }));
+        }
+    }
+
+    /// The end: the status first (a client that sees the event then asks for the status
+    /// must find the end), then the event.
+    fn end(&mut self, state: PlanState, notes: &mut Vec<Note>) -> Request {
+        let s = self.status(state.clone());
+        notes.push(Note::Status(s.clone()));
+        notes.push(Note::Event(PlanEventKind::PlanDone { state }));
+        Request::Finished(s)
+    }
+}
+
+fn request_name(r: &Request) -> &'static str {
+    match r {
+        Request::Describe(_) => "the skills' specs",
+        Request::ReadState => "the world state",
+        Request::LookAhead(_) => "the look-ahead",
+        Request::Affordances(_) => "affordances",
+        Request::Score { .. } => "language-model scores",
+        Request::StartGoal(_) => "a goal to start",
+        Request::AwaitGoal(_) => "a goal's result",
+        Request::CancelGoal(_) => "a cancelled goal",
+        Request::Settle => "the final world state",
+        Request::Finished(_) => "nothing (it has ended)",
+    }
+}
+
+fn input_name(i: &Input) -> &'static str {
+    match i {
+        Input::Described(_) => "skill specs",
+        Input::State(_) => "a world state",
+        Input::LookedAhead(_) => "a look-ahead",
+        Input::Affordances(_) => "affordances",
+        Input::Scores(_) => "scores",
+        Input::GoalStarted { .. } => "a started goal",
+        Input::GoalEnded { .. } => "a goal's end",
+        Input::FinalState(_) => "a final world state",
+        Input::Cancel => "a cancel",
+        Input::Failed(_) => "a failure",
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,66 @@
+//! The sim's settings, as the sim runs with them and publishes them on `sim/episode`
+//! (what `sayzen verify` re-simulates from).
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// How the sim steps: control rate, physics substeps, step limits, camera.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq)]
+pub struct SimSettings {
+    /// Control ticks per second.
+    pub control_hz: f64,
+    /// Physics steps per control tick.
+    pub substeps: u32,
+    /// Largest end-effector step per tick: metres for x, y, z; radians for yaw.
+    pub max_step: [f64; 4],
+    /// Camera, or `None` for no images.
+    pub camera: Option<CameraSettings>,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        SimSettings {
+            control_hz: 10.0,
+            substeps: 24,
+            max_step: [0.05, 0.05, 0.05, 0.4],
+            camera: Some(CameraSettings::default()),
+        }
+    }
+}
+
+impl SimSettings {
+    /// The default settings with no camera (fast; for experts and tests).
+    pub fn without_camera() -> Self {
+        SimSettings {
+            camera: None,
+            ..SimSettings::default()
+        }
+    }
+}
+
+/// A pinhole camera looking at the table.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq)]
+pub struct CameraSettings {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Vertical field of view in degrees.
+    pub fov_y_deg: f64,
+    /// Eye position in the world.
+    pub eye: [f64; 3],
+    /// Point the camera looks at.
+    pub target: [f64; 3],
+}
+
+impl Default for CameraSettings {
+    fn default() -> Self {
+        CameraSettings {
+            width: 64,
+            height: 64,
+            fov_y_deg: 55.0,
+            eye: [0.0, 0.55, 0.62],
+            target: [0.0, -0.04, 0.0],
+        }
+    }
+}

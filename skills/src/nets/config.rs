@@ -1,0 +1,116 @@
+//! What a policy network is: its conditioning variant, its head, its shape. Serialised
+//! next to the weights (`<skill>-<variant>.json`).
+
+use serde::{Deserialize, Serialize};
+
+use crate::features::BINS;
+
+/// How the policy is conditioned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Variant {
+    /// FiLM layers on the instruction embedding.
+    Film,
+    /// Cross-attention: the instruction embedding queries the visual tokens.
+    Xattn,
+    /// FiLM on a one-hot skill id: no language.
+    Onehot,
+}
+
+impl Variant {
+    /// Parses `film`, `xattn`, `onehot`.
+    pub fn parse(s: &str) -> Option<Variant> {
+        match s {
+            "film" => Some(Variant::Film),
+            "xattn" => Some(Variant::Xattn),
+            "onehot" => Some(Variant::Onehot),
+            _ => None,
+        }
+    }
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Film => "film",
+            Variant::Xattn => "xattn",
+            Variant::Onehot => "onehot",
+        }
+    }
+}
+
+/// What the network's head predicts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Head {
+    /// The skill's next action: dx, dy, dz, dyaw bins, suction, terminate.
+    #[default]
+    Action,
+    /// One logit: will the skill succeed from here (the affordance)?
+    Value,
+}
+
+/// Starting sharpness of the keypoint softmax (added to a learned per-channel offset).
+pub const SOFTMAX_START: f64 = 10.0;
+
+/// Number of one-hot skill ids of the `onehot` variant.
+pub const SKILL_IDS: usize = 4;
+
+/// Shape of a policy network.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicyConfig {
+    /// Conditioning.
+    pub variant: Variant,
+    /// Image side in pixels (square).
+    pub side: usize,
+    /// Channels of the three conv blocks.
+    pub channels: [usize; 3],
+    /// Kernel sides of the three conv blocks (the first has stride 2, the others 1).
+    #[serde(default = "default_kernels")]
+    pub kernels: [usize; 3],
+    /// Width of the hidden layers.
+    pub hidden: usize,
+    /// Width of the conditioning vector (384 for language, [`SKILL_IDS`] for one-hot).
+    pub cond_dim: usize,
+    /// What the head predicts.
+    #[serde(default)]
+    pub head: Head,
+}
+
+fn default_kernels() -> [usize; 3] {
+    [5, 3, 3]
+}
+
+impl PolicyConfig {
+    /// The default network of `variant` for 64×64 images.
+    pub fn new(variant: Variant) -> PolicyConfig {
+        PolicyConfig {
+            variant,
+            side: 64,
+            channels: [16, 16, 16],
+            kernels: default_kernels(),
+            hidden: 256,
+            cond_dim: match variant {
+                Variant::Onehot => SKILL_IDS,
+                _ => crate::encoder::DIM,
+            },
+            head: Head::Action,
+        }
+    }
+
+    /// The value network (affordance) beside the policy of `variant`: the same trunk.
+    pub fn value(variant: Variant) -> PolicyConfig {
+        PolicyConfig {
+            head: Head::Value,
+            ..PolicyConfig::new(variant)
+        }
+    }
+
+    /// Width of the head's output: 4 × bins, then suction (2), then terminate (2); or
+    /// one logit for a value head.
+    pub fn outputs(&self) -> usize {
+        match self.head {
+            Head::Action => 4 * BINS + 4,
+            Head::Value => 1,
+        }
+    }
+}

@@ -1,0 +1,263 @@
+//! The skill policy: a small CNN over the RGB-D image plus proprioception, conditioned on
+//! the instruction, with an RT-1-style discretised action head.
+//!
+//! ```text
+//! image 4×64×64 + x, y ─ conv5×5/2 ─ FiLM ─ ReLU ─ conv1×1 ─ FiLM ─ ReLU ─ conv1×1 ─ FiLM
+//!   ─ spatial softmax over 32×32 (x, y per channel; channel 0 ≈ the instruction's object) ┐
+//! proprioception (7) ────────────────────┴ linear ─ FiLM ─ ReLU ─ linear ─ ReLU ─ head
+//! head: dx, dy, dz, dyaw × 256 bins; suction (off, on); terminate (no, yes)
+//! ```
+//!
+//! FiLM (Perez et al. 2018): per channel, `γ(c) · x + β(c)` with `γ = 1 + W_γ c`,
+//! `β = W_β c`, both projections zero at start, so an untrained layer is the identity.
+//! Variants behind [`Variant`]: `film` (conditioning `c` = the 384-d instruction
+//! embedding); `xattn` (no FiLM: the embedding is the query of a 4-head attention over
+//! the 32×32 visual tokens, whose attended features and expected positions join the
+//! head's input); `onehot` (FiLM on a one-hot skill id instead of language: the
+//! no-language baseline).
+//!
+//! Actions are discretised (256 bins per dimension, cross-entropy against a Gaussian-
+//! smoothed target, σ = 1.5 bins): the expert's actions are multi-modal near the end of
+//! a motion (saturated steps, then small corrections) and a classification head keeps
+//! the modes apart where a regression head would average them.
+
+use candle_core::{Module, Result, Tensor, D};
+use candle_nn::Linear;
+
+use super::config::{PolicyConfig, Variant, SOFTMAX_START};
+use super::film::Film;
+use super::layers::{conv, linear, pixel_grid, spatial_softmax};
+use super::xattn::CrossAttention;
+use crate::conv::Conv;
+use crate::features::{BINS, CHANNELS, PROPRIO};
+use crate::params::{Init, Params};
+
+/// Where the network thinks the instruction's object is.
+pub struct ObjectEstimate {
+    /// Expected image position (B, 2) in [-1, 1].
+    pub position: Tensor,
+    /// Log-probability of each cell of the map it is read from (B, H·W), row-major.
+    pub log_map: Tensor,
+}
+
+/// How the instruction enters the network: FiLM after every conv block and the first
+/// hidden layer (`film`, `onehot`), or a cross-attention over the visual tokens
+/// (`xattn`).
+enum Conditioning {
+    /// One FiLM per conv block, and one on the first hidden layer.
+    Film { convs: Vec<Film>, hidden: Film },
+    /// The instruction queries the last conv block's tokens.
+    CrossAttention(CrossAttention),
+}
+
+/// A policy network.
+pub struct Policy {
+    cfg: PolicyConfig,
+    convs: Vec<Conv>,
+    conditioning: Conditioning,
+    fc1: Linear,
+    fc2: Linear,
+    head: Linear,
+    grid: Tensor,
+    coords: Tensor,
+    temperature: Tensor,
+}
+
+/// What the head says, decoded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    /// Bins of dx, dy, dz, dyaw (the most likely).
+    pub bins: [usize; 4],
+    /// The expected bin of each (fractional).
+    pub expected: [f32; 4],
+    /// Probability that suction should be on.
+    pub suction: f32,
+    /// Probability that the skill is done.
+    pub terminate: f32,
+}
+
+impl Policy {
+    /// Builds the network of `cfg`, its parameters drawn from or read by `p`.
+    pub fn new(cfg: &PolicyConfig, p: &mut Params) -> Result<Policy> {
+        // Parameters are drawn in a fixed order (convs, FiLMs or attention, keypoint
+        // temperature, hidden layers): the same seed gives the same network.
+        let [c1, c2, c3] = cfg.channels;
+        let convs = vec![
+            conv(p, "conv1", CHANNELS + 2, c1, cfg.kernels[0], 2)?,
+            conv(p, "conv2", c1, c2, cfg.kernels[1], 1)?,
+            conv(p, "conv3", c2, c3, cfg.kernels[2], 1)?,
+        ];
+        let filmed = cfg.variant != Variant::Xattn;
+        let mut films = Vec::new();
+        if filmed {
+            for (i, c) in cfg.channels.iter().enumerate() {
+                films.push(Film::new(p, &format!("film{}", i + 1), cfg.cond_dim, *c)?);
+            }
+        }
+        let side = cfg.side / 2;
+        let mut features = 2 * c3 + PROPRIO;
+        let xattn = if filmed {
+            None
+        } else {
+            let (heads, dim) = (4, 16);
+            features += heads * (c3 + 2);
+            Some(CrossAttention::new(p, cfg.cond_dim, c3, heads, dim)?)
+        };
+        // Sharpness of the keypoint softmax, per channel, learned. It starts high: conv
+        // activations start small, and a near-uniform softmax gives every keypoint the
+        // image centre and almost no gradient.
+        // Learned in log space, so that it can grow by a large factor in a few hundred
+        // steps.
+        let temperature = (p
+            .get("keypoint_temperature", &[1, c3, 1], Init::Zeros)?
+            .exp()?
+            * SOFTMAX_START)?;
+        let fc1 = linear(p, "fc1", features, cfg.hidden)?;
+        let conditioning = match xattn {
+            Some(xa) => Conditioning::CrossAttention(xa),
+            None => Conditioning::Film {
+                convs: films,
+                hidden: Film::new(p, "film_fc", cfg.cond_dim, cfg.hidden)?,
+            },
+        };
+        let fc2 = linear(p, "fc2", cfg.hidden, cfg.hidden)?;
+        let head = linear(p, "head", cfg.hidden, cfg.outputs())?;
+        let grid = Tensor::from_vec(pixel_grid(side), (side * side, 2), p.device())?;
+        // CoordConv: two constant channels, x and y in [-1, 1], beside the image.
+        let s = cfg.side;
+        let mut xy = Vec::with_capacity(2 * s * s);
+        xy.extend((0..s * s).map(|i| ((i % s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
+        xy.extend((0..s * s).map(|i| ((i / s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
+        let coords = Tensor::from_vec(xy, (1, 2, s, s), p.device())?;
+        Ok(Policy {
+            cfg: cfg.clone(),
+            convs,
+            conditioning,
+            fc1,
+            fc2,
+            head,
+            grid,
+            coords,
+            temperature,
+        })
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &PolicyConfig {
+        &self.cfg
+    }
+
+    /// Logits (B, outputs) for images (B, 4, side, side), proprioception (B, 7) and
+    /// conditioning (B, cond_dim).
+    pub fn forward(&self, image: &Tensor, proprio: &Tensor, cond: &Tensor) -> Result<Tensor> {
+        Ok(self.forward_with_keypoints(image, proprio, cond)?.0)
+    }
+
+    /// Logits, and the network's own estimate (B, 2) of where the instruction's object is
+    /// in the image: the first keypoint of the spatial softmax (film, onehot) or the
+    /// expected position under the first attention head (xattn). Training pulls it
+    /// towards the object's true image position (an auxiliary loss, privileged
+    /// information used at training time only).
+    pub fn forward_with_keypoints(
+        &self,
+        image: &Tensor,
+        proprio: &Tensor,
+        cond: &Tensor,
+    ) -> Result<(Tensor, ObjectEstimate)> {
+        self.forward_parts(image, proprio, cond, None)
+    }
+
+    /// [`Policy::forward_with_keypoints`], with keypoint 0 replaced by `given` (B, 2)
+    /// when there is one: a diagnostic (the true object position in, to tell
+    /// perception errors from control errors), never used by a shipped skill.
+    pub fn forward_parts(
+        &self,
+        image: &Tensor,
+        proprio: &Tensor,
+        cond: &Tensor,
+        given: Option<&Tensor>,
+    ) -> Result<(Tensor, ObjectEstimate)> {
+        let b = image.dim(0)?;
+        let coords = self
+            .coords
+            .broadcast_as((b, 2, self.cfg.side, self.cfg.side))?;
+        let mut x = Tensor::cat(&[image, &coords], 1)?;
+        for (i, conv) in self.convs.iter().enumerate() {
+            x = conv.forward(&x)?;
+            if let Conditioning::Film { convs, .. } = &self.conditioning {
+                if let Some(f) = convs.get(i) {
+                    x = f.forward(&x, cond)?;
+                }
+            }
+            // No ReLU before the spatial softmax: a channel that is negative everywhere
+            // would be flat (its keypoint stuck at the image centre, with no gradient).
+            if i + 1 < self.convs.len() {
+                x = x.relu()?;
+            }
+        }
+        let (mut points, mut log_map) = spatial_softmax(&x, &self.grid, &self.temperature)?;
+        if let Some(g) = given {
+            let c = points.dim(1)?;
+            points = Tensor::cat(&[g, &points.narrow(1, 2, c - 2)?], 1)?;
+        }
+        let mut keypoint = points.narrow(1, 0, 2)?;
+        let mut feats = vec![points, proprio.clone()];
+        if let Conditioning::CrossAttention(xa) = &self.conditioning {
+            let (b, c, h, w) = x.dims4()?;
+            let tokens = x.reshape((b, c, h * w))?.transpose(1, 2)?.contiguous()?;
+            let (attended, head0) = xa.forward(&tokens, cond, &self.grid)?;
+            // Head 0's expected position: after its C attended features.
+            keypoint = attended.narrow(1, c, 2)?;
+            log_map = head0;
+            feats.push(attended);
+        }
+        let mut h = self.fc1.forward(&Tensor::cat(&feats, 1)?)?;
+        if let Conditioning::Film { hidden, .. } = &self.conditioning {
+            h = hidden.forward(&h, cond)?;
+        }
+        let h = self.fc2.forward(&h.relu()?)?.relu()?;
+        Ok((
+            self.head.forward(&h)?,
+            ObjectEstimate {
+                position: keypoint,
+                log_map,
+            },
+        ))
+    }
+
+    /// Decodes logits (B, outputs) into one decision per row.
+    pub fn decode(logits: &Tensor) -> Result<Vec<Decision>> {
+        let b = logits.dim(0)?;
+        let deltas = logits.narrow(1, 0, 4 * BINS)?.reshape((b, 4, BINS))?;
+        let bins = deltas.argmax(D::Minus1)?.to_vec2::<u32>()?;
+        let index = Tensor::arange(0f32, BINS as f32, logits.device())?;
+        let expected = candle_nn::ops::softmax_last_dim(&deltas.contiguous()?)?
+            .broadcast_mul(&index)?
+            .sum(D::Minus1)?
+            .to_vec2::<f32>()?;
+        let probs = |start: usize| -> Result<Vec<f32>> {
+            let p = candle_nn::ops::softmax_last_dim(&logits.narrow(1, start, 2)?.contiguous()?)?;
+            p.narrow(1, 1, 1)?.squeeze(1)?.to_vec1::<f32>()
+        };
+        let suction = probs(4 * BINS)?;
+        let terminate = probs(4 * BINS + 2)?;
+        Ok((0..b)
+            .map(|i| Decision {
+                bins: [
+                    bins[i][0] as usize,
+                    bins[i][1] as usize,
+                    bins[i][2] as usize,
+                    bins[i][3] as usize,
+                ],
+                expected: [
+                    expected[i][0],
+                    expected[i][1],
+                    expected[i][2],
+                    expected[i][3],
+                ],
+                suction: suction[i],
+                terminate: terminate[i],
+            })
+            .collect())
+    }
+}

@@ -1,0 +1,102 @@
+//! The value network (affordance) of a trained policy: rollouts of situations, training
+//! warm-started from the policy's trunk, and its quality on fresh situations of both
+//! colour sets.
+
+use std::time::Instant;
+
+use super::artifacts::{value_paths, write_calibration_png, write_network};
+use super::error::Result;
+use super::stages::{value_samples, EVAL_SEED};
+use super::{Progress, TrainSpec, ValueReport};
+use crate::data::Colours;
+use crate::encoder::Encoder;
+use crate::params::Params;
+use crate::policy::{Policy, PolicyConfig};
+use crate::runner::SkillPolicy;
+use crate::value::{self, ValueNet, ValueQuality, ValueSample};
+
+/// Trains and measures the value network of `spec` and writes it beside its policy in
+/// `dir`.
+pub fn run_value(
+    spec: &TrainSpec,
+    policy: &SkillPolicy,
+    policy_params: &Params,
+    encoder: &Encoder,
+    dir: &std::path::Path,
+    progress: Progress,
+) -> Result<ValueReport> {
+    let t0 = Instant::now();
+    let base = spec.seed.wrapping_mul(7_000_003) ^ 0x7a1e_0000;
+    let data = value_samples(
+        policy,
+        encoder,
+        spec,
+        Colours::Training,
+        base..base + spec.value_situations,
+        "value rollouts",
+        progress,
+    )?
+    .into_iter()
+    .filter(|s| spec.value_absent || s.case != value::Case::Absent)
+    .collect::<Vec<_>>();
+    let texts: Vec<Vec<f32>> = data
+        .iter()
+        .map(|s| encoder.embed(&s.text))
+        .collect::<std::result::Result<_, _>>()?;
+    let t_data = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let cfg = PolicyConfig::value(spec.variant);
+    let mut params = Params::warm(spec.value_train.seed, policy_params);
+    let net = Policy::new(&cfg, &mut params)?;
+    let steps = spec.value_train.steps as u64;
+    let curve = value::train_value(
+        &net,
+        params.vars(),
+        &data,
+        &|i| texts[i].clone(),
+        &spec.value_train,
+        &mut |step, _| {
+            if step % 10 == 0 {
+                progress("value training", step as u64, steps);
+            }
+        },
+    )?;
+    progress("value training", steps, steps);
+    let t_train = t1.elapsed().as_secs_f64();
+    let [weights, config, png] = value_paths(dir, spec.skill, spec.variant);
+    write_network(&params, spec.skill, &cfg, &weights, &config)?;
+
+    let t2 = Instant::now();
+    let net = ValueNet::new(net);
+    let mut measure = |colours: Colours, stage: &str| -> Result<ValueQuality> {
+        let seeds = EVAL_SEED + 7_000..EVAL_SEED + 7_000 + spec.value_eval;
+        let samples: Vec<ValueSample> =
+            value_samples(policy, encoder, spec, colours, seeds, stage, progress)?
+                .into_iter()
+                .filter(|s| s.first)
+                .collect();
+        let mut p = Vec::with_capacity(samples.len());
+        for s in &samples {
+            let c = encoder.embed(&s.text)?;
+            p.push(net.values(&s.frame, &[c])?[0]);
+        }
+        Ok(value::quality(&samples, &p))
+    };
+    let training = measure(Colours::Training, "value measure (training colours)")?;
+    let held_out = measure(Colours::HeldOut, "value measure (held-out colours)")?;
+    let t_eval = t2.elapsed().as_secs_f64();
+    write_calibration_png(&png, &training, &held_out)?;
+    Ok(ValueReport {
+        samples: data.len(),
+        situations: data.iter().filter(|s| s.first).count(),
+        positives: data.iter().filter(|s| s.label).count(),
+        seconds: [t_data, t_train, t_eval],
+        loss: curve
+            .chunks(10)
+            .map(|c| c.iter().sum::<f32>() / c.len() as f32)
+            .collect(),
+        training,
+        held_out,
+    })
+}
