@@ -11,6 +11,9 @@ use zenoh::qos::CongestionControl;
 use zenoh::query::Query;
 use zenoh::Session;
 
+/// How long an actor or a client waits for one answer on the bus.
+pub const ASK: Duration = Duration::from_secs(10);
+
 /// Wall time in ns since the Unix epoch.
 pub fn now_ns() -> u64 {
     SystemTime::now()

@@ -11,10 +11,7 @@ use sayzen_schemas::{
 };
 use zenoh::Session;
 
-use crate::bus;
-
-/// How long a client waits for the planner to answer a query.
-pub const ASK: Duration = Duration::from_secs(5);
+use crate::bus::{self, ASK};
 
 /// A plan that shows no event for this long is given up on (a skill goal times out
 /// well before).

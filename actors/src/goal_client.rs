@@ -8,7 +8,7 @@ use anyhow::{bail, Result};
 use sayzen_schemas::vocab::{self, SIM};
 use sayzen_schemas::{GoalReply, Header, Keys, SkillGoal, SkillResult};
 
-use crate::bus::{self, Subscriber};
+use crate::bus::{self, Subscriber, ASK};
 
 /// Why a running goal ended without a result from its skill.
 #[derive(Debug, thiserror::Error)]
@@ -43,9 +43,6 @@ pub struct RunningGoal {
     skill_alive: Option<Subscriber>,
     sim_alive: Subscriber,
 }
-
-/// How long a skill's actor has to answer a goal.
-const ASK: Duration = Duration::from_secs(5);
 
 /// How long a skill has for one goal.
 const GOAL_TIMEOUT: Duration = Duration::from_secs(120);
@@ -96,7 +93,7 @@ pub async fn start_goal(
         .into_iter()
         .next();
     let goal = SkillGoal {
-        header: Header::new("planner"),
+        header: Header::new(vocab::PLANNER),
         goal_id: goal_id.clone(),
         plan_id: plan.into(),
         text: text.into(),

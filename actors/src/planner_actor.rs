@@ -27,12 +27,9 @@ use tokio::sync::{watch, Notify};
 use zenoh::query::Query;
 use zenoh::Session;
 
-use crate::bus::{self, now_ns, Counters};
+use crate::bus::{self, now_ns, Counters, ASK};
 use crate::goal_client::{start_goal, GoalLost, RunningGoal};
 use crate::plan_log::PlanLog;
-
-/// How long a planner waits for one bus answer.
-const ASK: Duration = Duration::from_secs(10);
 
 /// How long the last placed block is left to settle before the success check.
 const SETTLE: Duration = Duration::from_millis(500);

@@ -2,7 +2,7 @@
 //! `feedback` / `result` publications of DESIGN.md for one skill. A goal runs closed loop:
 //! every `sim/obs` it asks the driver for an action and publishes it on `sim/cmd`.
 //!
-//! A goal is driven by a [`Driver`]: the learned, language-conditioned policy of
+//! A goal is driven by a [`SkillDriver`]: the learned, language-conditioned policy of
 //! `sayzen_skills` (reads only `sim/obs`; `sayzen_skills::runner::goal_tick` decides each
 //! tick), or the scripted expert of `sayzen_sim::experts` (privileged state from
 //! `sim/state`). Which goals are taken is `sayzen_skills::runner::accept_goal`'s call.
@@ -36,7 +36,7 @@ const OBS_TIMEOUT: Duration = Duration::from_secs(3);
 
 /// What drives a skill's goals.
 #[derive(Clone)]
-pub enum Driver {
+pub enum SkillDriver {
     /// The scripted expert, reading privileged state.
     Expert,
     /// A learned policy conditioned on the goal's text.
@@ -60,7 +60,7 @@ struct SkillActor {
     /// `skills/<skill>`, the source of its messages.
     actor: String,
     spec: SkillSpec,
-    driver: Driver,
+    driver: SkillDriver,
     counters: Counters,
     running: Running,
     /// The latest observation, for the learned affordance (decoded when asked).
@@ -72,7 +72,7 @@ pub async fn run(
     session: Session,
     keys: Keys,
     skill: &'static str,
-    driver: Driver,
+    driver: SkillDriver,
     mut shutdown: watch::Receiver<bool>,
     ready: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> Result<()> {
@@ -85,7 +85,7 @@ pub async fn run(
     let name = vocab::skill_actor(skill);
     let status_q = bus::queryable(&session, keys.actor_status(&name)).await?;
     let _token = bus::alive_token(&session, &keys, &name).await?;
-    let learned_value = matches!(&driver, Driver::Learned { value: Some(_), .. });
+    let learned_value = matches!(&driver, SkillDriver::Learned { value: Some(_), .. });
     let obs_sub = match learned_value {
         true => Some(bus::subscriber(&session, keys.sim_obs()).await?),
         false => None,
@@ -136,7 +136,7 @@ impl SkillActor {
             return;
         };
         let values = match &self.driver {
-            Driver::Learned {
+            SkillDriver::Learned {
                 encoder,
                 value: Some(value),
                 ..
@@ -267,7 +267,7 @@ struct GoalRun {
     session: Session,
     keys: Keys,
     skill: &'static str,
-    driver: Driver,
+    driver: SkillDriver,
     goal: SkillGoal,
     task: Task,
 }
@@ -282,7 +282,7 @@ impl GoalRun {
         let mut expert = Expert::new(self.task.clone());
         // The learned policy's conditioning: the goal's text, embedded once.
         let cond = match &self.driver {
-            Driver::Learned {
+            SkillDriver::Learned {
                 policy, encoder, ..
             } => match encoder.embed(&self.goal.text) {
                 Ok(e) => Some(policy.condition(&self.task, &e)),
@@ -291,7 +291,7 @@ impl GoalRun {
                     return self.finish(Outcome::Failed, 0, why).await;
                 }
             },
-            Driver::Expert => None,
+            SkillDriver::Expert => None,
         };
         let mut ticks = 0u64;
         let (outcome, reason) = loop {
@@ -306,7 +306,7 @@ impl GoalRun {
                 );
             };
             let next = match (&self.driver, &cond) {
-                (Driver::Learned { policy, .. }, Some(cond)) => {
+                (SkillDriver::Learned { policy, .. }, Some(cond)) => {
                     let key = self.keys.sim_obs();
                     let obs = match decode::<Observation>(&key, &sample.payload().to_bytes()) {
                         Ok(o) => o,

@@ -12,7 +12,7 @@ use zenoh::Session;
 use crate::planner_actor::{self, PlannerConfig, SharedScorer};
 use crate::recorder_actor::{self, RecorderActorConfig};
 use crate::sim_actor::{self, SimActorConfig};
-use crate::skills_actor::{self, Driver};
+use crate::skills_actor::{self, SkillDriver};
 
 /// Where the skill actors' policies come from.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -31,9 +31,9 @@ pub enum SkillSource {
 
 impl SkillSource {
     /// The driver of each skill in `skills`, loading the encoder once.
-    pub fn drivers(&self, skills: &[&'static str]) -> Result<Vec<Driver>> {
+    pub fn drivers(&self, skills: &[&'static str]) -> Result<Vec<SkillDriver>> {
         match self {
-            SkillSource::Experts => Ok(skills.iter().map(|_| Driver::Expert).collect()),
+            SkillSource::Experts => Ok(skills.iter().map(|_| SkillDriver::Expert).collect()),
             SkillSource::Learned { dir, variant } => {
                 if skills.is_empty() {
                     return Ok(Vec::new());
@@ -60,7 +60,7 @@ impl SkillSource {
                         } else {
                             None
                         };
-                        Ok(Driver::Learned {
+                        Ok(SkillDriver::Learned {
                             policy: std::sync::Arc::new(policy),
                             encoder: encoder.clone(),
                             value,

@@ -51,19 +51,6 @@ pub fn interrupt(pid: u32) {
     }
 }
 
-/// Child processes killed (SIGKILL) and reaped when dropped, so a failing test leaves
-/// none behind.
-pub struct Children(pub Vec<Child>);
-
-impl Drop for Children {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
 /// A named actor process of a test.
 pub struct Proc {
     /// Its name in the test (and its log file's).
@@ -72,11 +59,27 @@ pub struct Proc {
     pub child: Child,
 }
 
-/// The actor processes of a test, killed (SIGKILL) and reaped when dropped.
+/// The processes of a test, killed (SIGKILL) and reaped when dropped, so that a failing
+/// test leaves none behind.
 #[derive(Default)]
 pub struct Procs(pub Vec<Proc>);
 
 impl Procs {
+    /// A guard of one process already started.
+    pub fn one(name: &str, child: Child) -> Procs {
+        let mut p = Procs::default();
+        p.adopt(name, child);
+        p
+    }
+
+    /// Keeps a process started elsewhere under `name`.
+    pub fn adopt(&mut self, name: &str, child: Child) {
+        self.0.push(Proc {
+            name: name.into(),
+            child,
+        });
+    }
+
     /// Starts `sayzen ARGS` as `name`, its stderr in `DIR/<name>.log`.
     pub fn spawn(&mut self, name: &str, args: &[&str], dir: &std::path::Path) {
         let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("a log file");

@@ -53,7 +53,10 @@ fn the_look_ahead_plans_what_it_can_and_refuses_absent_objects() {
         &["blue block", "green block", "blue bowl"],
     );
     let reason = refusal.unwrap_or_default();
-    assert!(reason.contains("not on the table"), "{steps:?}: {reason}");
+    assert!(
+        reason.starts_with("refused: there is no orange bowl on the table"),
+        "{steps:?}: {reason}"
+    );
 
     // Nothing a skill can do: "done" first.
     let (steps, refusal) = plan(&mut scorer, "tell me a joke", &["red bowl", "blue block"]);

@@ -4,16 +4,16 @@
 //! every namespace is deleted when the test ends, failed or not.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use sayzen_tests::{sayzen_bin, temp_dir};
+use sayzen_tests::{sayzen_bin, temp_dir, Procs};
 
 /// Namespaces made for one test: a hub with a bridge, and hosts `10.77.0.(i+1)/24`.
 struct Hosts {
     hub: String,
     hosts: Vec<String>,
-    children: Vec<Child>,
+    children: Procs,
 }
 
 fn ip(args: &[&str]) {
@@ -32,7 +32,7 @@ impl Hosts {
         let mut h = Hosts {
             hub: format!("{base}hub"),
             hosts: Vec::new(),
-            children: Vec::new(),
+            children: Procs::default(),
         };
         // A failure part-way still deletes what was made (Drop).
         ip(&["netns", "add", &h.hub]);
@@ -85,7 +85,7 @@ impl Hosts {
             .stderr(f)
             .spawn()
             .expect("start an actor in its namespace");
-        self.children.push(child);
+        self.children.adopt(&format!("host{host}"), child);
     }
 
     fn run(&self, host: usize, args: &[&str]) -> Output {
@@ -94,11 +94,12 @@ impl Hosts {
 
     /// Stops the actors gently (Ctrl-C), so that the recorder finishes its file.
     fn stop(&mut self) {
-        for c in &self.children {
-            sayzen_tests::interrupt(c.id());
+        for p in &self.children.0 {
+            sayzen_tests::interrupt(p.child.id());
         }
         let t = Instant::now();
-        for c in &mut self.children {
+        for p in &mut self.children.0 {
+            let c = &mut p.child;
             while t.elapsed() < Duration::from_secs(10) {
                 if let Ok(Some(_)) = c.try_wait() {
                     break;
@@ -111,10 +112,8 @@ impl Hosts {
 
 impl Drop for Hosts {
     fn drop(&mut self) {
-        for c in &mut self.children {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
+        // The processes first (dropping the guard kills them), then their namespaces.
+        drop(std::mem::take(&mut self.children));
         for ns in self.hosts.iter().chain([&self.hub]) {
             let _ = Command::new("ip").args(["netns", "del", ns]).status();
         }
@@ -240,7 +239,7 @@ fn an_instruction_runs_across_namespaces_through_a_router() {
                 .stderr(f)
                 .spawn()
                 .expect("start zenohd in its namespace");
-            h.children.push(child);
+            h.children.adopt("router", child);
         }
         None => {
             eprintln!("router: sayzen router (set SAYZEN_ZENOHD to use zenohd)");

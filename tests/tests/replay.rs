@@ -11,7 +11,7 @@ use futures_util::{SinkExt, StreamExt};
 use sayzen::bus;
 use sayzen::net::{Role, ZenohArgs};
 use sayzen_schemas::{Header, Keys, Observation, ReplayCommand, ReplayControl, ReplayStatus};
-use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir, Children};
+use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir, Procs};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
@@ -206,14 +206,17 @@ fn replay_control_pauses_seeks_and_resumes() {
     let rec = recording();
     rt().block_on(async {
         let ep = format!("tcp/127.0.0.1:{}", free_port());
-        let _child = Children(vec![Command::new(sayzen_bin())
-            .arg("replay")
-            .arg(rec)
-            .args(["--rate", "1", "--loop", "--json", "-l", &ep])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("replay")]);
+        let _child = Procs::one(
+            "replay",
+            Command::new(sayzen_bin())
+                .arg("replay")
+                .arg(rec)
+                .args(["--rate", "1", "--loop", "--json", "-l", &ep])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("replay"),
+        );
         let client = ZenohArgs::loopback(&[], &[&ep]);
         let session = {
             let t = Instant::now();
@@ -282,7 +285,8 @@ fn replay_viz_serves_foxglove_websocket() {
     let rec = recording();
     rt().block_on(async {
         let ws_port = free_port();
-        let _child = Children(vec![
+        let _child = Procs::one(
+            "replay",
             Command::new(sayzen_bin())
                 .arg("replay")
                 .arg(rec)
@@ -292,7 +296,8 @@ fn replay_viz_serves_foxglove_websocket() {
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
                 .spawn()
-                .expect("replay")]);
+                .expect("replay"),
+        );
         let mut req = format!("ws://127.0.0.1:{ws_port}").into_client_request().unwrap();
         req.headers_mut()
             .insert("sec-websocket-protocol", "foxglove.websocket.v1".parse().unwrap());

@@ -15,7 +15,7 @@ use sayzen::net::{Role, ZenohArgs};
 use sayzen_schemas::{
     encode, Action, ActorStatus, Header, Instruction, Keys, SkillGoal, WorldState,
 };
-use sayzen_tests::{free_port, sayzen_bin, temp_dir, Children};
+use sayzen_tests::{free_port, sayzen_bin, temp_dir, Procs};
 
 const NAMES: [&str; 7] = [
     "router", "sim", "skills", "planner", "recorder", "user", "intruder",
@@ -145,11 +145,11 @@ fn only_the_planner_commands_skills_and_only_skills_command_the_robot() {
             .expect("start zenohd"),
         None => spawn(&["router"], "router"),
     };
-    let mut actors = Children(vec![router]);
+    let mut actors = Procs::one("router", router);
     std::thread::sleep(Duration::from_millis(800));
-    actors.0.push(spawn(&["sim", "--speed", "2"], "sim"));
-    actors.0.push(spawn(&["skills", "--experts"], "skills"));
-    actors.0.push(spawn(&["planner"], "planner"));
+    actors.adopt("sim", spawn(&["sim", "--speed", "2"], "sim"));
+    actors.adopt("skills", spawn(&["skills", "--experts"], "skills"));
+    actors.adopt("planner", spawn(&["planner"], "planner"));
 
     let keys = Keys::new("bot").unwrap();
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -5,7 +5,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use sayzen_tests::{free_port, sayzen_bin, temp_dir, Children};
+use sayzen_tests::{free_port, sayzen_bin, temp_dir, Procs};
 
 const SUITE: &str = r#"{"id": "w-1", "category": "seen", "instruction": "put the red block in the green bowl", "scene": {"objects": ["red block", "blue block", "green bowl"], "seed": 5}, "success": ["in(red block, green bowl)"]}
 {"id": "w-2", "category": "seen", "instruction": "pick up the blue block", "scene": {"objects": ["blue block", "yellow block", "red bowl"], "seed": 6}, "success": ["held(blue block)"]}
@@ -33,7 +33,7 @@ fn eval_on_two_stacks_matches_eval_on_one() {
     let dir = temp_dir("workers");
     std::fs::write(dir.join("suite.jsonl"), SUITE).unwrap();
     let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let mut procs = Children(Vec::new());
+    let mut procs = Procs::default();
     for robot in ["w1", "w2"] {
         let listen = if robot == "w1" {
             ep.clone()
@@ -48,14 +48,13 @@ fn eval_on_two_stacks_matches_eval_on_one() {
             sim,
             vec!["skills", "--experts", "--robot", robot, "-e", &ep],
         ] {
-            procs.0.push(
-                Command::new(sayzen_bin())
-                    .args(&args)
-                    .stdout(Stdio::null())
-                    .stderr(Stdio::null())
-                    .spawn()
-                    .unwrap(),
-            );
+            let child = Command::new(sayzen_bin())
+                .args(&args)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap();
+            procs.adopt(args[0], child);
         }
         std::thread::sleep(Duration::from_millis(300));
     }

@@ -3,11 +3,14 @@
 //! how a plan's events print.
 
 use std::collections::BTreeMap;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::Result;
+use sayzen_planner::suite;
 use sayzen_schemas::vocab::{Predicate, SKILLS};
-use sayzen_schemas::{EpisodeSpec, Header, Keys, PlanEvent, PlanEventKind, SceneSpec, WorldState};
+use sayzen_schemas::{
+    EpisodeSpec, Header, Keys, PlanEvent, PlanEventKind, PlanStatus, SceneSpec, WorldState,
+};
 use sayzen_sim::SimConfig;
 
 use super::exit::{usage, EXIT_OK};
@@ -212,4 +215,32 @@ pub fn step_lines(status: &sayzen_schemas::PlanStatus) -> Vec<String> {
             None => format!("  {}. {} (not finished)", i + 1, s.text),
         })
         .collect()
+}
+
+/// Judges an episode whose plan ended with `status` on the world as it is now, and
+/// prints its line on stderr.
+pub async fn judge(
+    session: &zenoh::Session,
+    keys: &Keys,
+    ep: &suite::Episode,
+    status: &PlanStatus,
+    started: Instant,
+) -> Result<suite::EpisodeResult> {
+    let world: WorldState = bus::get(
+        session,
+        &keys.sim_state(),
+        std::time::Duration::from_secs(5),
+    )
+    .await?;
+    let r = ep.judge(status, &world, started.elapsed().as_secs_f64());
+    eprintln!(
+        "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
+        r.id,
+        r.planning_success,
+        r.execution_success,
+        r.seconds,
+        r.planned.join(", "),
+        r.end
+    );
+    Ok(r)
 }

@@ -6,12 +6,11 @@ use std::time::Instant;
 
 use anyhow::Result;
 use sayzen_planner::suite;
-use sayzen_schemas::{Keys, PlanStatus, SceneSpec, WorldState};
+use sayzen_schemas::{Keys, SceneSpec};
 
-use super::common::{check_speed, keys_of, reset, skill_source, HostStack};
+use super::common::{check_speed, judge, keys_of, reset, skill_source, HostStack};
 use super::exit::{usage, EXIT_OK};
 use super::planner_args::PlannerArgs;
-use crate::bus;
 use crate::client;
 use crate::net::ZenohArgs;
 use crate::planner_actor::{PlannerConfig, SharedScorer};
@@ -189,32 +188,4 @@ fn mode(cfg: &PlannerConfig) -> &'static str {
     } else {
         "llm only"
     }
-}
-
-/// Judges an episode whose plan ended with `status` on the world as it is now, and
-/// prints its line on stderr.
-pub async fn judge(
-    session: &zenoh::Session,
-    keys: &Keys,
-    ep: &suite::Episode,
-    status: &PlanStatus,
-    started: Instant,
-) -> Result<suite::EpisodeResult> {
-    let world: WorldState = bus::get(
-        session,
-        &keys.sim_state(),
-        std::time::Duration::from_secs(5),
-    )
-    .await?;
-    let r = ep.judge(status, &world, started.elapsed().as_secs_f64());
-    eprintln!(
-        "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
-        r.id,
-        r.planning_success,
-        r.execution_success,
-        r.seconds,
-        r.planned.join(", "),
-        r.end
-    );
-    Ok(r)
 }

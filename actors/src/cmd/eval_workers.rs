@@ -15,8 +15,7 @@ use sayzen_schemas::{Keys, PlanStatus, SceneSpec, Stamper};
 use tokio::sync::watch;
 use zenoh::Session;
 
-use super::common::reset;
-use super::eval::judge;
+use super::common::{judge, reset};
 use super::exit::usage;
 use crate::net::{Role, ZenohArgs};
 use crate::planner_actor::{run_plan, PlanRequest, SharedScorer};
@@ -84,7 +83,7 @@ pub async fn run(
             (session.clone(), queue.clone(), scorer.clone(), cfg.clone());
         tasks.spawn(async move {
             let keys = Keys::new(&robot).map_err(|e| anyhow!("{e}"))?;
-            let mut stamper = Stamper::new("planner");
+            let mut stamper = Stamper::new(vocab::PLANNER);
             let mut out = Vec::new();
             loop {
                 let next = queue.lock().ok().and_then(|mut q| q.pop_front());
