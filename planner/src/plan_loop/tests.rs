@@ -89,7 +89,7 @@ impl Drive {
 
     /// Answers specs, the world, a look-ahead that goes ahead and affordances of 1 until
     /// the plan asks for scores; returns the texts to score.
-    fn to_scores(&mut self, world: &WorldState) -> Vec<String> {
+    fn answer_until_scores(&mut self, world: &WorldState) -> Vec<String> {
         loop {
             let input = match &self.next {
                 Request::Describe(names) => {
@@ -114,7 +114,7 @@ impl Drive {
     /// Scores the next step with the model's preferences `prefs`; returns the request
     /// after it.
     fn choose(&mut self, world: &WorldState, prefs: &[&str]) -> &Request {
-        let texts = self.to_scores(world);
+        let texts = self.answer_until_scores(world);
         self.feed(Input::Scores(scores_for(&texts, prefs)))
     }
 
@@ -238,7 +238,7 @@ fn a_failed_step_is_scored_again_and_retried_within_the_budget() {
         reason: Some("the pick actor z1 that ran goal p1-0 is gone".into()),
     });
     assert_eq!(d.next, Request::ReadState);
-    let texts = d.to_scores(&world(false));
+    let texts = d.answer_until_scores(&world(false));
     // A failed step is no history, and "done" is still ruled out.
     let Request::Score { history, .. } = &d.next else {
         unreachable!()
@@ -357,7 +357,7 @@ fn inputs_that_answer_nothing_asked_change_nothing() {
     assert!(e.to_string().contains("the skills' specs"), "{e}");
     assert_eq!(d.next, before);
     // Affordances of the wrong length fail the plan with the skill named.
-    d.to_scores(&world(false));
+    d.answer_until_scores(&world(false));
     let mut d = Drive::new(PlanConfig::default(), &[]);
     d.feed(Input::Described(skill_specs(&SKILLS)));
     d.feed(Input::State(world(false)));

@@ -131,12 +131,15 @@ pub fn loss_curve(curve: &[LossPoint]) -> Vec<LossPoint> {
         .collect()
 }
 
+/// One curve of the loss plot: its label, the part of the loss, its colour.
+type LossPart = (&'static str, fn(&LossPoint) -> f32, [u8; 3]);
+
 /// Writes the loss curve as a PNG.
 pub fn write_loss_png(png: &Path, loss: &[LossPoint]) -> Result<()> {
     let pts = |f: fn(&LossPoint) -> f32| -> Vec<(f64, f64)> {
         loss.iter().map(|p| (p.step as f64, f(p) as f64)).collect()
     };
-    let parts: [(&str, fn(&LossPoint) -> f32, [u8; 3]); 6] = [
+    let parts: [LossPart; 6] = [
         ("total", |p| p.total, [20, 20, 20]),
         ("action", |p| p.action, [200, 40, 40]),
         ("suction", |p| p.suction, [40, 120, 200]),

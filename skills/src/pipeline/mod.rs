@@ -354,9 +354,11 @@ fn dagger_round(
         data.append(&episodes, 64);
     }
     let known = data.embeddings.len();
-    for t in data.texts[known..].to_vec() {
-        data.embeddings.push(encoder.embed(&t)?);
-    }
+    let new: Vec<Vec<f32>> = data.texts[known..]
+        .iter()
+        .map(|t| encoder.embed(t))
+        .collect::<std::result::Result<_, _>>()?;
+    data.embeddings.extend(new);
     let cfg = TrainConfig {
         steps: spec.dagger_steps,
         lr: spec.train.lr / 2.0,
