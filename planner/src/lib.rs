@@ -3,9 +3,11 @@
 //! ([`prompt`]), one step's selection ([`select`]), the look-ahead before the first step
 //! ([`lookahead`] on the [`symbolic`] table), a whole plan's closed loop as a sans-io
 //! state machine ([`plan_loop`]), the book of plans ([`book`]), evaluation suites
-//! ([`suite`]) and re-scoring recorded plans ([`rescore`]). Pure: no network, no clock.
+//! ([`suite`]), re-scoring recorded plans ([`rescore`]) and a generated plan corpus with
+//! gold plans for teaching the model ([`corpus`]). Pure: no network, no clock.
 
 pub mod book;
+pub mod corpus;
 pub mod llm;
 pub mod lookahead;
 pub mod model;

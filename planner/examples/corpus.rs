@@ -1,0 +1,34 @@
+//! Prints a generated plan corpus as JSON Lines (instruction, objects, gold plan,
+//! category), none of the given suites' sentences among them.
+//!
+//! `cargo run --release -p sayzen-planner --example corpus -- N train|held-out [SEED] [SUITE.jsonl …]`
+use std::collections::BTreeSet;
+
+use sayzen_planner::corpus::{generate, normalise, CorpusConfig, Split};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let usage = "usage: corpus N train|held-out [SEED] [SUITE.jsonl …]";
+    let examples: usize = args.get(1).ok_or(usage)?.parse()?;
+    let split = match args.get(2).map(String::as_str) {
+        Some("train") => Split::Train,
+        Some("held-out") => Split::HeldOut,
+        _ => return Err(usage.into()),
+    };
+    let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(0);
+    let mut exclude = BTreeSet::new();
+    for path in args.iter().skip(4) {
+        for ep in sayzen_planner::suite::load(path)? {
+            exclude.insert(normalise(&ep.instruction));
+        }
+    }
+    let cfg = CorpusConfig {
+        seed,
+        examples,
+        split,
+    };
+    for e in generate(&cfg, &exclude) {
+        println!("{}", serde_json::to_string(&e)?);
+    }
+    Ok(())
+}

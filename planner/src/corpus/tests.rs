@@ -1,0 +1,120 @@
+//! The corpus: seeded, split, solvable, and free of the evaluation suites' sentences.
+
+use std::collections::BTreeSet;
+
+use super::*;
+use crate::symbolic::Symbolic;
+
+fn corpus(seed: u64, examples: usize, split: Split) -> Vec<Example> {
+    let cfg = CorpusConfig {
+        seed,
+        examples,
+        split,
+    };
+    generate(&cfg, &BTreeSet::new())
+}
+
+/// The instructions of a suite file of this repository or of `../shared/`, normalised.
+fn suite_sentences(path: &str) -> BTreeSet<String> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let text = std::fs::read_to_string(root.join(path))
+        .unwrap_or_else(|e| panic!("{path}: {e} (the suite must be there)"));
+    crate::suite::parse(path, &text)
+        .expect("a suite")
+        .iter()
+        .map(|e| normalise(&e.instruction))
+        .collect()
+}
+
+#[test]
+fn the_same_seed_gives_the_same_corpus_and_every_kind_is_there() {
+    let a = corpus(3, 700, Split::Train);
+    assert_eq!(a.len(), 700);
+    assert_eq!(a, corpus(3, 700, Split::Train));
+    assert_ne!(a, corpus(4, 700, Split::Train));
+    for c in CATEGORIES {
+        let n = a.iter().filter(|e| e.category == c).count();
+        assert!(n > 50, "{c}: {n}");
+    }
+    let texts: BTreeSet<String> = a.iter().map(|e| normalise(&e.instruction)).collect();
+    assert_eq!(texts.len(), a.len(), "no two alike");
+}
+
+#[test]
+fn every_gold_plan_applies_and_makes_its_goal_true() {
+    for split in [Split::Train, Split::HeldOut] {
+        for e in corpus(11, 1400, split) {
+            assert_eq!(e.plan.last().map(String::as_str), Some(DONE), "{e:?}");
+            let mut table = Symbolic::new(&e.objects);
+            for step in &e.plan[..e.plan.len() - 1] {
+                table.apply(step).unwrap_or_else(|x| panic!("{e:?}: {x:?}"));
+            }
+            if e.category == "infeasible" {
+                assert_eq!(e.plan, [DONE], "{e:?}");
+            } else {
+                assert!(e.plan.len() >= 2, "{e:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn held_out_words_never_reach_training() {
+    let train = corpus(5, 3000, Split::Train);
+    let held = corpus(5, 3000, Split::HeldOut);
+    let all = |c: &[Example]| {
+        c.iter()
+            .map(|e| e.instruction.clone())
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let (train_text, held_text) = (all(&train), all(&held));
+    let mut checked = 0;
+    for (colour, _) in lexicon::THINGS {
+        for thing in lexicon::things(colour, Split::HeldOut) {
+            assert!(!train_text.contains(thing), "{thing} is held out");
+            checked += 1;
+        }
+    }
+    for zone in ["left", "right", "top", "bottom", "middle"] {
+        for w in lexicon::zone_words(zone, Split::HeldOut) {
+            assert!(!train_text.contains(w), "{w} is held out");
+            checked += 1;
+        }
+    }
+    assert!(checked > 20);
+    // The held-out corpus does use them.
+    assert!(lexicon::things("red", Split::HeldOut)
+        .iter()
+        .any(|t| held_text.contains(t)));
+    let things: usize = lexicon::THINGS.iter().map(|(_, t)| t.len()).sum();
+    assert!(things >= 60, "{things} things");
+}
+
+#[test]
+fn no_sentence_of_the_evaluation_suites_is_generated() {
+    let mut exclude = suite_sentences("../shared/suites/dev.jsonl");
+    exclude.extend(suite_sentences("suites/tune.jsonl"));
+    for split in [Split::Train, Split::HeldOut] {
+        let cfg = CorpusConfig {
+            seed: 0,
+            examples: 5000,
+            split,
+        };
+        let out = generate(&cfg, &exclude);
+        assert_eq!(out.len(), 5000);
+        for e in &out {
+            assert!(
+                !exclude.contains(&normalise(&e.instruction)),
+                "{}",
+                e.instruction
+            );
+        }
+    }
+    // Without the list the plainest sentences do come up: the exclusion is what keeps
+    // them out.
+    let plain = corpus(0, 5000, Split::Train);
+    assert!(plain
+        .iter()
+        .any(|e| exclude.contains(&normalise(&e.instruction))));
+}
