@@ -4,7 +4,9 @@
 //!   step with that reason, and the retry runs on the other live instance;
 //! - the recorder restarted: a new file, the other actors undisturbed;
 //! - the planner killed and restarted: finished and running plans' status kept;
-//! - the sim killed: the running plan fails with a reason, nothing hangs.
+//! - the sim killed: the running plan fails with a reason, nothing hangs;
+//! - a plan cancelled mid-step: its goal is cancelled at the skill, the plan ends
+//!   cancelled.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -12,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use sayzen::bus::{self, Subscriber};
 use sayzen_schemas::{
-    decode, ActorStatus, Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus,
-    RecorderStatus,
+    decode, ActorStatus, CancelRequest, Header, Keys, Outcome, PlanEvent, PlanEventKind, PlanState,
+    PlanStatus, RecorderStatus, SkillResult,
 };
 use sayzen_tests::{alive, free_port, hub, instruct, sayzen_bin, temp_dir, wait_for, Procs};
 use zenoh::Session;
@@ -321,6 +323,56 @@ fn a_killed_sim_fails_the_running_plan_cleanly() {
             .await
             .unwrap();
         assert_eq!(st.state, state);
+        let _ = s.hub.close().await;
+    });
+}
+
+#[test]
+fn a_plan_cancelled_mid_step_cancels_its_goal_and_ends_cancelled() {
+    run(async {
+        let mut s = Scenario::new("faults-cancel").await;
+        s.start("none").await;
+        let plan = s
+            .instruct("put the blue block in the green bowl", &[])
+            .await;
+        let goal = loop {
+            if let PlanEventKind::StepStarted { goal_id, .. } = s.next_event(&plan, 60).await.kind {
+                break goal_id;
+            }
+        };
+        let results = bus::subscriber(&s.hub, s.keys.skill_result("pick", &goal))
+            .await
+            .unwrap();
+        let cancel = CancelRequest {
+            header: Header::new("test"),
+            id: plan.clone(),
+        };
+        let key = s.keys.planner_cancel();
+        let _: CancelRequest = bus::request(&s.hub, &key, &cancel, Duration::from_secs(10))
+            .await
+            .expect("the planner takes the cancel");
+        let mut step_end = None;
+        let state = loop {
+            match s.next_event(&plan, 30).await.kind {
+                PlanEventKind::StepFinished { outcome, .. } => step_end = Some(outcome),
+                PlanEventKind::PlanDone { state } => break state,
+                _ => {}
+            }
+        };
+        assert_eq!(step_end, Some(Outcome::Cancelled));
+        assert_eq!(state, PlanState::Cancelled);
+        // The skill stopped the goal, and says so.
+        let sample = tokio::time::timeout(Duration::from_secs(10), results.recv_async())
+            .await
+            .expect("the pick's result within 10 s")
+            .unwrap();
+        let r: SkillResult =
+            decode(sample.key_expr().as_str(), &sample.payload().to_bytes()).unwrap();
+        assert_eq!(r.outcome, Outcome::Cancelled, "{r:?}");
+        let st: PlanStatus = bus::get(&s.hub, &s.keys.planner_plan(&plan), Duration::from_secs(5))
+            .await
+            .unwrap();
+        assert_eq!(st.state, PlanState::Cancelled);
         let _ = s.hub.close().await;
     });
 }
