@@ -140,14 +140,37 @@ impl ZenohArgs {
     pub async fn open(&self, role: Role) -> Result<zenoh::Session> {
         let cfg = self.to_config(role)?;
         zenoh::open(cfg).await.map_err(|e| {
-            anyhow!("cannot open the zenoh session: {e} (is another sayzen already listening on the endpoint, or none running to connect to?)")
+            let why = without_source_location(&e.to_string());
+            anyhow!("cannot open the zenoh session: {why} (is another sayzen already listening on the endpoint, or none running to connect to?)")
         })
+    }
+}
+
+/// zenoh's error text without the source file and line it appends (`… at /root/.cargo/…
+/// /orchestrator.rs:447.`): a user reads what failed, not where in zenoh.
+fn without_source_location(text: &str) -> String {
+    match text.find(" at /") {
+        Some(i) if text[i..].contains(".rs:") => text[..i].trim_end().to_string(),
+        _ => text.to_string(),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zenoh_errors_lose_their_source_location() {
+        let e = "Unable to connect to any of [Single(tcp/127.0.0.1:7447)]!  at /root/.cargo/registry/src/zenoh-1.10.2/src/net/runtime/orchestrator.rs:447.";
+        assert_eq!(
+            without_source_location(e),
+            "Unable to connect to any of [Single(tcp/127.0.0.1:7447)]!"
+        );
+        assert_eq!(
+            without_source_location("no route at /dev/null"),
+            "no route at /dev/null"
+        );
+    }
 
     #[test]
     fn defaults_turn_multicast_off_and_use_loopback() {
