@@ -1,5 +1,7 @@
 //! Prints a generated plan corpus as JSON Lines (instruction, objects, gold plan,
-//! category), none of the given suites' sentences among them.
+//! success predicates, category), none of the given suites' sentences among them; with
+//! `SAYZEN_CORPUS_SUITE=1` as an evaluation suite (what `sayzen eval` and the probe
+//! example read).
 //!
 //! `cargo run --release -p sayzen-planner --example corpus -- N train|held-out [SEED] [SUITE.jsonl …]`
 use std::collections::BTreeSet;
@@ -27,8 +29,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         examples,
         split,
     };
-    for e in generate(&cfg, &exclude) {
-        println!("{}", serde_json::to_string(&e)?);
+    let as_suite = std::env::var_os("SAYZEN_CORPUS_SUITE").is_some();
+    for (i, e) in generate(&cfg, &exclude).iter().enumerate() {
+        if as_suite {
+            let id = format!("{}-{i:04}", e.category);
+            println!("{}", e.suite_line(&id, seed.wrapping_add(i as u64)));
+        } else {
+            println!("{}", serde_json::to_string(e)?);
+        }
     }
     Ok(())
 }

@@ -36,7 +36,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         _ => PREAMBLE.to_string(),
     };
     let mut scorer = StepScorer::new(Llm::load(std::path::Path::new(model))?, &preamble)?;
-    let mut tally = std::collections::BTreeMap::<String, (u32, u32)>::new();
+    // Per category: right, episodes, feasible ones refused.
+    let mut tally = std::collections::BTreeMap::<String, (u32, u32, u32)>::new();
     // The skills' own templates, as the skill actors describe them.
     let skills = prompt::skill_specs(&["pick", "place"]);
     let cfg = LookaheadConfig {
@@ -63,6 +64,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             t.0 += u32::from(refused);
         } else {
             t.0 += u32::from(ok && !refused);
+            t.2 += u32::from(refused);
         }
         println!(
             "{:<22} {:<18} worst gap {worst:5.2} absent {absent_max:.3} plan ok {ok:<5} {:?}",
@@ -80,8 +82,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
-    for (c, (ok, n)) in &tally {
-        println!("{c:<18} {ok}/{n}");
+    for (c, (ok, n, false_refusals)) in &tally {
+        println!("{c:<18} {ok}/{n} right, {false_refusals} feasible refused");
     }
     Ok(())
 }

@@ -58,6 +58,9 @@ pub struct Example {
     /// The gold plan: skill texts, "done" last (only "done" for a request that cannot
     /// be done).
     pub plan: Vec<String>,
+    /// The predicates the instruction asks for (none for a request that cannot be
+    /// done).
+    pub success: Vec<String>,
     /// Its kind: `seen`, `paraphrase`, `category`, `multi-step`, `spatial`, `stack` or
     /// `infeasible`.
     pub category: &'static str,
@@ -73,6 +76,25 @@ pub const CATEGORIES: [&str; 7] = [
     "stack",
     "infeasible",
 ];
+
+impl Example {
+    /// The example as an evaluation-suite line (DESIGN.md's JSON Lines format): `id`,
+    /// `category`, `instruction`, `scene` (its objects, `seed`), `success`, and
+    /// `"expect": "refuse"` for a request that cannot be done.
+    pub fn suite_line(&self, id: &str, seed: u64) -> serde_json::Value {
+        let mut v = serde_json::json!({
+            "id": id,
+            "category": self.category,
+            "instruction": self.instruction,
+            "scene": {"objects": self.objects, "seed": seed},
+            "success": self.success,
+        });
+        if self.plan.len() == 1 {
+            v["expect"] = "refuse".into();
+        }
+        v
+    }
+}
 
 /// A sentence as compared with an exclusion list: lower case, single spaces, no
 /// surrounding punctuation.
@@ -122,10 +144,12 @@ pub fn generate(cfg: &CorpusConfig, exclude: &BTreeSet<String>) -> Vec<Example> 
         if exclude.contains(&key) || !seen.insert(key) {
             continue;
         }
+        let success = goals.iter().flatten().map(|g| g.to_string()).collect();
         out.push(Example {
             instruction: text,
             objects: table.objects.clone(),
             plan,
+            success,
             category,
         });
     }

@@ -51,9 +51,21 @@ fn every_gold_plan_applies_and_makes_its_goal_true() {
             }
             if e.category == "infeasible" {
                 assert_eq!(e.plan, [DONE], "{e:?}");
+                assert!(e.success.is_empty());
             } else {
                 assert!(e.plan.len() >= 2, "{e:?}");
+                for p in &e.success {
+                    let p = Predicate::parse(p).unwrap();
+                    assert!(table.holds(&p), "{e:?}: {p}");
+                }
             }
+            // As a suite line it reads back as an episode that the plan solves.
+            let line = e.suite_line("x", 1).to_string();
+            let ep = &crate::suite::parse("corpus", &line).unwrap()[0];
+            assert!(
+                ep.planning_success(&e.plan, e.category == "infeasible"),
+                "{line}"
+            );
         }
     }
 }
