@@ -257,6 +257,30 @@ pub async fn subscriber(session: &Session, key: String) -> Result<Subscriber> {
         .map_err(|e| anyhow!("declare subscriber {key}: {e}"))
 }
 
+/// The key expressions of the live liveliness tokens matching `pattern`, sorted, each
+/// once.
+pub async fn live_tokens(
+    session: &Session,
+    pattern: &str,
+    timeout: Duration,
+) -> Result<Vec<String>> {
+    let replies = session
+        .liveliness()
+        .get(pattern)
+        .timeout(timeout)
+        .await
+        .map_err(|e| anyhow!("liveliness {pattern}: {e}"))?;
+    let mut out = Vec::new();
+    while let Ok(r) = replies.recv_async().await {
+        if let Ok(s) = r.result() {
+            out.push(s.key_expr().as_str().to_string());
+        }
+    }
+    out.sort();
+    out.dedup();
+    Ok(out)
+}
+
 /// Declares the liveliness token `alive/<actor>/<session id>` of an actor: it vanishes
 /// when the actor's session does.
 pub async fn alive_token(

@@ -49,20 +49,11 @@ const GOAL_TIMEOUT: Duration = Duration::from_secs(120);
 
 /// The instance ids (last key chunk) of the liveliness tokens matching `pattern`, sorted.
 async fn live_instances(session: &zenoh::Session, pattern: &str) -> Result<Vec<String>> {
-    let replies = session
-        .liveliness()
-        .get(pattern)
-        .timeout(Duration::from_secs(2))
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut out = Vec::new();
-    while let Ok(r) = replies.recv_async().await {
-        if let Ok(s) = r.result() {
-            if let Some(last) = s.key_expr().as_str().rsplit('/').next() {
-                out.push(last.to_string());
-            }
-        }
-    }
+    let tokens = bus::live_tokens(session, pattern, Duration::from_secs(2)).await?;
+    let mut out: Vec<String> = tokens
+        .iter()
+        .filter_map(|k| k.rsplit('/').next().map(str::to_string))
+        .collect();
     out.sort();
     out.dedup();
     Ok(out)
@@ -79,7 +70,7 @@ pub async fn start_goal(
     text: &str,
 ) -> Result<RunningGoal> {
     let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
-    let goal_id = format!("{plan}-{k}");
+    let goal_id = vocab::goal_id(plan, k);
     let results = bus::subscriber(session, keys.skill_result(skill, &goal_id)).await?;
     let sim_alive = session
         .liveliness()

@@ -11,7 +11,7 @@
 //! language model on its blocking pool) and feeds the answers back; the tests below feed
 //! them by hand.
 
-use sayzen_schemas::vocab::{Predicate, DONE, SKILLS};
+use sayzen_schemas::vocab::{self, Predicate, DONE, SKILLS};
 use sayzen_schemas::{
     Header, Outcome, PlanEventKind, PlanState, PlanStatus, ScoredCandidate, ScoringInfo, SkillSpec,
     WorldState,
@@ -505,7 +505,7 @@ impl PlanLoop {
                     let reason = format!("no skill runs `{text}`");
                     return self.end(PlanState::Failed { reason }, notes);
                 };
-                let goal_id = format!("{}-{index}", self.plan_id);
+                let goal_id = vocab::goal_id(&self.plan_id, index);
                 let order = GoalOrder {
                     index,
                     skill: skill.skill.clone(),

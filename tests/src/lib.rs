@@ -157,23 +157,15 @@ pub async fn wait_for<T>(what: &str, secs: u64, mut f: impl AsyncFnMut() -> Opti
 
 /// Session ids of the live actors under `alive/<actor>/*`, sorted.
 pub async fn alive(s: &zenoh::Session, keys: &sayzen_schemas::Keys, actor: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    if let Ok(r) = s
-        .liveliness()
-        .get(keys.alive(actor, "*"))
-        .timeout(std::time::Duration::from_secs(1))
+    let pattern = keys.alive(actor, "*");
+    let timeout = std::time::Duration::from_secs(1);
+    let tokens = sayzen::bus::live_tokens(s, &pattern, timeout)
         .await
-    {
-        while let Ok(reply) = r.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                if let Some(id) = sample.key_expr().as_str().rsplit('/').next() {
-                    out.push(id.to_string());
-                }
-            }
-        }
-    }
-    out.sort();
-    out
+        .unwrap_or_default();
+    tokens
+        .iter()
+        .filter_map(|k| k.rsplit('/').next().map(str::to_string))
+        .collect()
 }
 
 /// The hub session of a test: listening on `endpoint`, every actor process connects to

@@ -17,27 +17,21 @@ use zenoh::Session;
 
 use super::common::{judge, reset};
 use super::exit::usage;
+use crate::bus;
 use crate::net::{Role, ZenohArgs};
 use crate::planner_actor::{run_plan, PlanRequest, SharedScorer};
 
 /// Robots with a live sim and every skill, by name.
 pub async fn find_stacks(session: &Session) -> Result<Vec<String>> {
-    let replies = session
-        .liveliness()
-        .get("sayzen/*/alive/**")
-        .timeout(Duration::from_secs(2))
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
+    let tokens = bus::live_tokens(session, "sayzen/*/alive/**", Duration::from_secs(2)).await?;
     let mut actors: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
-    while let Ok(r) = replies.recv_async().await {
-        if let Ok(sample) = r.result() {
-            let parts: Vec<&str> = sample.key_expr().as_str().split('/').collect();
-            if let ["sayzen", robot, "alive", actor, _] = parts.as_slice() {
-                actors
-                    .entry(robot.to_string())
-                    .or_default()
-                    .insert(actor.to_string());
-            }
+    for key in &tokens {
+        let parts: Vec<&str> = key.split('/').collect();
+        if let ["sayzen", robot, "alive", actor, _] = parts.as_slice() {
+            actors
+                .entry(robot.to_string())
+                .or_default()
+                .insert(actor.to_string());
         }
     }
     Ok(actors

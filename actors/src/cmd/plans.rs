@@ -155,20 +155,13 @@ impl ActorsArgs {
     pub async fn run(self, z: &ZenohArgs) -> Result<u8> {
         let keys = keys_of(z)?;
         let session = z.open(Role::Client).await?;
-        let replies = session
-            .liveliness()
-            .get(keys.alive_all())
-            .timeout(Duration::from_secs(2))
-            .await
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        let mut alive = Vec::new();
-        while let Ok(reply) = replies.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                if let Some(rest) = keys.relative(sample.key_expr().as_str()) {
-                    alive.push(rest.trim_start_matches("alive/").to_string());
-                }
-            }
-        }
+        let tokens =
+            crate::bus::live_tokens(&session, &keys.alive_all(), Duration::from_secs(2)).await?;
+        let mut alive: Vec<String> = tokens
+            .iter()
+            .filter_map(|k| keys.relative(k))
+            .map(|rest| rest.trim_start_matches("alive/").to_string())
+            .collect();
         alive.sort();
         if self.json {
             let doc = serde_json::json!({ "actors": alive });

@@ -13,6 +13,11 @@ pub fn skill_actor(skill: &str) -> String {
     format!("skills-{skill}")
 }
 
+/// The id of step `index` of plan `plan` as a skill goal: `<plan>-<index>`.
+pub fn goal_id(plan: &str, index: usize) -> String {
+    format!("{plan}-{index}")
+}
+
 /// The skill an actor name hosts (`skills-pick` → `pick`); `None` for other actors.
 pub fn skill_of_actor(actor: &str) -> Option<&str> {
     actor.strip_prefix("skills-")

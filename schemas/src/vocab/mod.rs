@@ -13,7 +13,7 @@ mod predicates;
 mod settings;
 mod tasks;
 
-pub use actors::{skill_actor, skill_of_actor, PLANNER, RECORDER, SIM};
+pub use actors::{goal_id, skill_actor, skill_of_actor, PLANNER, RECORDER, SIM};
 pub use objects::{
     blocks, bowls, colour_of, kind_word, known_objects, parse_object, rgb, ObjectSpec, BLOCK_HALF,
     BOWL_BASE, BOWL_HEIGHT, BOWL_RADIUS, BOWL_WALL, COLORS, MAX_OBJECTS, WORK_HALF,
