@@ -158,7 +158,8 @@ impl Io<'_> {
             Request::LookAhead(job) => {
                 let instruction = self.instruction.to_string();
                 let ahead = with_scorer(self.scorer, move |s| {
-                    job.run(|h, t| s.step(&instruction, h, t))
+                    let scene = sayzen_planner::prompt::scene_of(&job.state);
+                    job.run(|h, t| s.step(&scene, &instruction, h, t))
                 })
                 .await;
                 if let Ok(a) = &ahead {
@@ -169,9 +170,11 @@ impl Io<'_> {
                 ahead.map(Input::LookedAhead)
             }
             Request::Affordances(asks) => self.affordances(&asks).await.map(Input::Affordances),
-            Request::Score { history, texts } => {
-                self.scores(history, texts).await.map(Input::Scores)
-            }
+            Request::Score {
+                scene,
+                history,
+                texts,
+            } => self.scores(scene, history, texts).await.map(Input::Scores),
             Request::StartGoal(g) => return self.start(&g).await,
             Request::AwaitGoal(g) => return self.wait(&g).await,
             Request::CancelGoal(g) => return self.cancel_goal(&g).await,
@@ -210,9 +213,17 @@ impl Io<'_> {
         Ok(out)
     }
 
-    async fn scores(&self, history: Vec<String>, texts: Vec<String>) -> Result<Vec<CandidateLp>> {
+    async fn scores(
+        &self,
+        scene: Vec<String>,
+        history: Vec<String>,
+        texts: Vec<String>,
+    ) -> Result<Vec<CandidateLp>> {
         let instruction = self.instruction.to_string();
-        with_scorer(self.scorer, move |s| s.step(&instruction, &history, &texts)).await
+        with_scorer(self.scorer, move |s| {
+            s.step(&scene, &instruction, &history, &texts)
+        })
+        .await
     }
 
     /// Sends the goal; a cancel while it is being sent is the machine's to decide.

@@ -3,14 +3,16 @@
 //! refusal threshold is chosen from.
 //!
 //! `cargo run --release -p sayzen-planner --example probe -- MODEL.gguf SUITE.jsonl [sum|mean|trie] [PREAMBLE.txt|-] [absent] [best|descend]`
+//! (with `SAYZEN_ADAPTER=FILE`: the model tuned by that adapter, in its prompt format)
 //!
 //! Each line gives the episode's largest share of probability on absent objects (with
 //! `absent`), whether the plan is right, and a tally per category (refusals: "done"
 //! first, or a share over the default threshold).
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::{look_ahead_state, LookaheadConfig};
-use sayzen_planner::prompt::{self, PREAMBLE};
+use sayzen_planner::prompt::{self, Format};
 use sayzen_planner::select::Normalise;
+use sayzen_planner::tune::Adapter;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -30,12 +32,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some("descend") => sayzen_planner::select::Choose::Descend,
         _ => sayzen_planner::select::Choose::Best,
     };
+    // A tuned model: `SAYZEN_ADAPTER=FILE` merges the adapter and prompts in its format.
+    let mut llm = Llm::load(std::path::Path::new(model))?;
+    let format = match std::env::var("SAYZEN_ADAPTER") {
+        Ok(path) => {
+            let adapter = Adapter::load(std::path::Path::new(&path))?;
+            llm.apply_adapter(&adapter)?;
+            Format::parse(&adapter.format).ok_or("the adapter's prompt format is unknown")?
+        }
+        Err(_) => Format::FewShot,
+    };
     // An optional preamble file in place of the shipped one, to compare prompts.
     let preamble = match args.get(4) {
         Some(path) if path != "-" => std::fs::read_to_string(path)?,
-        _ => PREAMBLE.to_string(),
+        _ => format.preamble().to_string(),
     };
-    let mut scorer = StepScorer::new(Llm::load(std::path::Path::new(model))?, &preamble)?;
+    let mut scorer = StepScorer::with_preamble(llm, format, &preamble)?;
     // Per category: right, episodes, feasible ones refused.
     let mut tally = std::collections::BTreeMap::<String, (u32, u32, u32)>::new();
     // The skills' own templates, as the skill actors describe them.
@@ -50,7 +62,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for ep in sayzen_planner::suite::load(suite)? {
         let state = sayzen_planner::suite::scene_state(&ep.scene.objects);
         let la = look_ahead_state(&skills, &state, absent, &cfg, |h, t| {
-            scorer.step(&ep.instruction, h, t)
+            scorer.step(&ep.scene.objects, &ep.instruction, h, t)
         })?;
         let chosen: Vec<String> = la.steps.iter().map(|s| s.text.clone()).collect();
         let worst = la.steps.iter().map(|s| s.lp.worst_gap).fold(0.0, f64::max);

@@ -4,7 +4,7 @@
 //! ([`lookahead`] on the [`symbolic`] table), a whole plan's closed loop as a sans-io
 //! state machine ([`plan_loop`]), the book of plans ([`book`]), evaluation suites
 //! ([`suite`]), re-scoring recorded plans ([`rescore`]) and a generated plan corpus with
-//! gold plans for teaching the model ([`corpus`]). Pure: no network, no clock.
+//! gold plans for teaching the model ([`corpus`]) and the adapter taught on it ([`tune`]). Pure: no network, no clock.
 
 pub mod book;
 pub mod corpus;
@@ -17,3 +17,4 @@ pub mod rescore;
 pub mod select;
 pub mod suite;
 pub mod symbolic;
+pub mod tune;

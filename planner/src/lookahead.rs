@@ -52,6 +52,23 @@ impl Default for LookaheadConfig {
     }
 }
 
+/// The absent-object threshold for a tuned model (`scene-1` prompt), chosen on the
+/// validation split of the generated corpus (docs/PLANNER.md).
+pub const TUNED_REFUSE_ABSENT: f64 = 0.5;
+
+impl LookaheadConfig {
+    /// These settings with the thresholds chosen for a model prompted in `format`.
+    pub fn for_format(self, format: crate::prompt::Format) -> LookaheadConfig {
+        match format {
+            crate::prompt::Format::FewShot => self,
+            crate::prompt::Format::Scene => LookaheadConfig {
+                refuse_absent: TUNED_REFUSE_ABSENT,
+                ..self
+            },
+        }
+    }
+}
+
 /// One step of the look-ahead.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AheadStep {

@@ -21,33 +21,33 @@ use candle_core::{DType, Device, Tensor, D};
 /// into one matrix (fewer, larger products: at a step's 30–100 rows the cost of a
 /// product is mostly its fixed overhead).
 #[derive(Clone, Debug)]
-struct Layer {
-    attn_norm: Tensor,
+pub(crate) struct Layer {
+    pub(crate) attn_norm: Tensor,
     /// Query (pre-scaled by 1/√head_dim), key and value projections side by side:
     /// `(d, (n_head + 2·n_kv)·head_dim)`.
-    wqkv: Tensor,
-    wo: Tensor,
-    ffn_norm: Tensor,
+    pub(crate) wqkv: Tensor,
+    pub(crate) wo: Tensor,
+    pub(crate) ffn_norm: Tensor,
     /// Gate and up projections side by side: `(d, 2·ffn)`.
-    gate_up: Tensor,
-    down: Tensor,
-    ffn: usize,
+    pub(crate) gate_up: Tensor,
+    pub(crate) down: Tensor,
+    pub(crate) ffn: usize,
 }
 
 /// The model's weights and shape.
 #[derive(Clone, Debug)]
 pub struct Weights {
-    embed: Tensor,
-    output: Tensor,
-    norm: Tensor,
-    layers: Vec<Layer>,
-    n_head: usize,
-    n_kv: usize,
-    head_dim: usize,
-    eps: f32,
-    neox: bool,
-    cos: Tensor,
-    sin: Tensor,
+    pub(crate) embed: Tensor,
+    pub(crate) output: Tensor,
+    pub(crate) norm: Tensor,
+    pub(crate) layers: Vec<Layer>,
+    pub(crate) n_head: usize,
+    pub(crate) n_kv: usize,
+    pub(crate) head_dim: usize,
+    pub(crate) eps: f32,
+    pub(crate) neox: bool,
+    pub(crate) cos: Tensor,
+    pub(crate) sin: Tensor,
     /// Positions the rotary tables cover.
     pub max_positions: usize,
     /// Vocabulary size.

@@ -123,6 +123,8 @@ pub enum Request {
     Affordances(Vec<AffordanceAsk>),
     /// Score `texts` after `history` with the language model: [`Input::Scores`].
     Score {
+        /// The table's objects ([`prompt::scene_of`]).
+        scene: Vec<String>,
         /// The steps done so far.
         history: Vec<String>,
         /// The candidates.
@@ -217,6 +219,8 @@ pub struct PlanLoop {
     history: Vec<String>,
     /// What the last table was scored after, and whether "done" was ruled out of it.
     scored_after: (Vec<String>, bool),
+    /// The table's objects, from the last state read.
+    scene: Vec<String>,
     looked_ahead: bool,
     /// The candidates of the step being scored, and their affordances.
     candidates: Vec<Candidate>,
@@ -247,6 +251,7 @@ impl PlanLoop {
             skills: Vec::new(),
             history: Vec::new(),
             scored_after: (Vec::new(), false),
+            scene: Vec::new(),
             looked_ahead: false,
             candidates: Vec::new(),
             affordance: Vec::new(),
@@ -379,6 +384,7 @@ impl PlanLoop {
     /// The world of a new step: its candidates; the look-ahead first, once.
     fn on_state(&mut self, state: WorldState) -> Request {
         self.candidates = prompt::candidates(&self.skills, &state, false);
+        self.scene = prompt::scene_of(&state);
         match &self.cfg.lookahead {
             Some(la) if !self.looked_ahead => {
                 self.looked_ahead = true;
@@ -446,6 +452,7 @@ impl PlanLoop {
 
     fn ask_scores(&self) -> Request {
         Request::Score {
+            scene: self.scene.clone(),
             history: self.history.clone(),
             texts: self.candidates.iter().map(|c| c.text.clone()).collect(),
         }
@@ -534,6 +541,7 @@ impl PlanLoop {
             notes.push(Note::Event(PlanEventKind::StepChosen {
                 step: step.clone(),
                 history: self.scored_after.0.clone(),
+                scene: self.scene.clone(),
                 done_ruled_out: self.scored_after.1,
             }));
         }

@@ -10,7 +10,7 @@
 //! candidate is scored as the continuation after "N." of the numbered step list, with a
 //! leading space (so the tokenizer splits prefix and candidate where the prompt does).
 
-use sayzen_schemas::vocab::{self, DONE};
+use sayzen_schemas::vocab::{self, Task, DONE};
 use sayzen_schemas::{ArgKind, ObjectKind, SkillSpec, WorldState};
 
 /// The few-shot preamble, run once and kept.
@@ -29,6 +29,78 @@ Robot: 1. pick up the teal block, 2. place it in the violet bowl, 3. pick up the
 Human: fly to the moon
 Robot: 1. done.
 ";
+
+/// The preamble of a tuned model: one line, no examples (the adapter was taught the
+/// format instead).
+pub const HEADER: &str =
+    "A robot arm on a table does one step at a time. Each step is one of its skills.\n";
+
+/// How the language model is prompted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// The base model: the few-shot [`PREAMBLE`], then the instruction and the steps.
+    FewShot,
+    /// A tuned model: the one-line [`HEADER`], then the table's objects
+    /// ([`scene_line`]), the instruction and the steps.
+    Scene,
+}
+
+impl Format {
+    /// The name an adapter records (`few-shot`, `scene-1`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::FewShot => "few-shot",
+            Format::Scene => "scene-1",
+        }
+    }
+
+    /// The format called `name`.
+    pub fn parse(name: &str) -> Option<Format> {
+        [Format::FewShot, Format::Scene]
+            .into_iter()
+            .find(|f| f.name() == name)
+    }
+
+    /// What is run once and kept.
+    pub fn preamble(self) -> &'static str {
+        match self {
+            Format::FewShot => PREAMBLE,
+            Format::Scene => HEADER,
+        }
+    }
+
+    /// The step's prompt after the preamble: for [`Format::Scene`] the table's objects
+    /// first.
+    pub fn step_prompt(self, scene: &[String], instruction: &str, history: &[String]) -> String {
+        match self {
+            Format::FewShot => step_prompt(instruction, history),
+            Format::Scene => format!("{}{}", scene_line(scene), step_prompt(instruction, history)),
+        }
+    }
+}
+
+/// The names of the objects of `state`, as the prompt's scene.
+pub fn scene_of(state: &WorldState) -> Vec<String> {
+    state.objects.iter().map(|o| o.name.clone()).collect()
+}
+
+/// The table's objects in a fixed short form, blocks first, then bowls, each in name
+/// order: `Table: blue block, red block, green bowl.` and a newline.
+pub fn scene_line(objects: &[String]) -> String {
+    let mut blocks: Vec<&str> = Vec::new();
+    let mut bowls: Vec<&str> = Vec::new();
+    for o in objects {
+        if o.ends_with(" bowl") {
+            bowls.push(o);
+        } else {
+            blocks.push(o);
+        }
+    }
+    blocks.sort_unstable();
+    bowls.sort_unstable();
+    blocks.extend(bowls);
+    format!("Table: {}.\n", blocks.join(", "))
+}
 
 /// The longest instruction a planner takes, in bytes.
 pub const MAX_INSTRUCTION: usize = 1024;
@@ -110,13 +182,18 @@ pub fn candidates(skills: &[SkillSpec], state: &WorldState, absent: bool) -> Vec
                     }
                     here
                 }
+                // A zone's text is its task's, which reads as English for the middle
+                // ("place it in the middle", not "at the middle side").
                 ArgKind::Zone => vocab::ZONES
                     .iter()
-                    .map(|z| (z.name().to_string(), true))
+                    .map(|z| (Task::PlaceAt(*z).text(), true))
                     .collect(),
             };
             for (f, present) in fill {
-                let text = template.replacen("{}", &f, 1);
+                let text = match arg {
+                    ArgKind::Zone => f,
+                    _ => template.replacen("{}", &f, 1),
+                };
                 if !out.iter().any(|c: &Candidate| c.text == text) {
                     out.push(Candidate {
                         skill: s.name.clone(),
@@ -213,7 +290,7 @@ mod tests {
                 "place it at the right side",
                 "place it at the top side",
                 "place it at the bottom side",
-                "place it at the middle side",
+                "place it in the middle",
                 "done"
             ]
         );

@@ -108,18 +108,19 @@ pub fn started(events: &[PlanEvent]) -> BTreeMap<String, (String, ScoringInfo)> 
 }
 
 /// Every `step_chosen` table of the plans in `started` recomputed with `score`
-/// (instruction, history, candidate texts → log-likelihoods) and compared with its
+/// (instruction, scene, history, candidate texts → log-likelihoods) and compared with its
 /// recording; one check per plan, in plan-id order.
 pub fn check_plans(
     events: &[PlanEvent],
     started: &BTreeMap<String, (String, ScoringInfo)>,
-    mut score: impl FnMut(&str, &[String], &[String]) -> Result<Vec<CandidateLp>, LlmError>,
+    mut score: impl FnMut(&str, &[String], &[String], &[String]) -> Result<Vec<CandidateLp>, LlmError>,
 ) -> Result<Vec<PlanCheck>, String> {
     let mut checks: BTreeMap<String, PlanCheck> = BTreeMap::new();
     for e in events {
         let PlanEventKind::StepChosen {
             step,
             history,
+            scene,
             done_ruled_out,
         } = &e.kind
         else {
@@ -141,7 +142,7 @@ pub fn check_plans(
             )
         })?;
         let table = rescore_step(step, *done_ruled_out, normalise, |texts| {
-            score(instruction, history, texts)
+            score(instruction, scene, history, texts)
         })
         .map_err(|e| e.to_string())?;
         let StepCheck {

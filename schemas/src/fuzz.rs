@@ -171,6 +171,7 @@ fn planner_samples() -> Vec<(&'static str, Vec<u8>)> {
             kind: PlanEventKind::StepChosen {
                 step,
                 history: vec!["a".into()],
+                scene: vec!["red block".into()],
                 done_ruled_out: true
             }
         },

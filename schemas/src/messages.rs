@@ -492,6 +492,10 @@ pub enum PlanEventKind {
         /// The steps the language model was shown as done before this one.
         #[serde(default)]
         history: Vec<String>,
+        /// The table's objects as the prompt named them (the `scene-1` format; empty
+        /// for the few-shot prompt).
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        scene: Vec<String>,
         /// Whether "done" was ruled out of this table (the first step after a
         /// look-ahead).
         #[serde(default)]
@@ -541,6 +545,20 @@ pub struct ScoringInfo {
     /// chose `best`.
     #[serde(default = "choose_best")]
     pub choose: String,
+    /// The adapter merged into the model: its file's name (empty: the base model).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub adapter: String,
+    /// sha256 of the adapter file (hex; empty: none).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub adapter_sha256: String,
+    /// The prompt format: `few-shot` (the base model's, and recordings made before this
+    /// field) or `scene-1` (a tuned model's: the table's objects before the instruction).
+    #[serde(default = "few_shot")]
+    pub format: String,
+}
+
+fn few_shot() -> String {
+    "few-shot".into()
 }
 
 fn choose_best() -> String {

@@ -4,7 +4,7 @@
 use sayzen::cmd::PlannerArgs;
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::{look_ahead_state, LookaheadConfig};
-use sayzen_planner::prompt::{self, PREAMBLE};
+use sayzen_planner::prompt::{self, Format};
 use sayzen_planner::suite::scene_state;
 
 /// The look-ahead's steps and verdict for `instruction` on a table of `objects`.
@@ -19,7 +19,7 @@ fn plan(
         &scene_state(&objects),
         true,
         &LookaheadConfig::default(),
-        |h, t| scorer.step(instruction, h, t),
+        |h, t| scorer.step(&objects, instruction, h, t),
     )
     .expect("scoring");
     (la.steps.into_iter().map(|s| s.text).collect(), la.refusal)
@@ -29,7 +29,7 @@ fn plan(
 fn the_look_ahead_plans_what_it_can_and_refuses_absent_objects() {
     let model = PlannerArgs::default().model_path().expect("SmolLM2");
     let llm = Llm::load(&model).expect("load");
-    let mut scorer = StepScorer::new(llm, PREAMBLE).expect("preamble");
+    let mut scorer = StepScorer::new(llm, Format::FewShot).expect("preamble");
 
     let (steps, refusal) = plan(
         &mut scorer,
@@ -72,7 +72,7 @@ fn one_forward_for_prefix_and_trie_scores_as_two() {
     let model = PlannerArgs::default().model_path().expect("SmolLM2");
     let mut llm = Llm::load(&model).expect("load");
     let base = llm
-        .prime(&llm.tokenize(PREAMBLE).expect("tokens"))
+        .prime(&llm.tokenize(prompt::PREAMBLE).expect("tokens"))
         .expect("preamble");
     let head = llm
         .tokenize(&prompt::step_prompt(

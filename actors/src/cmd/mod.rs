@@ -13,6 +13,7 @@ mod record;
 mod run;
 mod serve;
 mod train;
+mod train_planner;
 
 use std::process::ExitCode;
 

@@ -7,12 +7,16 @@ use anyhow::{anyhow, Result};
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::LookaheadConfig;
 use sayzen_planner::plan_loop::PlanConfig;
-use sayzen_planner::prompt::PREAMBLE;
+use sayzen_planner::prompt::Format;
 use sayzen_planner::select::{Choose, Normalise, SelectConfig};
+use sayzen_planner::tune::Adapter;
 use sayzen_schemas::ScoringInfo;
 
 use super::exit::usage;
 use crate::planner_actor::{PlannerConfig, SharedScorer};
+
+/// The shipped planner adapter's file name, in the models folder.
+pub const PLANNER_ADAPTER: &str = "planner-smollm2-lora.safetensors";
 
 /// The planner's flags, shared by `run`, `eval` and `planner`.
 #[derive(clap::Args, Clone, Debug)]
@@ -20,6 +24,12 @@ pub struct PlannerArgs {
     /// The language model, a llama GGUF (default: SmolLM2-135M-Instruct, fetched).
     #[arg(long)]
     pub llm: Option<String>,
+    /// The adapter merged into the language model (a file written by `sayzen train
+    /// --planner`), or `none` for the base model with the few-shot prompt (default: the
+    /// shipped `models/planner-smollm2-lora.safetensors` when it was trained on this
+    /// model).
+    #[arg(long)]
+    pub llm_adapter: Option<String>,
     /// How the language model's log-likelihoods become a distribution over candidates:
     /// `mean` (softmax of per-token means), `sum` (softmax of sums) or `trie` (decoding
     /// constrained to the candidates).
@@ -50,6 +60,7 @@ impl Default for PlannerArgs {
     fn default() -> Self {
         PlannerArgs {
             llm: None,
+            llm_adapter: None,
             normalise: "trie".into(),
             choose: "descend".into(),
             retries: SelectConfig::default().retries,
@@ -117,11 +128,67 @@ impl PlannerArgs {
     pub fn load(&self) -> Result<(SharedScorer, PlannerConfig)> {
         let mut cfg = self.config()?;
         let path = self.model_path()?;
-        let llm = Llm::load(&path).map_err(|e| anyhow!("{e}"))?;
+        let mut llm = Llm::load(&path).map_err(|e| anyhow!("{e}"))?;
+        let sha = sayzen_skills::models::sha256_file(&path).map_err(|e| anyhow!("{e}"))?;
         cfg.plan.scoring.model = llm.name.clone();
-        cfg.plan.scoring.model_sha256 =
-            sayzen_skills::models::sha256_file(&path).map_err(|e| anyhow!("{e}"))?;
-        let scorer = StepScorer::new(llm, PREAMBLE).map_err(|e| anyhow!("{e}"))?;
+        cfg.plan.scoring.model_sha256 = sha.clone();
+        let mut format = Format::FewShot;
+        if let Some((file, adapter)) = self.adapter(&sha)? {
+            llm.apply_adapter(&adapter).map_err(|e| anyhow!("{e}"))?;
+            format = Format::parse(&adapter.format).ok_or_else(|| {
+                anyhow!(
+                    "{}: unknown prompt format `{}`",
+                    file.display(),
+                    adapter.format
+                )
+            })?;
+            cfg.plan.scoring.adapter = file
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            cfg.plan.scoring.adapter_sha256 =
+                sayzen_skills::models::sha256_file(&file).map_err(|e| anyhow!("{e}"))?;
+        }
+        cfg.plan.scoring.format = format.name().into();
+        if let Some(la) = cfg.plan.lookahead.as_mut() {
+            *la = la.clone().for_format(format);
+        }
+        let scorer = StepScorer::new(llm, format).map_err(|e| anyhow!("{e}"))?;
         Ok((Arc::new(Mutex::new(scorer)), cfg))
+    }
+
+    /// The adapter these flags name, read, for the model whose file has sha256
+    /// `model_sha`: `--llm-adapter FILE` must fit it; the shipped one is used only when
+    /// it does (else the base model, saying why).
+    pub fn adapter(&self, model_sha: &str) -> Result<Option<(std::path::PathBuf, Adapter)>> {
+        let (file, explicit) = match self.llm_adapter.as_deref() {
+            Some("none") => return Ok(None),
+            Some(p) => (std::path::PathBuf::from(p), true),
+            None => {
+                let f = super::common::policy_dir(None).join(PLANNER_ADAPTER);
+                if !f.exists() {
+                    tracing::warn!(
+                        "no planner adapter at {} (train one with `sayzen train --planner`): the base model plans with the few-shot prompt",
+                        f.display()
+                    );
+                    return Ok(None);
+                }
+                (f, false)
+            }
+        };
+        let adapter = Adapter::load(&file).map_err(|e| anyhow!("{e}"))?;
+        if adapter.base_sha256 != model_sha {
+            let why = format!(
+                "{} was trained on a model with sha256 {}, not this one ({model_sha})",
+                file.display(),
+                adapter.base_sha256
+            );
+            if explicit {
+                return Err(usage(format!("--llm-adapter: {why}")));
+            }
+            tracing::warn!("{why}: the base model plans with the few-shot prompt");
+            return Ok(None);
+        }
+        Ok(Some((file, adapter)))
     }
 }

@@ -290,12 +290,25 @@ fn rescore_plans(
             )));
         }
     }
-    let (scorer, _) = planner.load()?;
+    let (scorer, cfg) = planner.load()?;
+    for (plan, (_, s)) in &started {
+        if s.adapter_sha256 != cfg.plan.scoring.adapter_sha256 {
+            let named = |name: &str, sha: &str| match sha {
+                "" => "the base model".to_string(),
+                _ => format!("adapter {name} (sha256 {sha})"),
+            };
+            return Err(usage(format!(
+                "plan {plan} was scored with {}, but this planner loads {}: pass the same adapter with --llm-adapter (or `none`)",
+                named(&s.adapter, &s.adapter_sha256),
+                named(&cfg.plan.scoring.adapter, &cfg.plan.scoring.adapter_sha256)
+            )));
+        }
+    }
     let mut scorer = scorer
         .lock()
         .map_err(|_| anyhow!("the model lock is poisoned"))?;
-    rescore::check_plans(&events, &started, |instruction, history, texts| {
-        scorer.step(instruction, history, texts)
+    rescore::check_plans(&events, &started, |instruction, scene, history, texts| {
+        scorer.step(scene, instruction, history, texts)
     })
     .map_err(|e| anyhow!("{e}"))
 }

@@ -5,6 +5,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{anyhow, Result};
+use sayzen_planner::tune::TuneConfig;
 use sayzen_skills::data::Skill;
 use sayzen_skills::pipeline::{self, TrainSpec};
 use sayzen_skills::policy::Variant;
@@ -46,11 +47,27 @@ pub struct TrainArgs {
     /// Print one JSON document on stdout.
     #[arg(long)]
     json: bool,
+    /// Train the planner's language-model adapter instead of the skills (on generated
+    /// plans; writes `planner-smollm2-lora.safetensors` into --out).
+    #[arg(long)]
+    planner: bool,
+    /// With --planner: generated training examples.
+    #[arg(long, default_value_t = 2000)]
+    examples: usize,
+    /// With --planner: rank of each low-rank update.
+    #[arg(long, default_value_t = TuneConfig::default().rank)]
+    rank: usize,
+    /// With --planner: how many of the top layers are updated.
+    #[arg(long, default_value_t = TuneConfig::default().layers)]
+    layers: usize,
+    /// With --planner: the base model (default: SmolLM2-135M-Instruct).
+    #[arg(long)]
+    llm: Option<String>,
 }
 
 /// Training progress on stderr: bars on a terminal, plain lines (each stage, every
 /// tenth) when logged to a file.
-struct Progress {
+pub(super) struct Progress {
     name: String,
     tty: bool,
     bars: indicatif::MultiProgress,
@@ -60,7 +77,7 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(name: String) -> Progress {
+    pub(super) fn new(name: String) -> Progress {
         let style = indicatif::ProgressStyle::with_template(
             "{prefix:>12} {msg:<32} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}",
         )
@@ -76,7 +93,7 @@ impl Progress {
         }
     }
 
-    fn update(&mut self, stage: &str, done: u64, total: u64) {
+    pub(super) fn update(&mut self, stage: &str, done: u64, total: u64) {
         if !self.tty {
             let tenth = (done * 10).checked_div(total).unwrap_or(10);
             if self.last_tenth.0 != stage || self.last_tenth.1 != tenth {
@@ -99,7 +116,7 @@ impl Progress {
         }
     }
 
-    fn finish(&mut self) {
+    pub(super) fn finish(&mut self) {
         if let Some((_, bar)) = self.current.take() {
             bar.finish();
         }
@@ -142,6 +159,22 @@ impl TrainArgs {
 
     /// Trains; writes the weights, configs, reports and plots into `--out`.
     pub fn run(self) -> Result<u8> {
+        if self.planner {
+            let tune = TuneConfig {
+                steps: self.steps.unwrap_or(TuneConfig::default().steps),
+                rank: self.rank,
+                layers: self.layers,
+                seed: self.seed,
+                ..Default::default()
+            };
+            let job = super::train_planner::PlannerTrain {
+                examples: self.examples,
+                tune,
+                llm: self.llm.clone(),
+                out: &self.out,
+            };
+            return super::train_planner::run(job, self.json);
+        }
         let skills = self.skills()?;
         let variant = Variant::parse(&self.variant).ok_or_else(|| {
             usage(format!(

@@ -178,6 +178,22 @@ impl Llm {
         })
     }
 
+    /// The weights, for training.
+    pub(crate) fn weights(&self) -> &Weights {
+        &self.weights
+    }
+
+    /// Merges a trained adapter into the weights (for good: load the file again for the
+    /// base model).
+    pub fn apply_adapter(&mut self, adapter: &crate::tune::Adapter) -> Result<(), LlmError> {
+        adapter
+            .merge_into(&mut self.weights)
+            .map_err(|e| LlmError::Format {
+                path: self.name.clone(),
+                reason: e.to_string(),
+            })
+    }
+
     /// The tokens of `text` (no BOS: the model adds none).
     pub fn tokenize(&self, text: &str) -> Result<Tokens, LlmError> {
         let enc = self

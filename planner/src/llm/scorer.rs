@@ -1,12 +1,14 @@
-//! The planner's scorer: the language model with the few-shot preamble run once, the
+//! The planner's scorer: the language model with its format's preamble run once, the
 //! step prompt built, and the last steps remembered.
 
 use super::{CandidateLp, Llm, LlmError, Primed};
+use crate::prompt::Format;
 
-/// The language model with the few-shot preamble run once and kept: what a planner
-/// holds for its life.
+/// The language model with its preamble run once and kept: what a planner holds for
+/// its life.
 pub struct StepScorer {
     llm: Llm,
+    format: Format,
     base: Primed,
     /// The last few steps scored (prompt, candidates, scores), newest last: the closed
     /// loop asks again what the look-ahead asked before the first step, and the answer
@@ -18,12 +20,22 @@ pub struct StepScorer {
 const RECENT: usize = 32;
 
 impl StepScorer {
-    /// Primes `llm` with `preamble`.
-    pub fn new(mut llm: Llm, preamble: &str) -> Result<StepScorer, LlmError> {
+    /// Primes `llm` with `format`'s preamble.
+    pub fn new(llm: Llm, format: Format) -> Result<StepScorer, LlmError> {
+        StepScorer::with_preamble(llm, format, format.preamble())
+    }
+
+    /// Primes `llm` with another `preamble` (to compare prompts).
+    pub fn with_preamble(
+        mut llm: Llm,
+        format: Format,
+        preamble: &str,
+    ) -> Result<StepScorer, LlmError> {
         let tokens = llm.tokenize(preamble)?;
         let base = llm.prime(&tokens)?;
         Ok(StepScorer {
             llm,
+            format,
             base,
             recent: std::collections::VecDeque::new(),
         })
@@ -34,15 +46,22 @@ impl StepScorer {
         &self.llm
     }
 
-    /// The log-likelihood of each candidate text as the next step of `instruction` after
-    /// `history` (from memory when the same step was scored lately).
+    /// The prompt format.
+    pub fn format(&self) -> Format {
+        self.format
+    }
+
+    /// The log-likelihood of each candidate text as the next step of `instruction` on a
+    /// table of `scene` after `history` (from memory when the same step was scored
+    /// lately).
     pub fn step(
         &mut self,
+        scene: &[String],
         instruction: &str,
         history: &[String],
         candidates: &[String],
     ) -> Result<Vec<CandidateLp>, LlmError> {
-        let prefix = crate::prompt::step_prompt(instruction, history);
+        let prefix = self.format.step_prompt(scene, instruction, history);
         if let Some((_, _, lps)) = self
             .recent
             .iter()

@@ -173,7 +173,7 @@ fn a_plan_picks_places_ends_with_done_and_checks_its_predicates() {
         Request::Affordances(a) => a.iter().map(|a| vec![1.0; a.texts.len()]).collect(),
         _ => unreachable!(),
     }));
-    let Request::Score { history, texts } = d.next.clone() else {
+    let Request::Score { history, texts, .. } = d.next.clone() else {
         panic!("{:?}", d.next)
     };
     assert_eq!(history, [PICK, PLACE]);

@@ -1,0 +1,175 @@
+//! The model's forward for training: the same computation as [`Weights`]' own forward,
+//! written in differentiable operations, with a low-rank adapter (LoRA) added to each
+//! layer's four products, over a packed batch (several sequences side by side, each
+//! attending only to itself through the mask).
+//!
+//! The base weights stay frozen: their products go through [`Frozen`], whose backward
+//! gives the input's gradient only (candle's own matmul would also compute the frozen
+//! matrix's, a third more work and a 540 MB gradient per step).
+
+use candle_core::backend::BackendStorage;
+use candle_core::{CpuStorage, CustomOp2, Device, Layout, Shape, Tensor, Var, D};
+
+use crate::model::Weights;
+
+/// `x · W` for a frozen `W`: the backward passes the gradient to `x` alone.
+struct Frozen;
+
+impl CustomOp2 for Frozen {
+    fn name(&self) -> &'static str {
+        "frozen-matmul"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (m, k) = l1.shape().dims2()?;
+        let (k2, n) = l2.shape().dims2()?;
+        if k != k2 {
+            candle_core::bail!("frozen product of ({m}, {k}) and ({k2}, {n})");
+        }
+        Ok((s1.matmul(s2, (1, m, n, k), l1, l2)?, Shape::from((m, n))))
+    }
+
+    fn bwd(
+        &self,
+        _x: &Tensor,
+        w: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        Ok((Some(grad.matmul(&w.t()?)?), None))
+    }
+}
+
+/// `x · W` with `W` frozen.
+pub(crate) fn frozen(x: &Tensor, w: &Tensor) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op2(w, Frozen)
+}
+
+/// One low-rank update `A · B`, `(in, r) · (r, out)`.
+pub(crate) struct Lora {
+    pub(crate) a: Var,
+    pub(crate) b: Var,
+}
+
+/// The products a layer's adapter updates, in the order they are stored.
+pub const TARGETS: [&str; 4] = ["qkv", "o", "gate_up", "down"];
+
+/// A layer's adapters, in [`TARGETS`] order.
+pub(crate) type LayerLora = [Lora; 4];
+
+/// A packed batch: `tokens` at `positions`, `mask` `(m, m)` (0 allowed, −∞ not), and the
+/// rows whose next token is scored with the token they should predict.
+pub(crate) struct Packed {
+    pub(crate) tokens: Vec<u32>,
+    pub(crate) positions: Vec<u32>,
+    pub(crate) mask: Vec<f32>,
+    pub(crate) rows: Vec<u32>,
+    pub(crate) targets: Vec<u32>,
+}
+
+fn rms(x: &Tensor, w: &Tensor, eps: f32) -> candle_core::Result<Tensor> {
+    let ms = x.sqr()?.mean_keepdim(D::Minus1)?;
+    x.broadcast_div(&(ms + eps as f64)?.sqrt()?)?
+        .broadcast_mul(w)
+}
+
+/// The interleaved rotary embedding (pairs `2i`, `2i+1`), as candle's `rope_i`, of
+/// `x` `(1, h, m, hd)` with `cos`, `sin` `(m, hd/2)`.
+fn rope(x: &Tensor, cos: &Tensor, sin: &Tensor) -> candle_core::Result<Tensor> {
+    let (b, h, m, hd) = x.dims4()?;
+    let x = x.reshape((b, h, m, hd / 2, 2))?;
+    let x0 = x.narrow(4, 0, 1)?;
+    let x1 = x.narrow(4, 1, 1)?;
+    let c = cos.reshape((1, 1, m, hd / 2, 1))?;
+    let s = sin.reshape((1, 1, m, hd / 2, 1))?;
+    let r0 = (x0.broadcast_mul(&c)? - x1.broadcast_mul(&s)?)?;
+    let r1 = (x0.broadcast_mul(&s)? + x1.broadcast_mul(&c)?)?;
+    Tensor::cat(&[r0, r1], 4)?.reshape((b, h, m, hd))
+}
+
+/// `x · W`, plus `scale · (x · A) · B` when there is an adapter.
+fn lin(x: &Tensor, w: &Tensor, lora: Option<&Lora>, scale: f64) -> candle_core::Result<Tensor> {
+    let y = frozen(x, w)?;
+    match lora {
+        Some(l) => y + (x.matmul(l.a.as_tensor())?.matmul(l.b.as_tensor())? * scale)?,
+        None => Ok(y),
+    }
+}
+
+/// The adapters of the layers from `first` on (none: the base model), each update
+/// scaled by `scale`.
+#[derive(Clone, Copy)]
+pub(crate) struct Adapted<'a> {
+    pub(crate) layers: &'a [LayerLora],
+    pub(crate) first: usize,
+    pub(crate) scale: f64,
+}
+
+/// The final hidden states `(m, d)` of a packed batch with `ad`'s adapters. Layers
+/// below the first adapted one need no gradient, so the backward stops there.
+pub(crate) fn hidden(w: &Weights, ad: Adapted, batch: &Packed) -> candle_core::Result<Tensor> {
+    let scale = ad.scale;
+    let dev = Device::Cpu;
+    let m = batch.tokens.len();
+    let ids = Tensor::new(batch.tokens.as_slice(), &dev)?;
+    let pos = Tensor::new(batch.positions.as_slice(), &dev)?;
+    let mut x = w.embed.index_select(&ids, 0)?;
+    let cos = w.cos.index_select(&pos, 0)?;
+    let sin = w.sin.index_select(&pos, 0)?;
+    let rep = w.n_head / w.n_kv;
+    let (hd, nq, nkv) = (w.head_dim, w.n_head * w.head_dim, w.n_kv * w.head_dim);
+    let mask = Tensor::from_vec(batch.mask.clone(), (m, m), &dev)?;
+    let mask = Tensor::cat(&vec![&mask; rep], 0)?;
+    for (i, l) in w.layers.iter().enumerate() {
+        let a = i.checked_sub(ad.first).and_then(|j| ad.layers.get(j));
+        let h = rms(&x, &l.attn_norm, w.eps)?;
+        let qkv = lin(&h, &l.wqkv, a.map(|a| &a[0]), scale)?;
+        let q = qkv
+            .narrow(1, 0, nq)?
+            .reshape((1, m, w.n_head, hd))?
+            .transpose(1, 2)?
+            .contiguous()?;
+        let k = qkv
+            .narrow(1, nq, nkv)?
+            .reshape((1, m, w.n_kv, hd))?
+            .transpose(1, 2)?
+            .contiguous()?;
+        let v = qkv
+            .narrow(1, nq + nkv, nkv)?
+            .reshape((1, m, w.n_kv, hd))?
+            .transpose(1, 2)?
+            .contiguous()?;
+        let q = rope(&q, &cos, &sin)?.reshape((1, w.n_kv, rep * m, hd))?;
+        let k = rope(&k, &cos, &sin)?;
+        let att = q.matmul(&k.t()?)?.broadcast_add(&mask)?;
+        let att = candle_nn::ops::softmax(&att, D::Minus1)?;
+        let y = att
+            .matmul(&v)?
+            .reshape((1, w.n_head, m, hd))?
+            .transpose(1, 2)?
+            .reshape((m, nq))?;
+        x = (x + lin(&y, &l.wo, a.map(|a| &a[1]), scale)?)?;
+        let h = rms(&x, &l.ffn_norm, w.eps)?;
+        let gu = lin(&h, &l.gate_up, a.map(|a| &a[2]), scale)?;
+        let g = gu.narrow(1, 0, l.ffn)?.silu()?;
+        let u = gu.narrow(1, l.ffn, l.ffn)?;
+        x = (x + lin(&(g * u)?, &l.down, a.map(|a| &a[3]), scale)?)?;
+    }
+    rms(&x, &w.norm, w.eps)
+}
+
+/// The mean cross-entropy of the batch's targets (nats per token).
+pub(crate) fn loss(w: &Weights, ad: Adapted, batch: &Packed) -> candle_core::Result<Tensor> {
+    let dev = Device::Cpu;
+    let h = hidden(w, ad, batch)?;
+    let rows = Tensor::new(batch.rows.as_slice(), &dev)?;
+    let logits = frozen(&h.index_select(&rows, 0)?, &w.output)?;
+    let targets = Tensor::new(batch.targets.as_slice(), &dev)?;
+    candle_nn::loss::cross_entropy(&logits, &targets)
+}
