@@ -12,7 +12,7 @@
 use std::time::Instant;
 
 use sayzen_planner::llm::{CandidateLp, Llm};
-use sayzen_planner::prompt::{continuation, step_prompt, PREAMBLE};
+use sayzen_planner::prompt::{continuation, step_prompt, Format, PREAMBLE};
 
 const BLOCKS: [&str; 15] = [
     "red", "blue", "green", "yellow", "purple", "orange", "pink", "white", "black", "brown",
@@ -88,8 +88,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &prefix_toks,
         &toks,
     )?;
+    // The tuned model's prompt (`scene-1`): a one-line preamble, the table's objects in
+    // the step prefix; the same candidates, the same batched forward.
+    let scene: Vec<String> = ["red block", "blue block", "yellow block", "green bowl", "red bowl"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let scene_prefix = llm.tokenize(&Format::Scene.step_prompt(&scene, instruction, &history))?;
+    let scene_base = llm.prime(&llm.tokenize(Format::Scene.preamble())?)?;
+    let (scene_secs, _) = score_batched(&mut llm, &scene_base, &scene_prefix, &toks, reps, true)?;
+    let (b, sc) = (p50(batched.clone()), p50(scene_secs));
+    println!(
+        "scene-1 prompt (step prefix {} tokens after a {}-token preamble): p50 {sc:.3} s; few-shot {b:.3} s ({:+.1}%)",
+        scene_prefix.len(),
+        scene_base.len(),
+        100.0 * (sc / b - 1.0)
+    );
     if std::env::var_os("SCORE_BATCHED_ONLY").is_some() {
-        println!("batched: p50 {:.3} s over {reps}", p50(batched));
+        println!("batched: p50 {b:.3} s over {reps}");
         return Ok(());
     }
     let (sequential, seq) = score_sequential(&mut llm, &base, &prefix_toks, &toks, reps.min(3))?;

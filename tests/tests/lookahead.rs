@@ -119,3 +119,68 @@ fn one_forward_for_prefix_and_trie_scores_as_two() {
         .iter()
         .all(|c| (c.logprob - two[0].logprob).abs() < 1e-3));
 }
+
+/// The shipped adapter (`sayzen train --planner`), as `sayzen run` loads it: several
+/// steps from one sentence, a zone in other words, and a refusal from the model's own
+/// scores. The two sentences are the issue's; no generated sentence has their verbs.
+#[test]
+fn the_tuned_planner_decomposes_and_refuses() {
+    let args = PlannerArgs::default();
+    let model = args.model_path().expect("SmolLM2");
+    let sha = sayzen_skills::models::sha256_file(&model).expect("hash");
+    let (_, adapter) = args
+        .adapter(&sha)
+        .expect("adapter")
+        .expect("the shipped adapter fits SmolLM2");
+    let mut llm = Llm::load(&model).expect("load");
+    llm.apply_adapter(&adapter).expect("merge");
+    let format = Format::parse(&adapter.format).expect("format");
+    let mut scorer = StepScorer::new(llm, format).expect("preamble");
+    let tuned = LookaheadConfig::default().for_format(format);
+    let mut plan = |instruction: &str, objects: &[&str]| {
+        let objects: Vec<String> = objects.iter().map(|o| o.to_string()).collect();
+        let la = look_ahead_state(
+            &prompt::skill_specs(&["pick", "place"]),
+            &scene_state(&objects),
+            true,
+            &tuned,
+            |h, t| scorer.step(&objects, instruction, h, t),
+        )
+        .expect("scoring");
+        let steps: Vec<String> = la.steps.into_iter().map(|s| s.text).collect();
+        (steps, la.refusal)
+    };
+
+    let (steps, refusal) = plan(
+        "gather all the blocks in the yellow bowl",
+        &["red block", "blue block", "green block", "yellow bowl"],
+    );
+    assert_eq!(refusal, None, "{steps:?}");
+    let mut picked: Vec<&str> = steps
+        .iter()
+        .filter_map(|s| s.strip_prefix("pick up the "))
+        .collect();
+    picked.sort_unstable();
+    assert_eq!(picked, ["blue block", "green block", "red block"], "{steps:?}");
+    assert_eq!(
+        steps.iter().filter(|s| *s == "place it in the yellow bowl").count(),
+        3,
+        "{steps:?}"
+    );
+
+    let (steps, refusal) = plan(
+        "push the green block to the far side of the table",
+        &["green block", "red block", "blue bowl"],
+    );
+    assert_eq!(refusal, None, "{steps:?}");
+    assert_eq!(
+        steps,
+        ["pick up the green block", "place it at the top side", "done"]
+    );
+
+    let (steps, refusal) = plan(
+        "put the purple block in the blue bowl",
+        &["green block", "red block", "blue bowl"],
+    );
+    assert!(refusal.is_some(), "{steps:?}");
+}

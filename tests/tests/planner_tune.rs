@@ -72,15 +72,11 @@ fn a_few_steps_lower_the_loss_and_the_seed_fixes_the_adapter() {
     );
     let b = tune::train(&llm, &seqs, Format::Scene, &cfg, &mut |_| {}).expect("train");
     assert_eq!(a.layers.len(), 2);
-    // The same seed, the same file, byte for byte.
-    let dir = std::env::temp_dir().join(format!("sayzen-tune-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let (fa, fb) = (dir.join("a.safetensors"), dir.join("b.safetensors"));
-    a.save(&fa).expect("save");
-    b.save(&fb).expect("save");
-    let same = std::fs::read(&fa).expect("read") == std::fs::read(&fb).expect("read");
-    std::fs::remove_dir_all(&dir).ok();
-    assert!(same, "the same seed gave another adapter");
+    assert_eq!(
+        a.fingerprint().expect("values"),
+        b.fingerprint().expect("values"),
+        "the same seed gave another adapter"
+    );
     let before = tune::mean_loss(&llm, Format::Scene, &seqs, 400).expect("loss");
     llm.apply_adapter(&a).expect("merge");
     let after = tune::mean_loss(&llm, Format::Scene, &seqs, 400).expect("loss");

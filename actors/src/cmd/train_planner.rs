@@ -142,6 +142,7 @@ pub fn run(t: PlannerTrain, json: bool) -> Result<u8> {
         "batch_tokens": t.tune.batch_tokens,
         "seed": t.tune.seed,
         "parameters": adapter.parameters(),
+        "fingerprint": adapter.fingerprint().map_err(|e| anyhow!("{e}"))?,
         "train_tokens": train_s.iter().map(|s| s.tokens.len()).sum::<usize>(),
         "loss": {
             "validation_before": before.0, "validation_after": after.0,

@@ -175,6 +175,26 @@ impl Adapter {
             .sum()
     }
 
+    /// A fingerprint of the matrices' values in order (FNV-1a over their f32 bits, hex):
+    /// equal for equal adapters whatever the file's metadata order.
+    pub fn fingerprint(&self) -> Result<String, AdapterError> {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for (a, b) in self.layers.iter().flatten() {
+            for m in [a, b] {
+                let v = m
+                    .flatten_all()
+                    .and_then(|m| m.to_vec1::<f32>())
+                    .map_err(|e| AdapterError::Mismatch(e.to_string()))?;
+                for x in v {
+                    for byte in x.to_bits().to_le_bytes() {
+                        h = (h ^ byte as u64).wrapping_mul(0x0100_0000_01b3);
+                    }
+                }
+            }
+        }
+        Ok(format!("{h:016x}"))
+    }
+
     /// Adds every `scale · A · B` to the weights it updates.
     pub(crate) fn merge_into(&self, w: &mut Weights) -> Result<(), AdapterError> {
         if self.first_layer + self.layers.len() != w.layers.len() {
