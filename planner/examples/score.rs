@@ -90,10 +90,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     )?;
     // The tuned model's prompt (`scene-1`): a one-line preamble, the table's objects in
     // the step prefix; the same candidates, the same batched forward.
-    let scene: Vec<String> = ["red block", "blue block", "yellow block", "green bowl", "red bowl"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let scene: Vec<String> = [
+        "red block",
+        "blue block",
+        "yellow block",
+        "green bowl",
+        "red bowl",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     let scene_prefix = llm.tokenize(&Format::Scene.step_prompt(&scene, instruction, &history))?;
     let scene_base = llm.prime(&llm.tokenize(Format::Scene.preamble())?)?;
     let (scene_secs, _) = score_batched(&mut llm, &scene_base, &scene_prefix, &toks, reps, true)?;

@@ -161,9 +161,16 @@ fn the_tuned_planner_decomposes_and_refuses() {
         .filter_map(|s| s.strip_prefix("pick up the "))
         .collect();
     picked.sort_unstable();
-    assert_eq!(picked, ["blue block", "green block", "red block"], "{steps:?}");
     assert_eq!(
-        steps.iter().filter(|s| *s == "place it in the yellow bowl").count(),
+        picked,
+        ["blue block", "green block", "red block"],
+        "{steps:?}"
+    );
+    assert_eq!(
+        steps
+            .iter()
+            .filter(|s| *s == "place it in the yellow bowl")
+            .count(),
         3,
         "{steps:?}"
     );
@@ -175,7 +182,11 @@ fn the_tuned_planner_decomposes_and_refuses() {
     assert_eq!(refusal, None, "{steps:?}");
     assert_eq!(
         steps,
-        ["pick up the green block", "place it at the top side", "done"]
+        [
+            "pick up the green block",
+            "place it at the top side",
+            "done"
+        ]
     );
 
     let (steps, refusal) = plan(

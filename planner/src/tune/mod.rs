@@ -248,7 +248,7 @@ pub fn train(
             ..Default::default()
         },
     )?;
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0f_ba7c);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x005e_ed0f_ba7c);
     let mut queue: Vec<Vec<usize>> = Vec::new();
     for step in 0..cfg.steps {
         if queue.is_empty() {
