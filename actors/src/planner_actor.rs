@@ -158,7 +158,7 @@ impl Io<'_> {
             Request::LookAhead(job) => {
                 let instruction = self.instruction.to_string();
                 let ahead = with_scorer(self.scorer, move |s| {
-                    let scene = sayzen_planner::prompt::scene_of(&job.state);
+                    let scene = job.scene();
                     job.run(|h, t| s.step(&scene, &instruction, h, t))
                 })
                 .await;

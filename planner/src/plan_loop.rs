@@ -79,6 +79,11 @@ pub struct LookAheadJob {
 }
 
 impl LookAheadJob {
+    /// The table's objects as the prompt names them ([`prompt::scene_of`]).
+    pub fn scene(&self) -> Vec<String> {
+        prompt::scene_of(&self.state)
+    }
+
     /// Runs it with `score(history, texts)`, the language model's scores.
     pub fn run<E>(
         &self,
