@@ -4,9 +4,8 @@
 //! example read).
 //!
 //! `cargo run --release -p sayzen-planner --example corpus -- N train|held-out [SEED] [SUITE.jsonl …]`
-use std::collections::BTreeSet;
 
-use sayzen_planner::corpus::{generate, normalise, CorpusConfig, Split};
+use sayzen_planner::corpus::{generate, CorpusConfig, Split};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -18,12 +17,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         _ => return Err(usage.into()),
     };
     let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(0);
-    let mut exclude = BTreeSet::new();
-    for path in args.iter().skip(4) {
-        for ep in sayzen_planner::suite::load(path)? {
-            exclude.insert(normalise(&ep.instruction));
-        }
-    }
+    let suites: Vec<String> = args.iter().skip(4).cloned().collect();
+    let exclude = sayzen_planner::corpus::suite_sentences(&suites)?;
     let cfg = CorpusConfig {
         seed,
         examples,

@@ -44,15 +44,8 @@ fn excluded() -> Result<BTreeSet<String>> {
         }
     }
     files.sort();
-    let mut out = BTreeSet::new();
-    for f in files {
-        for ep in sayzen_planner::suite::load(&f.display().to_string())
-            .map_err(|e| anyhow!("{}: {e}", f.display()))?
-        {
-            out.insert(corpus::normalise(&ep.instruction));
-        }
-    }
-    Ok(out)
+    let paths: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+    corpus::suite_sentences(&paths).map_err(|e| anyhow!("{e}"))
 }
 
 fn sequences(llm: &Llm, examples: &[Example]) -> Result<Vec<Sequence>> {

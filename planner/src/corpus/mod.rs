@@ -108,6 +108,18 @@ pub fn normalise(sentence: &str) -> String {
         .to_string()
 }
 
+/// The instructions of the suite files `paths`, normalised: what [`generate`] is told
+/// to exclude.
+pub fn suite_sentences(paths: &[String]) -> Result<BTreeSet<String>, crate::suite::SuiteError> {
+    let mut out = BTreeSet::new();
+    for path in paths {
+        for ep in crate::suite::load(path)? {
+            out.insert(normalise(&ep.instruction));
+        }
+    }
+    Ok(out)
+}
+
 /// `cfg.examples` examples, none of whose instructions is in `exclude` (normalised), no
 /// two alike.
 pub fn generate(cfg: &CorpusConfig, exclude: &BTreeSet<String>) -> Vec<Example> {
