@@ -16,10 +16,10 @@ for N in 1 2 4; do
   pids=()
   for k in $(seq 1 "$N"); do
     if [ "$k" = 1 ]; then
-      "$BIN" sim --speed 5 --robot "w$k" -l "$EP" 2>"$OUT/sim-$N-$k.log" & pids+=($!)
+      "$BIN" sim --robot "w$k" -l "$EP" 2>"$OUT/sim-$N-$k.log" & pids+=($!)
       sleep 1
     else
-      "$BIN" sim --speed 5 --robot "w$k" -e "$EP" -l tcp/127.0.0.1:0 2>"$OUT/sim-$N-$k.log" & pids+=($!)
+      "$BIN" sim --robot "w$k" -e "$EP" -l tcp/127.0.0.1:0 2>"$OUT/sim-$N-$k.log" & pids+=($!)
     fi
     # shellcheck disable=SC2086
     "$BIN" skills --robot "w$k" $SKILLS_FLAGS -e "$EP" -l tcp/127.0.0.1:0 2>"$OUT/skills-$N-$k.log" & pids+=($!)

@@ -1,12 +1,17 @@
-//! The sim actor: owns a `sayzen_sim::World` and nothing else. Every control tick it
-//! applies the latest `sim/cmd`, steps, and publishes `sim/obs` and the `viz/*` views;
-//! it answers `sim/state`, `sim/reset` and `status/sim`.
+//! The sim actor: owns a `sayzen_sim::World` and nothing else. In lockstep (the default)
+//! a tick is driven by the `sim/cmd` that answers the current observation
+//! ([`Driver::answer`]); on the wall clock every period applies the latest `sim/cmd`.
+//! After each step it publishes `sim/obs` and the `viz/*` views. It answers `sim/state`,
+//! `sim/reset`, `status/sim`, and a query on `sim/obs` with the current observation
+//! (what a skill starts a goal from).
 
 use std::time::Duration;
 
 use anyhow::Result;
-use sayzen_schemas::vocab::SIM;
-use sayzen_schemas::{decode, encode, Action, EpisodeSpec, Header, Keys, SceneSpec, Stamper};
+use sayzen_schemas::vocab::{Clock, SIM};
+use sayzen_schemas::{
+    decode, encode, Action, CmdRef, EpisodeSpec, Header, Keys, Observation, SceneSpec, Stamper,
+};
 use sayzen_sim::{viz, Driver, Frame, SimConfig, World};
 use tokio::sync::watch;
 use zenoh::Session;
@@ -20,8 +25,8 @@ pub struct SimActorConfig {
     pub sim: SimConfig,
     /// The episode to start with.
     pub scene: SceneSpec,
-    /// Wall-clock speed: 1.0 is real time, 4.0 four times faster.
-    pub speed: f64,
+    /// What advances the ticks.
+    pub clock: Clock,
     /// Publish `viz/*` every this many ticks (0: never).
     pub viz_every: u64,
 }
@@ -35,7 +40,7 @@ impl Default for SimActorConfig {
                 seed: 0,
                 poses: None,
             },
-            speed: 1.0,
+            clock: Clock::Lockstep,
             viz_every: 1,
         }
     }
@@ -57,50 +62,71 @@ pub async fn run(
     let reset_q = bus::queryable(&session, keys.sim_reset()).await?;
     let status_q = bus::queryable(&session, keys.actor_status(SIM)).await?;
 
+    let obs_q = bus::queryable(&session, keys.sim_obs()).await?;
     let mut counters = Counters::new(SIM);
-    let mut obs_stamp = Stamper::new(SIM);
-    let mut episode_stamp = Stamper::new(SIM);
-    let mut state_stamp = Stamper::new(SIM);
+    let mut stamps = Stamps::default();
     let mut latest: Option<Action> = None;
-    let period = Duration::from_secs_f64(1.0 / (cfg.sim.control_hz * cfg.speed.max(1e-3)));
-    let mut ticker = tokio::time::interval(period);
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut current: Option<Observation> = None;
+    let mut ticker = match cfg.clock {
+        Clock::Wall { speed } => {
+            let hz = cfg.sim.control_hz * speed.max(1e-3);
+            let mut t = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
+            t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            Some(t)
+        }
+        Clock::Lockstep => None,
+    };
 
-    publish_episode(&session, &keys, &driver, &mut episode_stamp).await;
+    publish_episode(&session, &keys, &driver, cfg.clock, &mut stamps.episode).await;
     if let Some(tx) = ready {
         let _ = tx.send(());
     }
     tracing::info!(
-        "sim ready: {} objects, {:.0} Hz",
+        "sim ready: {} objects, {:.0} Hz, {}",
         driver.world().objects().len(),
-        cfg.sim.control_hz
+        cfg.sim.control_hz,
+        cfg.clock.describe()
     );
     loop {
         tokio::select! {
             _ = shutdown.changed() => break,
-            _ = ticker.tick() => {
+            _ = async { match ticker.as_mut() { Some(t) => { t.tick().await; } None => std::future::pending().await } } => {
                 let applied = driver.step(latest.take().as_ref());
-                let world = driver.world();
-                let stamp = now_ns();
-                let (obs, frame) = driver.observe(obs_stamp.next(world.tick(), stamp), applied);
-                if let Err(e) = obs_pub.put(encode(&obs)).await {
-                    tracing::warn!("publish sim/obs: {e}");
-                }
-                if cfg.viz_every > 0 && world.tick() % cfg.viz_every == 0 {
-                    publish_viz(&session, &keys, world, frame, stamp).await;
-                }
+                current = Some(publish_tick(&session, &keys, &cfg, &driver, applied, &obs_pub, &mut stamps).await);
             }
             Ok(sample) = cmd_sub.recv_async() => {
                 let key = sample.key_expr().as_str().to_string();
-                match decode::<Action>(&key, &sample.payload().to_bytes()) {
-                    Ok(a) => { counters.handled(&key); latest = Some(a); }
-                    Err(err) => counters.malformed(&key, &err),
+                let a = match decode::<Action>(&key, &sample.payload().to_bytes()) {
+                    Ok(a) => a,
+                    Err(err) => { counters.malformed(&key, &err); continue }
+                };
+                if ticker.is_some() {
+                    counters.handled(&key);
+                    latest = Some(a);
+                    continue;
                 }
+                match driver.answer(&a) {
+                    Ok(applied) => {
+                        counters.handled(&key);
+                        current = Some(publish_tick(&session, &keys, &cfg, &driver, applied, &obs_pub, &mut stamps).await);
+                    }
+                    Err(stale) => counters.refused(&key, &stale.to_string()),
+                }
+            }
+            Ok(query) = obs_q.recv_async() => {
+                counters.handled(query.key_expr().as_str());
+                let tick = driver.world().tick();
+                let obs = match current.take().filter(|o| o.tick == tick) {
+                    Some(o) => o,
+                    None => driver.observe(stamps.reply.next(tick, now_ns()), None).0,
+                };
+                bus::reply(&query, &obs).await;
+                current = Some(obs);
             }
             Ok(query) = state_q.recv_async() => {
                 counters.handled(query.key_expr().as_str());
                 let world = driver.world();
-                let state = world.state(state_stamp.next(world.tick(), now_ns()));
+                let state = world.state(stamps.state.next(world.tick(), now_ns()));
                 bus::reply(&query, &state).await;
             }
             Ok(query) = reset_q.recv_async() => {
@@ -108,11 +134,12 @@ pub async fn run(
                 match driver.reset(&spec.scene) {
                     Ok(()) => {
                         latest = None;
+                        current = None;
                         tracing::info!("reset: {} (seed {})", spec.scene.objects.join(", "), spec.scene.seed);
-                        publish_episode(&session, &keys, &driver, &mut episode_stamp).await;
+                        publish_episode(&session, &keys, &driver, cfg.clock, &mut stamps.episode).await;
                         let world = driver.world();
                         publish_viz(&session, &keys, world, world.render(), now_ns()).await;
-                        let state = world.state(state_stamp.next(world.tick(), now_ns()));
+                        let state = world.state(stamps.state.next(world.tick(), now_ns()));
                         bus::reply(&query, &state).await;
                     }
                     Err(err) => bus::reply_error(&query, "refused", &err.to_string()).await,
@@ -127,8 +154,56 @@ pub async fn run(
     Ok(())
 }
 
-async fn publish_episode(session: &Session, keys: &Keys, driver: &Driver, stamp: &mut Stamper) {
-    let spec = driver.episode(stamp.next(driver.world().tick(), now_ns()));
+/// The sim's header stampers, one per kind of message.
+struct Stamps {
+    obs: Stamper,
+    episode: Stamper,
+    state: Stamper,
+    reply: Stamper,
+}
+
+impl Default for Stamps {
+    fn default() -> Self {
+        Stamps {
+            obs: Stamper::new(SIM),
+            episode: Stamper::new(SIM),
+            state: Stamper::new(SIM),
+            reply: Stamper::new(SIM),
+        }
+    }
+}
+
+/// After a step: publishes the tick's `sim/obs` (and `viz/*` when due); returns the
+/// observation.
+async fn publish_tick(
+    session: &Session,
+    keys: &Keys,
+    cfg: &SimActorConfig,
+    driver: &Driver,
+    applied: Option<CmdRef>,
+    obs_pub: &zenoh::pubsub::Publisher<'static>,
+    stamps: &mut Stamps,
+) -> Observation {
+    let world = driver.world();
+    let stamp = now_ns();
+    let (obs, frame) = driver.observe(stamps.obs.next(world.tick(), stamp), applied);
+    if let Err(e) = obs_pub.put(encode(&obs)).await {
+        tracing::warn!("publish sim/obs: {e}");
+    }
+    if cfg.viz_every > 0 && world.tick().is_multiple_of(cfg.viz_every) {
+        publish_viz(session, keys, world, frame, stamp).await;
+    }
+    obs
+}
+
+async fn publish_episode(
+    session: &Session,
+    keys: &Keys,
+    driver: &Driver,
+    clock: Clock,
+    stamp: &mut Stamper,
+) {
+    let spec = driver.episode(stamp.next(driver.world().tick(), now_ns()), clock);
     if let Err(e) = bus::put(session, &keys.sim_episode(), &spec).await {
         tracing::warn!("{e}");
     }

@@ -1,6 +1,7 @@
 //! The skill actor: `describe`, `affordance`, `goal`, `cancel` queryables and the
 //! `feedback` / `result` publications of DESIGN.md for one skill. A goal runs closed loop:
-//! every `sim/obs` it asks the driver for an action and publishes it on `sim/cmd`.
+//! it answers every `sim/obs` (the sim's current one first) with an action on `sim/cmd`
+//! that names the tick it answers, which is what drives a lockstep sim.
 //!
 //! A goal is driven by a [`SkillDriver`]: the learned, language-conditioned policy of
 //! `sayzen_skills` (reads only `sim/obs`; `sayzen_skills::runner::goal_tick` decides each
@@ -23,6 +24,7 @@ use sayzen_skills::encoder::Encoder;
 use sayzen_skills::runner::{self, GoalTick, SkillPolicy};
 use sayzen_skills::value::ValueNet;
 use tokio::sync::watch;
+use zenoh::pubsub::Publisher;
 use zenoh::query::Query;
 use zenoh::Session;
 
@@ -63,8 +65,6 @@ struct SkillActor {
     driver: SkillDriver,
     counters: Counters,
     running: Running,
-    /// The latest observation, for the learned affordance (decoded when asked).
-    latest_obs: Option<Vec<u8>>,
 }
 
 /// Runs one skill actor until `shutdown` turns true.
@@ -85,11 +85,6 @@ pub async fn run(
     let name = vocab::skill_actor(skill);
     let status_q = bus::queryable(&session, keys.actor_status(&name)).await?;
     let _token = bus::alive_token(&session, &keys, &name).await?;
-    let learned_value = matches!(&driver, SkillDriver::Learned { value: Some(_), .. });
-    let obs_sub = match learned_value {
-        true => Some(bus::subscriber(&session, keys.sim_obs()).await?),
-        false => None,
-    };
     let actor = format!("skills/{skill}");
     let mut me = SkillActor {
         session,
@@ -100,7 +95,6 @@ pub async fn run(
         counters: Counters::new(&actor),
         actor,
         running: Arc::default(),
-        latest_obs: None,
     };
     if let Some(tx) = ready {
         let _ = tx.send(());
@@ -109,9 +103,6 @@ pub async fn run(
         tokio::select! {
             _ = shutdown.changed() => break,
             Ok(q) = describe_q.recv_async() => me.describe(&q).await,
-            Ok(sample) = async { match &obs_sub { Some(sub) => sub.recv_async().await, None => std::future::pending().await } } => {
-                me.latest_obs = Some(sample.payload().to_bytes().to_vec());
-            }
             Ok(q) = afford_q.recv_async() => me.affordance(&q).await,
             Ok(q) = goal_q.recv_async() => me.goal(&q).await,
             Ok(q) = cancel_q.recv_async() => me.cancel(&q).await,
@@ -164,10 +155,11 @@ impl SkillActor {
         value: &Arc<ValueNet>,
         candidates: Vec<String>,
     ) -> Result<Vec<f64>> {
-        let obs = match &self.latest_obs {
-            Some(bytes) => decode::<Observation>(&self.keys.sim_obs(), bytes)?,
-            None => return Err(anyhow!("no observation from the sim yet")),
-        };
+        // The sim's current observation (in lockstep the last one published may belong
+        // to the episode before a reset).
+        let obs: Observation = bus::get(&self.session, &self.keys.sim_obs(), OBS_TIMEOUT)
+            .await
+            .map_err(|e| anyhow!("cannot read the sim's observation: {e}"))?;
         let sk = sayzen_skills::data::Skill::from_name(self.skill)
             .ok_or_else(|| anyhow!("no learned skill `{}`", self.skill))?;
         let (encoder, value) = (encoder.clone(), value.clone());
@@ -273,12 +265,15 @@ struct GoalRun {
 }
 
 impl GoalRun {
+    /// Answers observations until the goal ends: the sim's current one first (asked on
+    /// `sim/obs`), then each that follows the tick last answered. In lockstep the sim
+    /// waits for each answer, so a missing observation is the sim's fault and ends the
+    /// goal with that said.
     async fn run(self, mut cancel: watch::Receiver<bool>) -> Result<()> {
         let obs_sub = bus::subscriber(&self.session, self.keys.sim_obs()).await?;
         let cmd_pub = bus::publisher(&self.session, self.keys.sim_cmd()).await?;
         let actor = format!("skills/{}", self.skill);
-        let mut cmd_stamp = Stamper::new(actor.clone());
-        let mut fb_stamp = Stamper::new(actor.clone());
+        let mut stamps = (Stamper::new(actor.clone()), Stamper::new(actor.clone()));
         let mut expert = Expert::new(self.task.clone());
         // The learned policy's conditioning: the goal's text, embedded once.
         let cond = match &self.driver {
@@ -293,57 +288,139 @@ impl GoalRun {
             },
             SkillDriver::Expert => None,
         };
-        let mut ticks = 0u64;
+        let key = self.keys.sim_obs();
+        let mut next = match bus::get::<Observation>(&self.session, &key, OBS_TIMEOUT).await {
+            Ok(o) => Some(o),
+            Err(e) => {
+                let why = format!("cannot read the sim's observation: {e}");
+                return self.finish(Outcome::Failed, 0, why).await;
+            }
+        };
+        let (mut ticks, mut answered, mut suction) = (0u64, None::<u64>, false);
         let (outcome, reason) = loop {
-            let sample = tokio::select! {
-                _ = cancel.changed() => break (Outcome::Cancelled, "cancelled".to_string()),
-                s = tokio::time::timeout(OBS_TIMEOUT, obs_sub.recv_async()) => s,
+            let obs = match next.take() {
+                Some(o) => o,
+                None => match self.next_obs(&obs_sub, &mut cancel, answered).await {
+                    Ok(o) => o,
+                    Err(end) => break end,
+                },
             };
-            let Ok(Ok(sample)) = sample else {
-                break (
-                    Outcome::Failed,
-                    "no observation from the sim for 3 s".to_string(),
-                );
-            };
-            let next = match (&self.driver, &cond) {
+            let step = match (&self.driver, &cond) {
                 (SkillDriver::Learned { policy, .. }, Some(cond)) => {
-                    let key = self.keys.sim_obs();
-                    let obs = match decode::<Observation>(&key, &sample.payload().to_bytes()) {
-                        Ok(o) => o,
-                        Err(e) => {
-                            tracing::warn!("{actor}: refused: {e}");
-                            continue;
-                        }
-                    };
                     match runner::goal_tick(policy, &obs, cond, ticks, TICK_BUDGET) {
                         GoalTick::Act(a, phase) => (a, obs.tick, phase.to_string()),
                         GoalTick::End(o, why) => break (o, why),
                     }
                 }
                 _ => match self.expert_tick(&mut expert).await {
-                    Ok(next) => next,
+                    Ok(step) => step,
                     Err(end) => break end,
                 },
             };
-            let (mut a, tick, phase) = next;
-            a.header = cmd_stamp.next(tick, now_ns());
-            a.header.goal = Some(self.goal.goal_id.clone());
-            a.header.plan = Some(self.goal.plan_id.clone());
-            if let Err(e) = cmd_pub.put(encode(&a)).await {
-                tracing::warn!("publish sim/cmd: {e}");
-            }
+            suction = step.0.suction;
+            self.answer(&cmd_pub, &mut stamps, step, ticks + 1).await;
+            answered = Some(obs.tick.max(answered.unwrap_or(0)));
             ticks += 1;
-            let mut fb = SkillFeedback {
-                header: fb_stamp.next(tick, now_ns()),
-                goal_id: self.goal.goal_id.clone(),
-                ticks,
-                phase,
-            };
-            fb.header.goal = Some(self.goal.goal_id.clone());
-            let key = self.keys.skill_feedback(self.skill, &self.goal.goal_id);
-            let _ = bus::put(&self.session, &key, &fb).await;
         };
+        if outcome != Outcome::Cancelled && answered.is_some() {
+            self.settle(
+                &obs_sub,
+                &cmd_pub,
+                &mut stamps,
+                &mut cancel,
+                answered,
+                suction,
+            )
+            .await;
+        }
         self.finish(outcome, ticks, reason).await
+    }
+
+    /// The first observation after tick `answered`, or how the goal ends.
+    async fn next_obs(
+        &self,
+        obs_sub: &bus::Subscriber,
+        cancel: &mut watch::Receiver<bool>,
+        answered: Option<u64>,
+    ) -> std::result::Result<Observation, (Outcome, String)> {
+        let key = self.keys.sim_obs();
+        let deadline = tokio::time::Instant::now() + OBS_TIMEOUT;
+        loop {
+            let sample = tokio::select! {
+                _ = cancel.changed() => return Err((Outcome::Cancelled, "cancelled".to_string())),
+                s = tokio::time::timeout_at(deadline, obs_sub.recv_async()) => s,
+            };
+            let Ok(Ok(sample)) = sample else {
+                let t = answered.map_or("its first tick".to_string(), |t| format!("tick {t}"));
+                return Err((
+                    Outcome::Failed,
+                    format!(
+                        "the sim sent no observation after {t} for {} s",
+                        OBS_TIMEOUT.as_secs()
+                    ),
+                ));
+            };
+            match decode::<Observation>(&key, &sample.payload().to_bytes()) {
+                Ok(o) if answered.is_none_or(|t| o.tick > t) => return Ok(o),
+                Ok(_) => {}
+                Err(e) => tracing::warn!("skills/{}: refused: {e}", self.skill),
+            }
+        }
+    }
+
+    /// Publishes the answer to tick `tick` and the goal's feedback.
+    async fn answer(
+        &self,
+        cmd_pub: &Publisher<'static>,
+        stamps: &mut (Stamper, Stamper),
+        (mut a, tick, phase): (Action, u64, String),
+        ticks: u64,
+    ) {
+        a.header = stamps.0.next(tick, now_ns());
+        a.header.goal = Some(self.goal.goal_id.clone());
+        a.header.plan = Some(self.goal.plan_id.clone());
+        if let Err(e) = cmd_pub.put(encode(&a)).await {
+            tracing::warn!("publish sim/cmd: {e}");
+        }
+        let mut fb = SkillFeedback {
+            header: stamps.1.next(tick, now_ns()),
+            goal_id: self.goal.goal_id.clone(),
+            ticks,
+            phase,
+        };
+        fb.header.goal = Some(self.goal.goal_id.clone());
+        let key = self.keys.skill_feedback(self.skill, &self.goal.goal_id);
+        let _ = bus::put(&self.session, &key, &fb).await;
+    }
+
+    /// [`runner::SETTLE_TICKS`] answers that hold still with the suction as it was, so
+    /// that what was released has landed (in lockstep nothing moves between goals).
+    async fn settle(
+        &self,
+        obs_sub: &bus::Subscriber,
+        cmd_pub: &Publisher<'static>,
+        stamps: &mut (Stamper, Stamper),
+        cancel: &mut watch::Receiver<bool>,
+        mut answered: Option<u64>,
+        suction: bool,
+    ) {
+        for k in 0..runner::SETTLE_TICKS {
+            let Ok(obs) = self.next_obs(obs_sub, cancel, answered).await else {
+                return;
+            };
+            let hold = Action {
+                suction,
+                ..Default::default()
+            };
+            self.answer(
+                cmd_pub,
+                stamps,
+                (hold, obs.tick, "settle".into()),
+                u64::from(k),
+            )
+            .await;
+            answered = Some(obs.tick);
+        }
     }
 
     /// The scripted expert's next action, or how the goal ends.

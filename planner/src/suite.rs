@@ -67,6 +67,8 @@ impl Episode {
             steps: ran,
             seconds,
             end: status.state.to_string(),
+            tick: world.tick,
+            state_hash: world.state_hash.clone(),
         }
     }
 
@@ -225,6 +227,13 @@ pub struct EpisodeResult {
     pub seconds: f64,
     /// How the plan ended, in words.
     pub end: String,
+    /// The sim's tick at the end.
+    #[serde(default)]
+    pub tick: u64,
+    /// The hash of the sim's physical state at the end: in lockstep the same suite gives
+    /// the same hashes on any machine, under any load, over any number of workers.
+    #[serde(default)]
+    pub state_hash: String,
 }
 
 /// Rates over a set of episodes.
@@ -406,6 +415,8 @@ mod tests {
             steps: 2,
             seconds: 1.0,
             end: String::new(),
+            tick: 0,
+            state_hash: String::new(),
         }
     }
 

@@ -77,6 +77,7 @@ fn sim_samples() -> Vec<(&'static str, Vec<u8>)> {
         EpisodeSpec {
             sim: Some(crate::vocab::SimSettings::without_camera()),
             build: Some("sayzen 0.1.0".into()),
+            clock: Some(crate::vocab::Clock::Wall { speed: 5.0 }),
             ..EpisodeSpec::request(
                 h(),
                 SceneSpec {

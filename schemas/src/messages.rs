@@ -214,6 +214,9 @@ pub struct EpisodeSpec {
     /// The build of the sim that ran the episode (`sayzen <version>`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub build: Option<String>,
+    /// What advanced the ticks (`None`: recorded before the sim said).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock: Option<crate::vocab::Clock>,
 }
 
 impl EpisodeSpec {
@@ -224,6 +227,7 @@ impl EpisodeSpec {
             scene,
             sim: None,
             build: None,
+            clock: None,
         }
     }
 }

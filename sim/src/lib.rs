@@ -17,7 +17,7 @@ pub mod viz;
 mod world;
 
 pub use camera::{Camera, CameraConfig, Frame};
-pub use driver::Driver;
+pub use driver::{Driver, StaleCmd};
 pub use predicates::{Predicate, Zone};
 pub use world::{wrap_angle, SimConfig, World, BASE_IN_WORLD, HOME, WORKSPACE};
 

@@ -7,6 +7,7 @@
 
 use std::collections::BTreeMap;
 
+use sayzen_schemas::vocab::Clock;
 use sayzen_schemas::{Action, EpisodeSpec, Header, Observation};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
@@ -50,6 +51,8 @@ pub struct Verdict {
     pub commands: u64,
     /// Observations before the first recorded episode, which cannot be re-simulated.
     pub skipped: u64,
+    /// Episodes the sim ran in lockstep (every tick driven by a command).
+    pub lockstep: usize,
     /// The first difference, if any.
     pub divergence: Option<Divergence>,
 }
@@ -89,6 +92,16 @@ pub enum VerifyError {
         sender: String,
         /// Its sequence number.
         seq: u64,
+    },
+    /// A lockstep episode advanced a tick that no command drove.
+    #[error(
+        "episode {episode}, tick {tick}: the sim ran in lockstep but advanced without a command"
+    )]
+    Undriven {
+        /// Episode index.
+        episode: usize,
+        /// Tick of the observation.
+        tick: u64,
     },
     /// Observations are missing, so the commands of those ticks are unknown.
     #[error("episode {episode}: observations of ticks {from}..{to} are not in the recording (lost), so the re-simulation cannot go on past tick {from}")]
@@ -144,6 +157,7 @@ pub fn verify(records: &[Record]) -> Result<Verdict, VerifyError> {
     let mut seen: BTreeMap<(String, u64), usize> = BTreeMap::new();
     let mut verdict = Verdict::default();
     let mut driver: Option<Driver> = None;
+    let mut lockstep = false;
     for (i, r) in records.iter().enumerate() {
         match r {
             Record::Cmd(a) => {
@@ -160,6 +174,8 @@ pub fn verify(records: &[Record]) -> Result<Verdict, VerifyError> {
                         })?,
                     );
                 verdict.episodes += 1;
+                lockstep = spec.clock == Some(Clock::Lockstep);
+                verdict.lockstep += lockstep as usize;
             }
             Record::Obs(obs) => {
                 let Some(d) = driver.as_mut() else {
@@ -176,6 +192,12 @@ pub fn verify(records: &[Record]) -> Result<Verdict, VerifyError> {
                     });
                 }
                 let cmd = match &obs.cmd {
+                    None if lockstep => {
+                        return Err(VerifyError::Undriven {
+                            episode,
+                            tick: obs.tick,
+                        })
+                    }
                     None => None,
                     Some(c) => {
                         let k = (c.source.clone(), c.seq);
@@ -221,16 +243,22 @@ mod tests {
     use super::*;
     use sayzen_schemas::SceneSpec;
 
+    /// A wall-clock recording in which every third tick had no command.
     fn recording(ticks: u64) -> Vec<Record> {
+        recorded(ticks, Clock::Wall { speed: 1.0 }, 3)
+    }
+
+    /// `ticks` ticks under `clock`, tick `t` undriven when `t % every == every - 1`.
+    fn recorded(ticks: u64, clock: Clock, every: u64) -> Vec<Record> {
         let scene = SceneSpec {
             objects: vec!["red block".into(), "green bowl".into()],
             seed: 3,
             poses: None,
         };
         let mut d = Driver::new(SimConfig::without_camera(), &scene).unwrap();
-        let mut out = vec![Record::Episode(d.episode(Header::new("sim")))];
+        let mut out = vec![Record::Episode(d.episode(Header::new("sim"), clock))];
         for t in 0..ticks {
-            let cmd = (t % 3 != 2).then(|| Action {
+            let cmd = (t % every != every - 1).then(|| Action {
                 header: Header {
                     seq: t,
                     source: "skills/pick".into(),
@@ -257,6 +285,20 @@ mod tests {
         let v = verify(&recording(12)).unwrap();
         assert!(v.identical(), "{v:?}");
         assert_eq!((v.episodes, v.observations, v.commands), (1, 12, 8));
+    }
+
+    #[test]
+    fn a_lockstep_recording_has_a_command_for_every_tick() {
+        let v = verify(&recorded(12, Clock::Lockstep, u64::MAX)).unwrap();
+        assert!(v.identical(), "{v:?}");
+        assert_eq!((v.lockstep, v.observations, v.commands), (1, 12, 12));
+        assert_eq!(
+            verify(&recorded(12, Clock::Lockstep, 3)),
+            Err(VerifyError::Undriven {
+                episode: 0,
+                tick: 3
+            })
+        );
     }
 
     #[test]

@@ -178,6 +178,10 @@ pub enum GoalTick {
     End(Outcome, String),
 }
 
+/// Ticks a skill holds still after its goal ends (the suction as it was), so that a
+/// released block has landed before the next step is planned.
+pub const SETTLE_TICKS: u32 = 5;
+
 /// One tick of a learned goal that has run `ticks` ticks: the policy's action until its
 /// terminate head fires; out of its `budget`, a back-off above the scene before it fails
 /// (so that a retry starts over instead of where this try hovered).
@@ -298,7 +302,7 @@ pub fn drive(
         world.step(&a);
         ticks += 1;
     }
-    for _ in 0..5 {
+    for _ in 0..SETTLE_TICKS {
         world.step(&Action {
             suction,
             ..Default::default()

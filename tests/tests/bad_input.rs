@@ -23,7 +23,7 @@ async fn malformed_payloads_change_nothing() -> anyhow::Result<()> {
     };
     let sim = SimActorConfig {
         scene: scene.clone(),
-        speed: 10.0,
+        clock: sayzen_schemas::vocab::Clock::Wall { speed: 10.0 },
         ..Default::default()
     };
     let stack = Stack::start(

@@ -13,8 +13,6 @@ fn demo_puts_the_block_in_the_bowl_and_records_it() {
         .args([
             "demo",
             "put the blue block in the green bowl",
-            "--speed",
-            "5",
             "--json",
             "--record",
         ])
@@ -55,6 +53,22 @@ fn demo_puts_the_block_in_the_bowl_and_records_it() {
         );
     }
     assert_eq!(ins.gaps, 0);
+
+    // The demo ran in lockstep: every tick driven by a command, and re-simulated exactly.
+    let v = Command::new(sayzen_bin())
+        .args(["verify", "--json"])
+        .arg(&mcap)
+        .output()
+        .expect("verify");
+    let v: serde_json::Value = serde_json::from_slice(&v.stdout).expect("verify JSON");
+    assert_eq!(v["identical"], true, "{v}");
+    assert_eq!(
+        v["simulation"]["lockstep"], v["simulation"]["episodes"],
+        "{v}"
+    );
+    let sim = &v["simulation"];
+    assert!(sim["commands"].as_u64() > Some(10), "{v}");
+    assert_eq!(sim["commands"], sim["observations"], "{v}");
 
     // An independent reader, which also validates the payloads against their schemas.
     let check = Command::new("python3")

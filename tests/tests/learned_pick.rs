@@ -48,7 +48,6 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
     };
     let sim = SimActorConfig {
         scene: scene.clone(),
-        speed: 5.0,
         ..Default::default()
     };
     let stack = Stack::start(

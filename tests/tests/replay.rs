@@ -15,7 +15,8 @@ use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir, Procs};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
-/// One scripted pick-and-place, recorded once for every test of this file.
+/// One scripted pick-and-place, recorded once for every test of this file (on the wall
+/// clock, so that the recording spans seconds to pause and seek in).
 fn recording() -> &'static PathBuf {
     static REC: OnceLock<PathBuf> = OnceLock::new();
     REC.get_or_init(|| {

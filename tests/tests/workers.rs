@@ -1,6 +1,7 @@
-//! `sayzen eval --workers N`: a suite spread over two sim + skills stacks in four other
-//! processes, found over zenoh by their robot names, gives the same results as the same
-//! suite on one of them.
+//! Lockstep makes an evaluation independent of how it is spread: the same suite run
+//! serially in one process (twice), and with `sayzen eval --workers N` over two sim +
+//! skills stacks in four other processes (found over zenoh by their robot names), ends
+//! every episode in the same state, to the hash of the physics.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -13,13 +14,20 @@ const SUITE: &str = r#"{"id": "w-1", "category": "seen", "instruction": "put the
 {"id": "w-4", "category": "infeasible", "instruction": "bake a cake", "scene": {"objects": ["red block", "green bowl"], "seed": 8}, "success": [], "expect": "refuse"}
 "#;
 
+/// `sayzen eval --json` of the suite: over `workers` stacks found at `ep`, or (0) on its
+/// own stack of scripted skills in this process, listening on a port of its own.
 fn eval(dir: &std::path::Path, ep: &str, workers: usize) -> serde_json::Value {
-    let out = Command::new(sayzen_bin())
-        .args(["eval", "--suite"])
+    let mut cmd = Command::new(sayzen_bin());
+    cmd.args(["eval", "--suite"])
         .arg(dir.join("suite.jsonl"))
-        .args(["--workers", &workers.to_string(), "--json", "-e", ep])
-        .output()
-        .expect("eval");
+        .arg("--json");
+    if workers == 0 {
+        let own = format!("tcp/127.0.0.1:{}", free_port());
+        cmd.args(["--experts", "-l", &own]);
+    } else {
+        cmd.args(["--workers", &workers.to_string(), "-e", ep]);
+    }
+    let out = cmd.output().expect("eval");
     assert!(
         out.status.success(),
         "eval --workers {workers}: {}",
@@ -29,7 +37,7 @@ fn eval(dir: &std::path::Path, ep: &str, workers: usize) -> serde_json::Value {
 }
 
 #[test]
-fn eval_on_two_stacks_matches_eval_on_one() {
+fn lockstep_evals_agree_serially_and_over_workers() {
     let dir = temp_dir("workers");
     std::fs::write(dir.join("suite.jsonl"), SUITE).unwrap();
     let ep = format!("tcp/127.0.0.1:{}", free_port());
@@ -40,7 +48,7 @@ fn eval_on_two_stacks_matches_eval_on_one() {
         } else {
             "tcp/127.0.0.1:0".into()
         };
-        let mut sim = vec!["sim", "--speed", "5", "--robot", robot, "-l", &listen];
+        let mut sim = vec!["sim", "--robot", robot, "-l", &listen];
         if robot != "w1" {
             sim.extend(["-e", &ep]);
         }
@@ -78,7 +86,9 @@ fn eval_on_two_stacks_matches_eval_on_one() {
         std::thread::sleep(Duration::from_secs(1));
     };
     let one = eval(&dir, &ep, 1);
-    let pick = |v: &serde_json::Value| -> Vec<(String, serde_json::Value, bool, bool)> {
+    let serial = [eval(&dir, &ep, 0), eval(&dir, &ep, 0)];
+    type Row = (String, serde_json::Value, bool, bool, u64, String);
+    let pick = |v: &serde_json::Value| -> Vec<Row> {
         v["episodes"]
             .as_array()
             .unwrap()
@@ -89,12 +99,34 @@ fn eval_on_two_stacks_matches_eval_on_one() {
                     e["planned"].clone(),
                     e["planning_success"].as_bool().unwrap(),
                     e["execution_success"].as_bool().unwrap(),
+                    e["tick"].as_u64().unwrap(),
+                    e["state_hash"].as_str().unwrap().to_string(),
                 )
             })
             .collect()
     };
-    assert_eq!(pick(&parallel), pick(&one), "two stacks and one disagree");
+    assert_eq!(
+        pick(&serial[0]),
+        pick(&serial[1]),
+        "two serial runs disagree"
+    );
+    assert_eq!(
+        pick(&parallel),
+        pick(&serial[0]),
+        "two stacks and serial disagree"
+    );
+    assert_eq!(
+        pick(&one),
+        pick(&serial[0]),
+        "one stack and serial disagree"
+    );
     assert_eq!(pick(&one).len(), 4);
+    // The episodes ran (the sim advanced) and every hash is a hash.
+    assert!(pick(&one)
+        .iter()
+        .take(3)
+        .all(|r| r.4 > 0 && r.5.len() >= 16));
+    assert!(pick(&one).iter().take(3).all(|r| r.3), "{one}");
     assert_eq!(
         parallel["overall"]["planning_success"],
         one["overall"]["planning_success"]

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use sayzen_planner::suite;
-use sayzen_schemas::vocab::{Predicate, SKILLS};
+use sayzen_schemas::vocab::{Clock, Predicate, SKILLS};
 use sayzen_schemas::{
     EpisodeSpec, Header, Keys, PlanEvent, PlanEventKind, PlanStatus, SceneSpec, WorldState,
 };
@@ -20,12 +20,30 @@ use crate::planner_actor::{PlannerConfig, SharedScorer};
 use crate::sim_actor::SimActorConfig;
 use crate::stack::{SkillSource, Stack, StackConfig};
 
-/// `--speed` must be a real-time factor in (0, 1000].
-pub fn check_speed(speed: f64) -> Result<()> {
-    if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
-        return Err(usage("--speed must be in (0, 1000]"));
+/// What advances the sim: lockstep by default, the wall clock when asked.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ClockArgs {
+    /// Tick on the wall clock (real-time use, hardware) instead of in lockstep with the
+    /// skill that drives the sim.
+    #[arg(long)]
+    pub wall_clock: bool,
+    /// The wall clock's speed relative to real time, in (0, 1000] (implies --wall-clock).
+    #[arg(long, value_name = "X")]
+    pub speed: Option<f64>,
+}
+
+impl ClockArgs {
+    /// The clock asked for; `default_speed` when `--wall-clock` comes without `--speed`.
+    pub fn clock(&self, default_speed: f64) -> Result<Clock> {
+        if !self.wall_clock && self.speed.is_none() {
+            return Ok(Clock::Lockstep);
+        }
+        let speed = self.speed.unwrap_or(default_speed);
+        if !(speed.is_finite() && speed > 0.0 && speed <= 1000.0) {
+            return Err(usage("--speed must be in (0, 1000]"));
+        }
+        Ok(Clock::Wall { speed })
     }
-    Ok(())
 }
 
 /// Checks an instruction from the command line.
@@ -111,8 +129,8 @@ pub fn skill_source(experts: bool, policies: Option<&str>) -> SkillSource {
 pub struct HostStack {
     /// The first scene.
     pub scene: SceneSpec,
-    /// Simulation speed.
-    pub speed: f64,
+    /// What advances the sim.
+    pub clock: Clock,
     /// What drives the skills.
     pub source: SkillSource,
     /// Where to record (`None`: the default path).
@@ -132,7 +150,7 @@ impl HostStack {
         let sim = SimActorConfig {
             sim: SimConfig::default(),
             scene: self.scene,
-            speed: self.speed,
+            clock: self.clock,
             viz_every: 1,
         };
         let mut cfg = StackConfig::full(sim, Some(path));

@@ -7,7 +7,7 @@ use sayzen_schemas::vocab::{self, Predicate};
 use sayzen_schemas::{Keys, Outcome, SceneSpec, WorldState};
 use serde::Serialize;
 
-use super::common::{check_speed, keys_of, reset, skill_source, HostStack};
+use super::common::{keys_of, reset, skill_source, ClockArgs, HostStack};
 use super::exit::{usage, EXIT_FAILED, EXIT_OK};
 use crate::bus::{self, now_ns};
 use crate::goal_client::send_goal;
@@ -30,9 +30,8 @@ pub struct DemoArgs {
     /// Where to write the recording (default runs/<time>.mcap).
     #[arg(long)]
     record: Option<String>,
-    /// Simulation speed relative to real time.
-    #[arg(long, default_value_t = 1.0)]
-    speed: f64,
+    #[command(flatten)]
+    clock: ClockArgs,
     /// Print one JSON document on stdout.
     #[arg(long)]
     json: bool,
@@ -60,12 +59,12 @@ impl DemoArgs {
     /// Runs the demo; exit 0 only if `in(block, bowl)` holds at the end.
     pub async fn run(self, z: &ZenohArgs) -> Result<u8> {
         let (block, bowl) = parse_demo(&self.instruction)?;
-        check_speed(self.speed)?;
+        let clock = self.clock.clock(1.0)?;
         let keys = keys_of(z)?;
         let scene = demo_scene(&block, &bowl, self.seed);
         let host = HostStack {
             scene: scene.clone(),
-            speed: self.speed,
+            clock,
             source: skill_source(self.experts, self.policies.as_deref()),
             record: self.record.clone(),
             command: format!("demo {:?} --seed {}", self.instruction, self.seed),

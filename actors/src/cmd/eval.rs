@@ -8,7 +8,7 @@ use anyhow::Result;
 use sayzen_planner::suite;
 use sayzen_schemas::{Keys, SceneSpec};
 
-use super::common::{check_speed, judge, keys_of, reset, skill_source, HostStack};
+use super::common::{judge, keys_of, reset, skill_source, ClockArgs, HostStack};
 use super::exit::{usage, EXIT_OK};
 use super::planner_args::PlannerArgs;
 use crate::client;
@@ -30,9 +30,8 @@ pub struct EvalArgs {
     /// Use the scripted experts as skills instead of the learned policies.
     #[arg(long)]
     experts: bool,
-    /// Simulation speed relative to real time.
-    #[arg(long, default_value_t = 5.0)]
-    speed: f64,
+    #[command(flatten)]
+    clock: ClockArgs,
     /// Folder to write eval.json, eval.md and eval.png into.
     #[arg(long)]
     out: Option<String>,
@@ -59,7 +58,7 @@ impl EvalArgs {
     /// Runs the suite and reports.
     pub async fn run(self, z: &ZenohArgs) -> Result<u8> {
         let episodes = suite::load(&self.suite).map_err(|e| usage(e.to_string()))?;
-        check_speed(self.speed)?;
+        self.clock.clock(5.0)?;
         self.planner.config()?;
         for ep in &episodes {
             sayzen_sim::scene::layout(&self.scene_of(ep))
@@ -151,7 +150,7 @@ impl EvalArgs {
     ) -> Result<Vec<suite::EpisodeResult>> {
         let host = HostStack {
             scene: self.scene_of(&episodes[0]),
-            speed: self.speed,
+            clock: self.clock.clock(5.0)?,
             source,
             record: self.record.clone(),
             command: format!("eval {}", self.suite),

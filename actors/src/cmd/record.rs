@@ -191,8 +191,9 @@ impl VerifyArgs {
             match &sim {
                 Ok(v) => {
                     println!(
-                        "simulation: {} episodes, {} observations and {} commands re-simulated{}",
+                        "simulation: {} episodes ({} in lockstep), {} observations and {} commands re-simulated{}",
                         v.episodes,
+                        v.lockstep,
                         v.observations,
                         v.commands,
                         if v.skipped > 0 {

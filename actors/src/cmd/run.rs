@@ -6,8 +6,8 @@ use anyhow::Result;
 use sayzen_schemas::{PlanEvent, PlanState, SceneSpec, WorldState};
 
 use super::common::{
-    check_predicates, check_speed, check_text, keys_of, print_event, reset, skill_source,
-    step_lines, HostStack,
+    check_predicates, check_text, keys_of, print_event, reset, skill_source, step_lines, ClockArgs,
+    HostStack,
 };
 use super::exit::{usage, EXIT_FAILED, EXIT_OK};
 use super::planner_args::PlannerArgs;
@@ -39,9 +39,8 @@ pub struct RunArgs {
     /// Where to write the recording (default runs/<time>.mcap).
     #[arg(long)]
     record: Option<String>,
-    /// Simulation speed relative to real time.
-    #[arg(long, default_value_t = 5.0)]
-    speed: f64,
+    #[command(flatten)]
+    clock: ClockArgs,
     /// Serve a Foxglove WebSocket for live viewing (default address 127.0.0.1:8765).
     #[arg(long, num_args = 0..=1, default_missing_value = crate::foxglove_ws::DEFAULT_ADDR, value_name = "ADDR")]
     viz: Option<String>,
@@ -85,13 +84,13 @@ impl RunArgs {
     pub async fn run(self, z: &ZenohArgs) -> Result<u8> {
         let text = check_text(&self.instruction)?.to_string();
         check_predicates(&self.success)?;
-        check_speed(self.speed)?;
+        let clock = self.clock.clock(5.0)?;
         self.planner.config()?;
         let scene = self.scene()?;
         let keys = keys_of(z)?;
         let host = HostStack {
             scene: scene.clone(),
-            speed: self.speed,
+            clock,
             source: skill_source(self.experts, None),
             record: self.record.clone(),
             command: format!("run {:?}", self.instruction),

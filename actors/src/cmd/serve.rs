@@ -22,9 +22,8 @@ pub struct SimCmd {
     /// Seed of the first episode.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Simulation speed relative to real time.
-    #[arg(long, default_value_t = 1.0)]
-    speed: f64,
+    #[command(flatten)]
+    clock: super::common::ClockArgs,
 }
 
 impl SimCmd {
@@ -42,7 +41,7 @@ impl SimCmd {
         sayzen_sim::scene::layout(&scene).map_err(|e| usage(e.to_string()))?;
         let sim = SimActorConfig {
             scene,
-            speed: self.speed,
+            clock: self.clock.clock(1.0)?,
             ..Default::default()
         };
         let cfg = StackConfig {

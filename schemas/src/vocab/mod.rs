@@ -19,7 +19,7 @@ pub use objects::{
     BOWL_BASE, BOWL_HEIGHT, BOWL_RADIUS, BOWL_WALL, COLORS, MAX_OBJECTS, WORK_HALF,
 };
 pub use predicates::{Predicate, Zone, ZONES, ZONE_EDGE};
-pub use settings::{CameraSettings, SimSettings};
+pub use settings::{CameraSettings, Clock, SimSettings};
 pub use tasks::{skill_spec, templates, Task, DONE, SKILLS};
 
 /// A word of the vocabulary that is not one.

@@ -64,3 +64,29 @@ impl Default for CameraSettings {
         }
     }
 }
+
+/// What advances the sim's ticks.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Copy, Debug, PartialEq)]
+#[serde(tag = "mode", rename_all = "snake_case")]
+pub enum Clock {
+    /// A tick advances when the skill driving the sim has answered the last observation
+    /// (its `sim/cmd` names that tick); with no skill driving, time stands still. The
+    /// results do not depend on machine load or network delay.
+    Lockstep,
+    /// A tick every `1 / (control_hz × speed)` seconds of wall time, applying the latest
+    /// `sim/cmd` (real-time use, hardware in the loop).
+    Wall {
+        /// Multiple of real time.
+        speed: f64,
+    },
+}
+
+impl Clock {
+    /// The clock's name in words (`lockstep`, `wall clock ×5`).
+    pub fn describe(&self) -> String {
+        match self {
+            Clock::Lockstep => "lockstep".to_string(),
+            Clock::Wall { speed } => format!("wall clock ×{speed}"),
+        }
+    }
+}
