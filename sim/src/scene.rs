@@ -20,7 +20,8 @@ pub fn parse_object(name: &str) -> Result<ObjectSpec, SimError> {
 }
 
 /// Footprint radius used to keep objects apart.
-fn footprint(kind: ObjectKind) -> f64 {
+/// The radius an object keeps clear around its centre on the table.
+pub fn footprint(kind: ObjectKind) -> f64 {
     match kind {
         ObjectKind::Block => BLOCK_HALF * std::f64::consts::SQRT_2,
         ObjectKind::Bowl => BOWL_RADIUS,
@@ -31,7 +32,8 @@ fn footprint(kind: ObjectKind) -> f64 {
 pub type Layout = Vec<(ObjectSpec, [f64; 3])>;
 
 /// Parses the scene's objects and places them: pinned poses as given, the rest drawn from
-/// the seed, inside the work area and at least 1 cm apart.
+/// the seed, inside the work area and at least 1 cm apart from each other and from the
+/// pinned ones.
 pub fn layout(scene: &SceneSpec) -> Result<Layout, SimError> {
     if scene.objects.is_empty() {
         return Err(SimError::BadScene("the scene has no objects".into()));
@@ -65,9 +67,16 @@ pub fn layout(scene: &SceneSpec) -> Result<Layout, SimError> {
     let pinned = scene.poses.as_ref().unwrap_or(&empty);
     let mut rng = ChaCha8Rng::seed_from_u64(scene.seed);
     let mut placed: Vec<(ObjectSpec, [f64; 3])> = Vec::new();
-    // Bowls first (they are larger), then blocks; the result keeps the spec order.
+    // Pinned objects first (the others keep clear of them), then bowls (they are
+    // larger), then blocks; the result keeps the spec order.
     let mut order: Vec<usize> = (0..specs.len()).collect();
-    order.sort_by_key(|&i| (specs[i].kind != ObjectKind::Bowl, i));
+    order.sort_by_key(|&i| {
+        (
+            !pinned.contains_key(&specs[i].name),
+            specs[i].kind != ObjectKind::Bowl,
+            i,
+        )
+    });
     let mut slots: Vec<Option<[f64; 3]>> = vec![None; specs.len()];
     for &i in &order {
         let s = &specs[i];
@@ -154,6 +163,34 @@ mod tests {
                     "{} / {}",
                     s.name,
                     t.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn drawn_objects_keep_clear_of_pinned_ones() {
+        for seed in 0..40 {
+            let scene = SceneSpec {
+                objects: ["red bowl", "blue bowl", "green block", "red block"]
+                    .map(String::from)
+                    .to_vec(),
+                seed,
+                poses: Some(
+                    [("red block".to_string(), [0.0, 0.0])]
+                        .into_iter()
+                        .collect(),
+                ),
+            };
+            let a = layout(&scene).unwrap();
+            let pinned = a[3].1;
+            assert_eq!((pinned[0], pinned[1]), (0.0, 0.0));
+            for (s, p) in &a[..3] {
+                let d = (p[0].powi(2) + p[1].powi(2)).sqrt();
+                assert!(
+                    d >= footprint(s.kind) + footprint(ObjectKind::Block),
+                    "{seed} {}",
+                    s.name
                 );
             }
         }

@@ -18,13 +18,17 @@ use serde::Deserialize;
 /// The frozen phrasings (`skills/data/paraphrases.json`).
 pub const PARAPHRASES: &str = include_str!("../data/paraphrases.json");
 
-/// Which colours a scene may use.
+/// Which colours a scene may use, and how its objects stand.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Colours {
     /// Training colours: no purple block, no orange bowl.
     Training,
     /// Held out: every scene has a purple block or an orange bowl, and the task uses it.
     HeldOut,
+    /// Training colours, and the task's object has one of its own colour beside it: a
+    /// block with a bowl of its colour next to it, which a pick picks, or in which a
+    /// place puts another block ([`beside_pair`]).
+    Distractor,
 }
 
 /// Whether `name` is an object in its held-out role (a purple block, an orange bowl): no
@@ -145,6 +149,9 @@ impl Default for Paraphraser {
 /// A scene for episode `seed` under `colours`: 2 to 4 blocks, 1 or 2 bowls, distinct
 /// colours per kind.
 pub fn scene(seed: u64, colours: Colours) -> SceneSpec {
+    if colours == Colours::Distractor {
+        return distractor_scene(seed);
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0da7_a5e7);
     let all: Vec<&str> = COLORS.iter().map(|c| c.0).collect();
     let mut block_colours: Vec<&str> = all.iter().copied().filter(|c| *c != "purple").collect();
@@ -171,6 +178,65 @@ pub fn scene(seed: u64, colours: Colours) -> SceneSpec {
         seed,
         poses: None,
     }
+}
+
+/// The training scene of `seed` with a block and a bowl of its colour side by side: the
+/// pair first in the object list (block, bowl), both pinned, 0.5 to 3 cm apart at the
+/// rims; the bowl of that colour takes the first bowl's place when the scene lacked it.
+fn distractor_scene(seed: u64) -> SceneSpec {
+    use sayzen_schemas::ObjectKind;
+    use sayzen_sim::scene::{footprint, WORK_HALF};
+    let base = scene(seed, Colours::Training);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xd157_a7c7);
+    let blocks: Vec<String> = sayzen_sim::scene::blocks(&base)
+        .into_iter()
+        .cloned()
+        .collect();
+    let bowls: Vec<String> = sayzen_sim::scene::bowls(&base)
+        .into_iter()
+        .cloned()
+        .collect();
+    // A block whose colour a training bowl may have (orange bowls are held out); at most
+    // one of the two or more blocks is orange.
+    let able: Vec<&String> = blocks.iter().filter(|b| !b.starts_with("orange")).collect();
+    let block = able[rng.gen_range(0..able.len())].clone();
+    let bowl = block.replace(" block", " bowl");
+    let mut rest_bowls: Vec<String> = bowls.iter().filter(|b| **b != bowl).cloned().collect();
+    if rest_bowls.len() == bowls.len() {
+        rest_bowls.remove(0);
+    }
+    let mut objects = vec![block.clone(), bowl.clone()];
+    objects.extend(blocks.iter().filter(|b| **b != block).cloned());
+    objects.extend(rest_bowls);
+    let (rb, rw) = (footprint(ObjectKind::Block), footprint(ObjectKind::Bowl));
+    let mut pair = ([0.0, 0.0], [0.0, 0.2]);
+    for _ in 0..200 {
+        let lim = WORK_HALF - rb;
+        let (x, y) = (rng.gen_range(-lim..lim), rng.gen_range(-lim..lim));
+        let a = rng.gen_range(0.0..std::f64::consts::TAU);
+        let d = rb + rw + rng.gen_range(0.005..0.03);
+        let (bx, by) = (x + d * a.cos(), y + d * a.sin());
+        if bx.abs() <= WORK_HALF - rw && by.abs() <= WORK_HALF - rw {
+            pair = ([x, y], [bx, by]);
+            break;
+        }
+    }
+    SceneSpec {
+        objects,
+        seed,
+        poses: Some([(block, pair.0), (bowl, pair.1)].into_iter().collect()),
+    }
+}
+
+/// The block and the bowl of its colour that stand side by side in a
+/// [`Colours::Distractor`] scene (its first two objects, both pinned); `None` otherwise.
+pub fn beside_pair(scene: &SceneSpec) -> Option<(&String, &String)> {
+    let (a, b) = (scene.objects.first()?, scene.objects.get(1)?);
+    let poses = scene.poses.as_ref()?;
+    let same = a
+        .strip_suffix(" block")
+        .is_some_and(|c| Some(c) == b.strip_suffix(" bowl"));
+    (same && poses.contains_key(a) && poses.contains_key(b)).then_some((a, b))
 }
 
 /// One tick of a demonstration.
@@ -216,10 +282,22 @@ pub struct Episode {
 }
 
 /// Draws the task of episode `seed`: a pick of a random block or, for places, the block
-/// to hold and where to put it (preferring the held-out colour when `colours` asks).
+/// to hold and where to put it (preferring the held-out colour when `colours` asks; in a
+/// distractor scene, the pair's block to pick or its bowl to place in).
 pub fn task_of(scene: &SceneSpec, skill: Skill, rng: &mut impl Rng) -> (String, Task) {
     let blocks = sayzen_sim::scene::blocks(scene);
     let bowls = sayzen_sim::scene::bowls(scene);
+    if let Some((block, bowl)) = beside_pair(scene) {
+        // The pick's block has its bowl beside it; the place's bowl has its block.
+        return match skill {
+            Skill::Pick => (block.clone(), Task::Pick(block.clone())),
+            Skill::Place => {
+                let others: Vec<&&String> = blocks.iter().filter(|b| **b != block).collect();
+                let x = (*others[rng.gen_range(0..others.len())]).clone();
+                (x, Task::PlaceIn(bowl.clone()))
+            }
+        };
+    }
     let held_out = |o: &&&String| o.starts_with("purple") || o.starts_with("orange");
     let x = blocks
         .iter()
@@ -336,4 +414,45 @@ pub fn demonstrate(
         samples,
         success,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distractor_scenes_put_a_bowl_of_the_blocks_colour_beside_it() {
+        let mut both = [0, 0];
+        for seed in 0..60 {
+            let s = scene(seed, Colours::Distractor);
+            assert_eq!(s, scene(seed, Colours::Distractor), "seeded");
+            let (block, bowl) = beside_pair(&s).expect("a pair");
+            assert!(!held_out_role(block) && !held_out_role(bowl), "{s:?}");
+            assert!(s.objects.iter().all(|o| !held_out_role(o)), "{s:?}");
+            let base = scene(seed, Colours::Training);
+            assert_eq!(s.objects.len(), base.objects.len());
+            // The layout holds, and the pair stands side by side.
+            let lay = sayzen_sim::scene::layout(&s).expect("a layout");
+            let at = |n: &str| lay.iter().find(|(o, _)| o.name == n).unwrap().1;
+            let (p, q) = (at(block), at(bowl));
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+            let (rb, rw) = (
+                sayzen_sim::scene::footprint(sayzen_schemas::ObjectKind::Block),
+                sayzen_sim::scene::footprint(sayzen_schemas::ObjectKind::Bowl),
+            );
+            let gap = d - rb - rw;
+            assert!((0.005..=0.03).contains(&gap), "{seed}: {gap:.3} m between them");
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let (x, t) = task_of(&s, Skill::Pick, &mut rng);
+            assert_eq!((&x, t), (block, Task::Pick(block.clone())));
+            let (x, t) = task_of(&s, Skill::Place, &mut rng);
+            assert!(x != *block && x.ends_with(" block"));
+            assert_eq!(t, Task::PlaceIn(bowl.clone()));
+            both[usize::from(base.objects.contains(bowl))] += 1;
+        }
+        // Both ways of getting the pair occur: a bowl swapped in, and one already there.
+        assert!(both[0] > 0 && both[1] > 0, "{both:?}");
+        // Other scenes have no pair.
+        assert!((0..60).all(|s| beside_pair(&scene(s, Colours::Training)).is_none()));
+    }
 }

@@ -33,6 +33,10 @@ pub struct TrainArgs {
     /// Closed-loop evaluation episodes with training colours (held-out: half).
     #[arg(long)]
     eval: Option<u64>,
+    /// Share of demonstrations in scenes with a bowl of the block's colour beside it
+    /// (default: the recipe's).
+    #[arg(long, value_name = "SHARE")]
+    distractors: Option<f64>,
     /// Situations the value network (affordance) learns from; 0 trains none
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
@@ -144,9 +148,13 @@ impl TrainArgs {
         if let Some(s) = self.steps {
             spec.train.steps = s;
         }
+        if let Some(d) = self.distractors {
+            spec.distractor_share = d;
+        }
         if let Some(e) = self.eval {
             spec.eval_training = e;
             spec.eval_held_out = e.div_ceil(2);
+            spec.eval_distractor = e.div_ceil(2);
             spec.value_eval = spec.value_eval.min(e.max(50));
         }
         match self.value {
@@ -185,6 +193,9 @@ impl TrainArgs {
         if self.episodes == Some(0) || self.steps == Some(0) {
             return Err(usage("--episodes and --steps must be at least 1"));
         }
+        if self.distractors.is_some_and(|d| !(0.0..=1.0).contains(&d)) {
+            return Err(usage("--distractors must be a share in [0, 1]"));
+        }
         let spec = self.spec(skills[0], variant);
         if self.value_only && spec.value_situations == 0 {
             return Err(usage("--value-only with no value situations (--value 0)"));
@@ -217,10 +228,11 @@ impl TrainArgs {
                 .map_err(|e| anyhow!("training {name}: {e}"))?;
             for r in &reports {
                 eprintln!(
-                    "{}-{}: {} samples, {} params; success {:.1}% (training colours, {} episodes), {:.1}% (held out, {}); {:.0} s data, {:.0} s training, {:.0} s evaluation",
+                    "{}-{}: {} samples, {} params; success {:.1}% (training colours, {} episodes), {:.1}% (held out, {}), {:.1}% (same-colour distractor beside, {}); {:.0} s data, {:.0} s training, {:.0} s evaluation",
                     r.skill, variant.name(), r.samples, r.parameters,
                     100.0 * r.training.rate, r.training.episodes,
                     100.0 * r.held_out.rate, r.held_out.episodes,
+                    100.0 * r.distractor.rate, r.distractor.episodes,
                     r.seconds[0], r.seconds[1], r.seconds[2]
                 );
             }

@@ -39,6 +39,9 @@ pub struct TrainSpec {
     pub episodes: u64,
     /// Share of demonstrations run with perturbed actions.
     pub noisy_share: f64,
+    /// Share of demonstrations in a scene with a same-coloured object beside the task's
+    /// ([`Colours::Distractor`]).
+    pub distractor_share: f64,
     /// Size of those perturbations, as a share of the largest step.
     pub noise: f64,
     /// Optimiser settings.
@@ -47,6 +50,8 @@ pub struct TrainSpec {
     pub eval_training: u64,
     /// Closed-loop evaluation episodes with held-out colours.
     pub eval_held_out: u64,
+    /// Closed-loop evaluation episodes with a same-coloured object beside the task's.
+    pub eval_distractor: u64,
     /// Tick budget of one skill run.
     pub max_ticks: u32,
     /// DAgger rounds after the first training: the policy drives, the expert labels.
@@ -78,6 +83,7 @@ impl TrainSpec {
             seed,
             episodes: 6000,
             noisy_share: 0.5,
+            distractor_share: 0.0,
             noise: 0.3,
             train: TrainConfig {
                 steps: 4000,
@@ -86,6 +92,7 @@ impl TrainSpec {
             },
             eval_training: 200,
             eval_held_out: 100,
+            eval_distractor: 100,
             max_ticks: 60,
             dagger_rounds: 0,
             dagger_episodes: 600,
@@ -145,6 +152,8 @@ pub struct Report {
     pub training: Success,
     /// Held-out colours (purple blocks, orange bowls).
     pub held_out: Success,
+    /// Training colours, a same-coloured object beside the task's.
+    pub distractor: Success,
     /// The value network, when one was trained.
     pub value: Option<ValueReport>,
 }
@@ -399,6 +408,7 @@ fn finish_skill(
     };
     let training = eval(Colours::Training, spec.eval_training)?;
     let held_out = eval(Colours::HeldOut, spec.eval_held_out)?;
+    let distractor = eval(Colours::Distractor, spec.eval_distractor)?;
     let t_eval = t2.elapsed().as_secs_f64();
     let value = if spec.value_situations > 0 {
         Some(run_value(
@@ -419,6 +429,7 @@ fn finish_skill(
         loss: artifacts::loss_curve(&t.curve),
         training,
         held_out,
+        distractor,
         value,
         dagger_samples: t.dagger_samples.clone(),
     };

@@ -81,13 +81,21 @@ pub fn demonstrations(
         // Which episodes are perturbed: a fixed share by seed.
         (seed.wrapping_mul(0x9e37_79b9) % 1000) as f64 / 1000.0 < spec.noisy_share
     };
+    // Which episodes stand a same-coloured object beside the task's: a share by seed,
+    // drawn apart from the noisy ones.
+    let distracted =
+        |seed: u64| (seed.wrapping_mul(0x2545_f491) % 1000) as f64 / 1000.0 < spec.distractor_share;
     let episodes = on_two_threads(&seeds, "demonstrations", progress, |seed| {
         let noise = if noisy(seed) { spec.noise } else { 0.0 };
+        let colours = match distracted(seed) {
+            true => Colours::Distractor,
+            false => Colours::Training,
+        };
         Ok(demonstrate(
             &cfg,
             seed,
             spec.skill,
-            Colours::Training,
+            colours,
             &phrases,
             spec.max_ticks,
             noise,
@@ -116,6 +124,7 @@ pub fn evaluate(
     let stage = match colours {
         Colours::Training => "evaluation (training colours)",
         Colours::HeldOut => "evaluation (held-out colours)",
+        Colours::Distractor => "evaluation (same-colour distractors)",
     };
     for k in 0..episodes {
         progress(stage, k, episodes);
