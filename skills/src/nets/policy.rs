@@ -13,7 +13,7 @@
 //! Variants behind [`Variant`]: `film` (conditioning `c` = the 384-d instruction
 //! embedding); `xattn` (no FiLM: the embedding is the query of a 4-head attention over
 //! the 32×32 visual tokens, whose attended features and expected positions join the
-//! head's input); `onehot` (FiLM on a one-hot skill id instead of language: the
+//! head's input with a 64-wide projection of the embedding); `onehot` (FiLM on a one-hot skill id instead of language: the
 //! no-language baseline).
 //!
 //! Actions are discretised (256 bins per dimension, cross-entropy against a Gaussian-
@@ -32,6 +32,9 @@ use crate::conv::Conv;
 use crate::features::{BINS, CHANNELS, PROPRIO};
 use crate::params::{Init, Params};
 
+/// Width of the instruction's projection that joins the head's input in `xattn`.
+const XATTN_LANGUAGE: usize = 64;
+
 /// Where the network thinks the instruction's object is.
 pub struct ObjectEstimate {
     /// Expected image position (B, 2) in [-1, 1].
@@ -46,8 +49,10 @@ pub struct ObjectEstimate {
 enum Conditioning {
     /// One FiLM per conv block, and one on the first hidden layer.
     Film { convs: Vec<Film>, hidden: Film },
-    /// The instruction queries the last conv block's tokens.
-    CrossAttention(CrossAttention),
+    /// The instruction queries the last conv block's tokens, and a projection of it
+    /// joins the head's input (without it the head cannot tell a pick from a place, or
+    /// one zone from another: a zone has nothing in the image to attend to).
+    CrossAttention(CrossAttention, Linear),
 }
 
 /// A policy network.
@@ -100,8 +105,12 @@ impl Policy {
             None
         } else {
             let (heads, dim) = (4, 16);
-            features += heads * (c3 + 2);
-            Some(CrossAttention::new(p, cfg.cond_dim, c3, heads, dim)?)
+            features += heads * (c3 + 2) + XATTN_LANGUAGE;
+            let xa = CrossAttention::new(p, cfg.cond_dim, c3, heads, dim)?;
+            Some((
+                xa,
+                linear(p, "xattn.language", cfg.cond_dim, XATTN_LANGUAGE)?,
+            ))
         };
         // Sharpness of the keypoint softmax, per channel, learned. It starts high: conv
         // activations start small, and a near-uniform softmax gives every keypoint the
@@ -114,7 +123,7 @@ impl Policy {
             * SOFTMAX_START)?;
         let fc1 = linear(p, "fc1", features, cfg.hidden)?;
         let conditioning = match xattn {
-            Some(xa) => Conditioning::CrossAttention(xa),
+            Some((xa, language)) => Conditioning::CrossAttention(xa, language),
             None => Conditioning::Film {
                 convs: films,
                 hidden: Film::new(p, "film_fc", cfg.cond_dim, cfg.hidden)?,
@@ -202,7 +211,7 @@ impl Policy {
         }
         let mut keypoint = points.narrow(1, 0, 2)?;
         let mut feats = vec![points, proprio.clone()];
-        if let Conditioning::CrossAttention(xa) = &self.conditioning {
+        if let Conditioning::CrossAttention(xa, language) = &self.conditioning {
             let (b, c, h, w) = x.dims4()?;
             let tokens = x.reshape((b, c, h * w))?.transpose(1, 2)?.contiguous()?;
             let (attended, head0) = xa.forward(&tokens, cond, &self.grid)?;
@@ -210,6 +219,7 @@ impl Policy {
             keypoint = attended.narrow(1, c, 2)?;
             log_map = head0;
             feats.push(attended);
+            feats.push(language.forward(cond)?);
         }
         let mut h = self.fc1.forward(&Tensor::cat(&feats, 1)?)?;
         if let Conditioning::Film { hidden, .. } = &self.conditioning {
