@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Eval throughput with 1, 2 and 4 sim + skills stacks on this machine (episodes per
 # minute): for each N, start N stacks (robots w1..wN) as separate processes, run
-# `sayzen eval --workers N` on the suite, stop them. Usage:
+# `sayzen eval --workers N` on the suite, stop them; then the suite serially in one
+# process, and whether every episode ended the same (results, end tick, state hash)
+# in all four runs. Usage:
 #   scripts/eval_throughput.sh [SUITE] [SKILLS_FLAGS]   (default: the dev suite, learned skills)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -38,3 +40,21 @@ print(f"workers {n}: {eps} episodes in {secs:.1f} s = {60*eps/secs:.1f} episodes
       f"planning {r['overall']['planning_success']:.2f}, execution {r['overall']['execution_success']:.2f}")
 PY
 done
+# Serially, on the all-in-one stack of one process.
+start=$(date +%s.%N)
+# shellcheck disable=SC2086
+"$BIN" eval --suite "$SUITE" $SKILLS_FLAGS --json -l tcp/127.0.0.1:$((PORT + 1)) >"$OUT/eval-0.json" 2>"$OUT/eval-0.log"
+end=$(date +%s.%N)
+python3 - "$OUT" "$start" "$end" <<'PY'
+import json, sys
+out = sys.argv[1]
+runs = {n: json.load(open(f"{out}/eval-{n}.json")) for n in (0, 1, 2, 4)}
+secs = float(sys.argv[3]) - float(sys.argv[2])
+eps = runs[0]["overall"]["episodes"]
+print(f"serial: {eps} episodes in {secs:.1f} s = {60*eps/secs:.1f} episodes/min")
+row = lambda e: (e["planned"], e["planning_success"], e["execution_success"], e.get("tick"), e.get("state_hash"))
+base = {e["id"]: row(e) for e in runs[0]["episodes"]}
+for n in (1, 2, 4):
+    diff = [e["id"] for e in runs[n]["episodes"] if row(e) != base.get(e["id"])]
+    print(f"workers {n} vs serial: " + ("identical (results, end ticks, state hashes)" if not diff else "differ in " + ", ".join(diff)))
+PY

@@ -254,6 +254,14 @@ impl SkillActor {
     }
 }
 
+/// What settling a goal reads and writes.
+struct Settle<'a> {
+    obs_sub: &'a bus::Subscriber,
+    cmd_pub: &'a Publisher<'static>,
+    stamps: &'a mut (Stamper, Stamper),
+    cancel: &'a mut watch::Receiver<bool>,
+}
+
 /// One accepted goal, run to its end.
 struct GoalRun {
     session: Session,
@@ -297,24 +305,26 @@ impl GoalRun {
             }
         };
         let (mut ticks, mut answered, mut suction) = (0u64, None::<u64>, false);
-        let (outcome, reason) = loop {
+        // How the goal ended, and the observation it ended on (unanswered), if the
+        // driver ended it (not a missing observation or a cancel).
+        let (outcome, reason, last) = loop {
             let obs = match next.take() {
                 Some(o) => o,
                 None => match self.next_obs(&obs_sub, &mut cancel, answered).await {
                     Ok(o) => o,
-                    Err(end) => break end,
+                    Err((o, why)) => break (o, why, None),
                 },
             };
             let step = match (&self.driver, &cond) {
                 (SkillDriver::Learned { policy, .. }, Some(cond)) => {
                     match runner::goal_tick(policy, &obs, cond, ticks, TICK_BUDGET) {
                         GoalTick::Act(a, phase) => (a, obs.tick, phase.to_string()),
-                        GoalTick::End(o, why) => break (o, why),
+                        GoalTick::End(o, why) => break (o, why, Some(obs)),
                     }
                 }
                 _ => match self.expert_tick(&mut expert).await {
                     Ok(step) => step,
-                    Err(end) => break end,
+                    Err((o, why)) => break (o, why, Some(obs)),
                 },
             };
             suction = step.0.suction;
@@ -322,16 +332,14 @@ impl GoalRun {
             answered = Some(obs.tick.max(answered.unwrap_or(0)));
             ticks += 1;
         };
-        if outcome != Outcome::Cancelled && answered.is_some() {
-            self.settle(
-                &obs_sub,
-                &cmd_pub,
-                &mut stamps,
-                &mut cancel,
-                answered,
-                suction,
-            )
-            .await;
+        if let Some(last) = last {
+            let mut settle = Settle {
+                obs_sub: &obs_sub,
+                cmd_pub: &cmd_pub,
+                stamps: &mut stamps,
+                cancel: &mut cancel,
+            };
+            self.settle(&mut settle, last, suction).await;
         }
         self.finish(outcome, ticks, reason).await
     }
@@ -394,32 +402,30 @@ impl GoalRun {
     }
 
     /// [`runner::SETTLE_TICKS`] answers that hold still with the suction as it was, so
-    /// that what was released has landed (in lockstep nothing moves between goals).
-    async fn settle(
-        &self,
-        obs_sub: &bus::Subscriber,
-        cmd_pub: &Publisher<'static>,
-        stamps: &mut (Stamper, Stamper),
-        cancel: &mut watch::Receiver<bool>,
-        mut answered: Option<u64>,
-        suction: bool,
-    ) {
+    /// that what was released has landed (in lockstep nothing moves between goals): the
+    /// first to `last`, the observation the goal ended on.
+    async fn settle(&self, io: &mut Settle<'_>, last: Observation, suction: bool) {
+        let mut obs = last;
         for k in 0..runner::SETTLE_TICKS {
-            let Ok(obs) = self.next_obs(obs_sub, cancel, answered).await else {
-                return;
-            };
             let hold = Action {
                 suction,
                 ..Default::default()
             };
+            let tick = obs.tick;
             self.answer(
-                cmd_pub,
-                stamps,
-                (hold, obs.tick, "settle".into()),
+                io.cmd_pub,
+                io.stamps,
+                (hold, tick, "settle".into()),
                 u64::from(k),
             )
             .await;
-            answered = Some(obs.tick);
+            if k + 1 == runner::SETTLE_TICKS {
+                break;
+            }
+            match self.next_obs(io.obs_sub, io.cancel, Some(tick)).await {
+                Ok(o) => obs = o,
+                Err(_) => return,
+            }
         }
     }
 
