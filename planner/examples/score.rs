@@ -179,8 +179,8 @@ fn candidate_texts() -> Vec<String> {
     for c in BLOCKS {
         texts.push(format!("place it on the {c} block"));
     }
-    for z in ["left", "right", "top", "bottom", "middle"] {
-        texts.push(format!("place it at the {z} side"));
+    for z in sayzen_schemas::vocab::ZONES {
+        texts.push(sayzen_schemas::vocab::Task::PlaceAt(z).text());
     }
     texts.push("done".into());
     texts

@@ -23,7 +23,7 @@ Robot: 1. pick up the white block, 2. place it in the black bowl, 3. done.
 Human: make a tower with the beige block on the cyan block
 Robot: 1. pick up the beige block, 2. place it on the cyan block, 3. done.
 Human: the brown cube belongs on the left side
-Robot: 1. pick up the brown block, 2. place it at the left side, 3. done.
+Robot: 1. pick up the brown block, 2. place it on the left side, 3. done.
 Human: put the teal block in the violet bowl and the lime block in the gold bowl
 Robot: 1. pick up the teal block, 2. place it in the violet bowl, 3. pick up the lime block, 4. place it in the gold bowl, 5. done.
 Human: fly to the moon
@@ -262,7 +262,7 @@ mod tests {
                 templates: vec![
                     "place it in the {}".into(),
                     "place it on the {}".into(),
-                    "place it at the {} side".into(),
+                    "place it on the {} side".into(),
                 ],
                 args: vec![ArgKind::Bowl, ArgKind::Block, ArgKind::Zone],
                 ..Default::default()
@@ -286,10 +286,10 @@ mod tests {
                 "place it in the green bowl",
                 "place it on the red block",
                 "place it on the blue block",
-                "place it at the left side",
-                "place it at the right side",
-                "place it at the top side",
-                "place it at the bottom side",
+                "place it on the left side",
+                "place it on the right side",
+                "place it on the far side",
+                "place it on the near side",
                 "place it in the middle",
                 "done"
             ]

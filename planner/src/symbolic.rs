@@ -217,7 +217,7 @@ mod tests {
             Some(Step::Task(Task::Pick("red block".into())))
         );
         assert_eq!(
-            Step::parse("place it at the left side"),
+            Step::parse("place it on the left side"),
             Some(Step::Task(Task::PlaceAt(Zone::Left)))
         );
         assert_eq!(Step::parse("place it at the moon side"), None);
@@ -235,7 +235,7 @@ mod tests {
         assert!(t.holds(&pred("in(red block, green bowl)")));
         assert!(!t.holds(&pred("held(red block)")));
         t.apply("pick up the blue block").unwrap();
-        t.apply("place it at the left side").unwrap();
+        t.apply("place it on the left side").unwrap();
         assert!(t.holds(&pred("at(blue block, left)")));
         assert!(!t.holds(&pred("at(blue block, right)")));
     }
@@ -277,6 +277,6 @@ mod tests {
         };
         let t = Symbolic::from_state(&state);
         assert_eq!(t.held(), Some("red block"));
-        assert!(t.check("place it at the middle side").is_ok());
+        assert!(t.check("place it in the middle").is_ok());
     }
 }

@@ -1,5 +1,5 @@
 //! Scripted experts that use privileged world state: "pick up the X", "place it in / on Y",
-//! "place it at the ZONE side". They are the teachers of the learned skills, and a
+//! "place it on the SIDE side". They are the teachers of the learned skills, and a
 //! stand-in skill until those exist.
 
 use nalgebra::Vector3;

@@ -97,7 +97,7 @@ impl Paraphraser {
                 pick: vec!["pick up the {x}".into()],
                 place_in: vec!["place it in the {x}".into()],
                 place_on: vec!["place it on the {x}".into()],
-                place_at: vec!["place it at the {zone} side".into()],
+                place_at: vec!["place it on the {zone} side".into()],
                 place_middle: vec!["place it in the middle".into()],
             }),
         }
@@ -124,7 +124,7 @@ impl Paraphraser {
                 .p
                 .place_at
                 .iter()
-                .map(|t| t.replace("{zone}", z.name()))
+                .map(|t| t.replace("{zone}", z.side()))
                 .collect(),
         }
     }
@@ -441,7 +441,10 @@ mod tests {
                 sayzen_sim::scene::footprint(sayzen_schemas::ObjectKind::Bowl),
             );
             let gap = d - rb - rw;
-            assert!((0.005..=0.03).contains(&gap), "{seed}: {gap:.3} m between them");
+            assert!(
+                (0.005..=0.03).contains(&gap),
+                "{seed}: {gap:.3} m between them"
+            );
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let (x, t) = task_of(&s, Skill::Pick, &mut rng);
             assert_eq!((&x, t), (block, Task::Pick(block.clone())));

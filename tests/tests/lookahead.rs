@@ -84,7 +84,7 @@ fn one_forward_for_prefix_and_trie_scores_as_two() {
         "pick up the green block",
         "place it on the green block",
         "place it in the red bowl",
-        "place it at the left side",
+        "place it on the left side",
         "done",
     ];
     let cands: Vec<Vec<u32>> = texts
@@ -184,7 +184,7 @@ fn the_tuned_planner_decomposes_and_refuses() {
         steps,
         [
             "pick up the green block",
-            "place it at the top side",
+            "place it on the far side",
             "done"
         ]
     );

@@ -40,19 +40,30 @@ pub const ZONES: [Zone; 5] = [
 pub const ZONE_EDGE: f64 = 0.08;
 
 impl Zone {
-    /// Parses a zone word.
+    /// Parses a zone word: a predicate's name or a side word (`far` is `top`, `near`
+    /// is `bottom`).
     pub fn parse(s: &str) -> Option<Zone> {
         Some(match s {
             "left" => Zone::Left,
             "right" => Zone::Right,
-            "top" => Zone::Top,
-            "bottom" => Zone::Bottom,
+            "top" | "far" => Zone::Top,
+            "bottom" | "near" => Zone::Bottom,
             "middle" => Zone::Middle,
             _ => return None,
         })
     }
 
-    /// The zone word.
+    /// The side of the table as a person names it, seen from the robot: `far`,
+    /// `near`, `left`, `right` (and `middle`). The skill texts use these words.
+    pub fn side(self) -> &'static str {
+        match self {
+            Zone::Top => "far",
+            Zone::Bottom => "near",
+            z => z.name(),
+        }
+    }
+
+    /// The zone word of the predicates (`at(A, top)`).
     pub fn name(self) -> &'static str {
         match self {
             Zone::Left => "left",

@@ -26,7 +26,7 @@ pub fn templates(skill: &str) -> Option<(Vec<String>, Vec<ArgKind>)> {
         "place" => Some(t(&[
             ("place it in the {}", ArgKind::Bowl),
             ("place it on the {}", ArgKind::Block),
-            ("place it at the {} side", ArgKind::Zone),
+            ("place it on the {} side", ArgKind::Zone),
         ])),
         _ => None,
     }
@@ -59,8 +59,9 @@ pub enum Task {
 
 impl Task {
     /// Parses a skill text: `pick up the X`, `place it in the Y`, `place it on the Y`,
-    /// `place it at the ZONE side`, `place it in the middle`. These are the skills' own
-    /// templates, not free instructions.
+    /// `place it on the SIDE side` (far, near, left, right; also `at the`, and the
+    /// predicates' zone words `top` and `bottom` of older recordings), `place it in the
+    /// middle`. These are the skills' own templates, not free instructions.
     pub fn parse(text: &str) -> Option<Task> {
         let t = text.trim().to_lowercase();
         let t = t.trim_end_matches('.');
@@ -72,9 +73,14 @@ impl Task {
         }
         if let Some(z) = t
             .strip_prefix("place it at the ")
+            .or_else(|| t.strip_prefix("place it on the "))
             .and_then(|r| r.strip_suffix(" side"))
+            .and_then(|z| Zone::parse(z.trim()))
         {
-            return Zone::parse(z.trim()).map(Task::PlaceAt);
+            return Some(Task::PlaceAt(z));
+        }
+        if t.starts_with("place it at the ") {
+            return None;
         }
         if let Some(y) = t.strip_prefix("place it in the ") {
             return Some(Task::PlaceIn(y.trim().to_string()));
@@ -100,7 +106,7 @@ impl Task {
             Task::PlaceIn(y) => format!("place it in the {y}"),
             Task::PlaceOn(y) => format!("place it on the {y}"),
             Task::PlaceAt(Zone::Middle) => "place it in the middle".to_string(),
-            Task::PlaceAt(z) => format!("place it at the {} side", z.name()),
+            Task::PlaceAt(z) => format!("place it on the {} side", z.side()),
         }
     }
 
@@ -133,6 +139,21 @@ mod tests {
             Task::parse("place it in the middle"),
             Some(Task::PlaceAt(Zone::Middle))
         );
+        assert_eq!(
+            Task::parse("place it on the far side"),
+            Some(Task::PlaceAt(Zone::Top))
+        );
+        assert_eq!(
+            Task::parse("place it at the bottom side"),
+            Some(Task::PlaceAt(Zone::Bottom))
+        );
+        assert_eq!(Task::parse("place it at the moon side"), None);
+        for z in super::super::predicates::ZONES {
+            assert_eq!(
+                Task::parse(&Task::PlaceAt(z).text()),
+                Some(Task::PlaceAt(z))
+            );
+        }
         assert_eq!(Task::parse("fly"), None);
         assert!(skill_spec("push").is_none());
     }

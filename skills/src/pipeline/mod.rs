@@ -40,7 +40,8 @@ pub struct TrainSpec {
     /// Share of demonstrations run with perturbed actions.
     pub noisy_share: f64,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
-    /// ([`Colours::Distractor`]).
+    /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
+    /// to 93% (docs/SKILLS.md, runs 16 and 17).
     pub distractor_share: f64,
     /// Size of those perturbations, as a share of the largest step.
     pub noise: f64,
@@ -83,7 +84,7 @@ impl TrainSpec {
             seed,
             episodes: 6000,
             noisy_share: 0.5,
-            distractor_share: 0.0,
+            distractor_share: 0.3,
             noise: 0.3,
             train: TrainConfig {
                 steps: 4000,
