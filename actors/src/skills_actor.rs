@@ -254,14 +254,6 @@ impl SkillActor {
     }
 }
 
-/// What settling a goal reads and writes.
-struct Settle<'a> {
-    obs_sub: &'a bus::Subscriber,
-    cmd_pub: &'a Publisher<'static>,
-    stamps: &'a mut (Stamper, Stamper),
-    cancel: &'a mut watch::Receiver<bool>,
-}
-
 /// One accepted goal, run to its end.
 struct GoalRun {
     session: Session,
@@ -305,42 +297,59 @@ impl GoalRun {
             }
         };
         let (mut ticks, mut answered, mut suction) = (0u64, None::<u64>, false);
-        // How the goal ended, and the observation it ended on (unanswered), if the
-        // driver ended it (not a missing observation or a cancel).
-        let (outcome, reason, last) = loop {
+        // Once the driver has ended the goal: how, and the settle answers given since
+        // ([`runner::SETTLE_TICKS`] answers that hold still with the suction as it was, so
+        // that what was released has landed; in lockstep nothing moves between goals).
+        let mut ended: Option<(Outcome, String, u32)> = None;
+        let (outcome, reason) = loop {
             let obs = match next.take() {
                 Some(o) => o,
                 None => match self.next_obs(&obs_sub, &mut cancel, answered).await {
                     Ok(o) => o,
-                    Err((o, why)) => break (o, why, None),
+                    Err(end) => break ended.map_or(end, |(o, why, _)| (o, why)),
                 },
             };
-            let step = match (&self.driver, &cond) {
-                (SkillDriver::Learned { policy, .. }, Some(cond)) => {
-                    match runner::goal_tick(policy, &obs, cond, ticks, TICK_BUDGET) {
-                        GoalTick::Act(a, phase) => (a, obs.tick, phase.to_string()),
-                        GoalTick::End(o, why) => break (o, why, Some(obs)),
+            if ended.is_none() {
+                let step = match (&self.driver, &cond) {
+                    (SkillDriver::Learned { policy, .. }, Some(cond)) => {
+                        match runner::goal_tick(policy, &obs, cond, ticks, TICK_BUDGET) {
+                            GoalTick::Act(a, phase) => Ok((a, obs.tick, phase.to_string())),
+                            GoalTick::End(o, why) => Err((o, why)),
+                        }
                     }
+                    _ => self.expert_tick(&mut expert).await,
+                };
+                match step {
+                    Ok(step) => {
+                        suction = step.0.suction;
+                        self.answer(&cmd_pub, &mut stamps, step, ticks + 1).await;
+                        answered = Some(obs.tick);
+                        ticks += 1;
+                        continue;
+                    }
+                    Err((o, why)) => ended = Some((o, why, 0)),
                 }
-                _ => match self.expert_tick(&mut expert).await {
-                    Ok(step) => step,
-                    Err((o, why)) => break (o, why, Some(obs)),
-                },
+            }
+            let Some((o, why, settled)) = ended.as_mut() else {
+                continue;
             };
-            suction = step.0.suction;
-            self.answer(&cmd_pub, &mut stamps, step, ticks + 1).await;
-            answered = Some(obs.tick.max(answered.unwrap_or(0)));
-            ticks += 1;
+            let hold = Action {
+                suction,
+                ..Default::default()
+            };
+            self.answer(
+                &cmd_pub,
+                &mut stamps,
+                (hold, obs.tick, "settle".into()),
+                ticks,
+            )
+            .await;
+            answered = Some(obs.tick);
+            *settled += 1;
+            if *settled == runner::SETTLE_TICKS {
+                break (*o, std::mem::take(why));
+            }
         };
-        if let Some(last) = last {
-            let mut settle = Settle {
-                obs_sub: &obs_sub,
-                cmd_pub: &cmd_pub,
-                stamps: &mut stamps,
-                cancel: &mut cancel,
-            };
-            self.settle(&mut settle, last, suction).await;
-        }
         self.finish(outcome, ticks, reason).await
     }
 
@@ -399,34 +408,6 @@ impl GoalRun {
         fb.header.goal = Some(self.goal.goal_id.clone());
         let key = self.keys.skill_feedback(self.skill, &self.goal.goal_id);
         let _ = bus::put(&self.session, &key, &fb).await;
-    }
-
-    /// [`runner::SETTLE_TICKS`] answers that hold still with the suction as it was, so
-    /// that what was released has landed (in lockstep nothing moves between goals): the
-    /// first to `last`, the observation the goal ended on.
-    async fn settle(&self, io: &mut Settle<'_>, last: Observation, suction: bool) {
-        let mut obs = last;
-        for k in 0..runner::SETTLE_TICKS {
-            let hold = Action {
-                suction,
-                ..Default::default()
-            };
-            let tick = obs.tick;
-            self.answer(
-                io.cmd_pub,
-                io.stamps,
-                (hold, tick, "settle".into()),
-                u64::from(k),
-            )
-            .await;
-            if k + 1 == runner::SETTLE_TICKS {
-                break;
-            }
-            match self.next_obs(io.obs_sub, io.cancel, Some(tick)).await {
-                Ok(o) => obs = o,
-                Err(_) => return,
-            }
-        }
     }
 
     /// The scripted expert's next action, or how the goal ends.

@@ -38,6 +38,17 @@ pub fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
+/// `sayzen verify --json FILE`: its exit code and the JSON document it printed.
+pub fn verify_json(file: &std::path::Path) -> (Option<i32>, serde_json::Value) {
+    let out = std::process::Command::new(sayzen_bin())
+        .args(["verify", "--json"])
+        .arg(file)
+        .output()
+        .expect("run sayzen verify");
+    let v = serde_json::from_slice(&out.stdout).expect("verify prints one JSON document");
+    (out.status.code(), v)
+}
+
 /// The repository root.
 pub fn repo_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")

@@ -3,7 +3,7 @@
 
 use std::process::Command;
 
-use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir};
+use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir, verify_json};
 
 #[test]
 fn demo_puts_the_block_in_the_bowl_and_records_it() {
@@ -55,12 +55,7 @@ fn demo_puts_the_block_in_the_bowl_and_records_it() {
     assert_eq!(ins.gaps, 0);
 
     // The demo ran in lockstep: every tick driven by a command, and re-simulated exactly.
-    let v = Command::new(sayzen_bin())
-        .args(["verify", "--json"])
-        .arg(&mcap)
-        .output()
-        .expect("verify");
-    let v: serde_json::Value = serde_json::from_slice(&v.stdout).expect("verify JSON");
+    let (_, v) = verify_json(&mcap);
     assert_eq!(v["identical"], true, "{v}");
     assert_eq!(
         v["simulation"]["lockstep"], v["simulation"]["episodes"],

@@ -11,7 +11,7 @@ use futures_util::{SinkExt, StreamExt};
 use sayzen::bus;
 use sayzen::net::{Role, ZenohArgs};
 use sayzen_schemas::{Header, Keys, Observation, ReplayCommand, ReplayControl, ReplayStatus};
-use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir, Procs};
+use sayzen_tests::{free_port, repo_root, sayzen_bin, temp_dir, verify_json, Procs};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
@@ -53,13 +53,8 @@ fn rt() -> tokio::runtime::Runtime {
 #[test]
 fn verify_finds_a_recording_identical_and_a_tampered_one_not() {
     let rec = recording();
-    let out = Command::new(sayzen_bin())
-        .args(["verify", "--json"])
-        .arg(rec)
-        .output()
-        .expect("verify");
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("verify JSON");
-    assert!(out.status.success(), "{v}");
+    let (code, v) = verify_json(rec);
+    assert_eq!(code, Some(0), "{v}");
     assert_eq!(v["identical"], true);
     assert!(
         v["simulation"]["commands"].as_u64().unwrap_or(0) > 10,
@@ -80,13 +75,8 @@ fn verify_finds_a_recording_identical_and_a_tampered_one_not() {
     cmd.data = serde_json::to_vec(&a).unwrap();
     let tampered = rec.with_file_name("tampered.mcap");
     sayzen_recorder::recover(&r, "demo", std::fs::File::create(&tampered).unwrap()).unwrap();
-    let out = Command::new(sayzen_bin())
-        .args(["verify", "--json"])
-        .arg(&tampered)
-        .output()
-        .expect("verify");
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("verify JSON");
-    assert_eq!(out.status.code(), Some(1), "{v}");
+    let (code, v) = verify_json(&tampered);
+    assert_eq!(code, Some(1), "{v}");
     assert_eq!(v["identical"], false);
     let d = &v["simulation"]["divergence"];
     assert!(d["tick"].as_u64().is_some(), "{v}");
@@ -105,13 +95,8 @@ fn verify_finds_a_recording_identical_and_a_tampered_one_not() {
     r.messages.remove(lost);
     let gappy = rec.with_file_name("gappy.mcap");
     sayzen_recorder::recover(&r, "demo", std::fs::File::create(&gappy).unwrap()).unwrap();
-    let out = Command::new(sayzen_bin())
-        .args(["verify", "--json"])
-        .arg(&gappy)
-        .output()
-        .expect("verify");
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("verify JSON");
-    assert_eq!(out.status.code(), Some(1), "{v}");
+    let (code, v) = verify_json(&gappy);
+    assert_eq!(code, Some(1), "{v}");
     let err = v["simulation"]["error"].as_str().unwrap_or_default();
     assert!(err.contains("not in the recording"), "{v}");
     let out = Command::new(sayzen_bin())

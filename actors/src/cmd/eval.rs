@@ -16,6 +16,9 @@ use crate::net::ZenohArgs;
 use crate::planner_actor::{PlannerConfig, SharedScorer};
 use crate::stack::SkillSource;
 
+/// The wall clock's speed when `--wall-clock` comes without `--speed`.
+const WALL_SPEED: f64 = 5.0;
+
 /// `sayzen eval --suite FILE.jsonl`.
 #[derive(clap::Args, Debug)]
 pub struct EvalArgs {
@@ -58,7 +61,7 @@ impl EvalArgs {
     /// Runs the suite and reports.
     pub async fn run(self, z: &ZenohArgs) -> Result<u8> {
         let episodes = suite::load(&self.suite).map_err(|e| usage(e.to_string()))?;
-        self.clock.clock(5.0)?;
+        self.clock.clock(WALL_SPEED)?;
         self.planner.config()?;
         for ep in &episodes {
             sayzen_sim::scene::layout(&self.scene_of(ep))
@@ -150,7 +153,7 @@ impl EvalArgs {
     ) -> Result<Vec<suite::EpisodeResult>> {
         let host = HostStack {
             scene: self.scene_of(&episodes[0]),
-            clock: self.clock.clock(5.0)?,
+            clock: self.clock.clock(WALL_SPEED)?,
             source,
             record: self.record.clone(),
             command: format!("eval {}", self.suite),
