@@ -118,7 +118,14 @@ pub async fn run_plan(
         if let Request::Finished(status) = next {
             return Ok(status);
         }
+        let (what, t0) = (next.name(), std::time::Instant::now());
+        tracing::debug!("plan {}: waiting for {what}", req.plan_id);
         let input = io.perform(next).await;
+        tracing::debug!(
+            "plan {}: {what} after {:.0} ms",
+            req.plan_id,
+            t0.elapsed().as_secs_f64() * 1e3
+        );
         let step = plan.handle(input)?;
         for note in step.notes {
             match note {

@@ -11,6 +11,7 @@
 //! (what `scripts/llama_reference.py` compares against).
 use std::time::Instant;
 
+use sayzen_planner::kernels::Kernel;
 use sayzen_planner::llm::{CandidateLp, Llm};
 use sayzen_planner::prompt::{continuation, step_prompt, Format, PREAMBLE};
 
@@ -49,6 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pre_toks.len(),
         prefix_toks.len()
     );
+    compare_kernels(&mut llm, &pre_toks, &prefix_toks, &toks, reps)?;
     let t = Instant::now();
     let base = llm.prime(&pre_toks)?;
     let prefill = t.elapsed().as_secs_f64();
@@ -128,6 +130,65 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &i in order.iter().take(5) {
         println!("  {:8.3}  {}", result[i].logprob, texts[i]);
     }
+    Ok(())
+}
+
+/// The preamble's prefill and the batched step with the f32 products, then with the
+/// fastest kernel this CPU runs (`Kernel::detect`), in this process: p50s, prefill tokens/s,
+/// the largest log-prob difference and whether the 50 candidates rank alike. The rest
+/// of the example runs with `Kernel::from_env` (f32 unless `SAYZEN_KERNEL` says).
+fn compare_kernels(
+    llm: &mut Llm,
+    pre_toks: &[u32],
+    prefix_toks: &[u32],
+    toks: &[Vec<u32>],
+    reps: usize,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let fast = Kernel::detect();
+    let mut runs = Vec::new();
+    for kernel in [Kernel::F32, fast] {
+        llm.set_kernel(kernel)?;
+        let mut prefill = Vec::new();
+        let mut base = None;
+        for _ in 0..reps.min(3) {
+            let t = Instant::now();
+            base = Some(llm.prime(pre_toks)?);
+            prefill.push(pre_toks.len() as f64 / t.elapsed().as_secs_f64());
+        }
+        let base = base.ok_or("no repetitions")?;
+        let (secs, lp) = score_batched(llm, &base, prefix_toks, toks, reps, true)?;
+        println!(
+            "kernel {}: 50-candidate step p50 {:.3} s over {reps}; prefill p50 {:.0} tokens/s",
+            kernel.name(),
+            p50(secs.clone()),
+            p50(prefill.clone())
+        );
+        runs.push((p50(secs), lp));
+    }
+    llm.set_kernel(Kernel::from_env())?;
+    let ((f32_secs, exact), (fast_secs, approx)) = (&runs[0], &runs[1]);
+    let worst = exact
+        .iter()
+        .zip(approx)
+        .map(|(a, b)| (a.logprob - b.logprob).abs())
+        .fold(0.0, f64::max);
+    let rank = |lp: &[CandidateLp]| {
+        let mut order: Vec<usize> = (0..lp.len()).collect();
+        order.sort_by(|&a, &b| lp[b].logprob.total_cmp(&lp[a].logprob));
+        order
+    };
+    let (re, ra) = (rank(exact), rank(approx));
+    let top5 = re[..5.min(re.len())]
+        .iter()
+        .map(|&i| (exact[i].logprob - approx[i].logprob).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "{} vs f32: {:.2}x faster; largest |Δ log-prob| {worst:.4} (top five {top5:.4}); ranking {}; best candidate {}",
+        fast.name(),
+        f32_secs / fast_secs,
+        if re == ra { "the same" } else { "DIFFERENT" },
+        if re.first() == ra.first() { "the same" } else { "DIFFERENT" }
+    );
     Ok(())
 }
 

@@ -8,6 +8,7 @@
 
 pub mod book;
 pub mod corpus;
+pub mod kernels;
 pub mod llm;
 pub mod lookahead;
 pub mod model;

@@ -16,6 +16,8 @@
 use candle_core::quantized::gguf_file;
 use candle_core::{DType, Device, Tensor, D};
 
+use crate::kernels::{self, Kernel, QMatrix};
+
 /// One transformer block's weights; the matrices are stored `(in, out)`, contiguous, so
 /// that `x · W` needs no transposed copy. Products that read the same input are joined
 /// into one matrix (fewer, larger products: at a step's 30–100 rows the cost of a
@@ -32,6 +34,17 @@ pub(crate) struct Layer {
     pub(crate) gate_up: Tensor,
     pub(crate) down: Tensor,
     pub(crate) ffn: usize,
+    /// The same four products quantised for an 8-bit [`Kernel`] (none for f32).
+    q: Option<Box<LayerQ>>,
+}
+
+/// A layer's products for the 8-bit kernels.
+#[derive(Clone, Debug)]
+struct LayerQ {
+    wqkv: QMatrix,
+    wo: QMatrix,
+    gate_up: QMatrix,
+    down: QMatrix,
 }
 
 /// The model's weights and shape.
@@ -52,6 +65,10 @@ pub struct Weights {
     pub max_positions: usize,
     /// Vocabulary size.
     pub vocab: usize,
+    /// Which products the forward runs ([`Weights::set_kernel`]).
+    kernel: Kernel,
+    /// The output head quantised, for an 8-bit kernel.
+    qoutput: Option<QMatrix>,
 }
 
 /// The keys and values of the tokens run so far, per layer: `(1, n_kv, len, head_dim)`.
@@ -136,6 +153,7 @@ impl Weights {
                 gate_up,
                 down: t(&p("ffn_down"), true)?,
                 ffn,
+                q: None,
             });
         }
         let vocab = embed.dim(0)?;
@@ -163,7 +181,52 @@ impl Weights {
             sin: angles.sin()?,
             max_positions,
             vocab,
+            kernel: Kernel::F32,
+            qoutput: None,
         })
+    }
+
+    /// Runs the forward's products with `kernel` from now on, quantising the weights as
+    /// they are now (call it again after changing them: an adapter merged).
+    pub fn set_kernel(&mut self, kernel: Kernel) -> candle_core::Result<()> {
+        let quant = |t: &Tensor| -> candle_core::Result<QMatrix> {
+            let (k, n) = t.dims2()?;
+            QMatrix::new(&t.flatten_all()?.to_vec1::<f32>()?, k, n)
+                .map_err(|e| candle_core::Error::Msg(e.to_string()))
+        };
+        self.kernel = kernel;
+        self.qoutput = None;
+        for l in &mut self.layers {
+            l.q = None;
+        }
+        if !kernel.is_int8() {
+            return Ok(());
+        }
+        for l in &mut self.layers {
+            l.q = Some(Box::new(LayerQ {
+                wqkv: quant(&l.wqkv)?,
+                wo: quant(&l.wo)?,
+                gate_up: quant(&l.gate_up)?,
+                down: quant(&l.down)?,
+            }));
+        }
+        self.qoutput = Some(quant(&self.output)?);
+        Ok(())
+    }
+
+    /// The kernel the forward runs.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// `x · w`, through `q` where the kernel quantised it.
+    fn mm(&self, x: &Tensor, w: &Tensor, q: Option<&QMatrix>) -> candle_core::Result<Tensor> {
+        let Some(q) = q else {
+            return x.matmul(w);
+        };
+        let (m, _) = x.dims2()?;
+        let out = kernels::matmul(&x.flatten_all()?.to_vec1::<f32>()?, m, q, self.kernel);
+        Tensor::from_vec(out, (m, q.n), x.device())
     }
 
     /// An empty cache.
@@ -216,8 +279,9 @@ impl Weights {
             _ => Tensor::cat(&vec![mask; rep], 0)?,
         };
         for (i, l) in self.layers.iter().enumerate() {
+            let lq = l.q.as_deref();
             let h = candle_nn::ops::rms_norm(&x, &l.attn_norm, self.eps)?;
-            let qkv = h.matmul(&l.wqkv)?;
+            let qkv = self.mm(&h, &l.wqkv, lq.map(|q| &q.wqkv))?;
             let q = qkv
                 .narrow(1, 0, nq)?
                 .reshape((1, m, self.n_head, hd))?
@@ -250,12 +314,12 @@ impl Weights {
                 .reshape((1, self.n_head, m, hd))?
                 .transpose(1, 2)?
                 .reshape((m, nq))?;
-            x = (x + y.matmul(&l.wo)?)?;
+            x = (x + self.mm(&y, &l.wo, lq.map(|q| &q.wo))?)?;
             let h = candle_nn::ops::rms_norm(&x, &l.ffn_norm, self.eps)?;
-            let gu = h.matmul(&l.gate_up)?;
+            let gu = self.mm(&h, &l.gate_up, lq.map(|q| &q.gate_up))?;
             let g = candle_nn::ops::silu(&gu.narrow(1, 0, l.ffn)?)?;
             let u = gu.narrow(1, l.ffn, l.ffn)?;
-            x = (x + (g * u)?.matmul(&l.down)?)?;
+            x = (x + self.mm(&(g * u)?, &l.down, lq.map(|q| &q.down))?)?;
         }
         let x = candle_nn::ops::rms_norm(&x, &self.norm, self.eps)?;
         Ok((x, ks, vs))
@@ -268,7 +332,7 @@ impl Weights {
         }
         let idx = Tensor::new(rows, &Device::Cpu)?;
         let h = hidden.index_select(&idx, 0)?;
-        let logits = h.matmul(&self.output)?;
+        let logits = self.mm(&h, &self.output, self.qoutput.as_ref())?;
         candle_nn::ops::log_softmax(&logits, D::Minus1)?.to_vec2::<f32>()
     }
 

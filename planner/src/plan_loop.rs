@@ -381,7 +381,7 @@ impl PlanLoop {
     fn wrong(&self, got: &str) -> WrongInput {
         WrongInput {
             plan: self.plan_id.clone(),
-            waiting: request_name(&self.waiting).to_string(),
+            waiting: self.waiting.name().to_string(),
             got: got.to_string(),
         }
     }
@@ -562,18 +562,21 @@ impl PlanLoop {
     }
 }
 
-fn request_name(r: &Request) -> &'static str {
-    match r {
-        Request::Describe(_) => "the skills' specs",
-        Request::ReadState => "the world state",
-        Request::LookAhead(_) => "the look-ahead",
-        Request::Affordances(_) => "affordances",
-        Request::Score { .. } => "language-model scores",
-        Request::StartGoal(_) => "a goal to start",
-        Request::AwaitGoal(_) => "a goal's result",
-        Request::CancelGoal(_) => "a cancelled goal",
-        Request::Settle => "the final world state",
-        Request::Finished(_) => "nothing (it has ended)",
+impl Request {
+    /// What the machine waits for, in words.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Request::Describe(_) => "the skills' specs",
+            Request::ReadState => "the world state",
+            Request::LookAhead(_) => "the look-ahead",
+            Request::Affordances(_) => "affordances",
+            Request::Score { .. } => "language-model scores",
+            Request::StartGoal(_) => "a goal to start",
+            Request::AwaitGoal(_) => "a goal's result",
+            Request::CancelGoal(_) => "a cancelled goal",
+            Request::Settle => "the final world state",
+            Request::Finished(_) => "nothing (it has ended)",
+        }
     }
 }
 

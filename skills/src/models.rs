@@ -256,7 +256,15 @@ pub fn fetch(pkg: &ModelPackage, force: bool) -> Result<PathBuf, ModelError> {
         return Ok(dir);
     }
     fs::create_dir_all(&root).map_err(io(&root))?;
-    let staging = root.join(format!(".{}.partial-{}", pkg.name, std::process::id()));
+    // One staging folder per fetch, so that two threads of one process fetching at once
+    // (tests do) do not write into each other's.
+    static FETCHES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let nth = FETCHES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let staging = root.join(format!(
+        ".{}.partial-{}-{nth}",
+        pkg.name,
+        std::process::id()
+    ));
     let _ = fs::remove_dir_all(&staging);
     fs::create_dir_all(&staging).map_err(io(&staging))?;
     let result = fetch_into(pkg, &staging);
@@ -265,9 +273,21 @@ pub fn fetch(pkg: &ModelPackage, force: bool) -> Result<PathBuf, ModelError> {
         return Err(e);
     }
     if dir.exists() {
+        // Another fetch finished first: keep its copy if it is whole.
+        if !force && verify(pkg, &dir).is_ok() {
+            let _ = fs::remove_dir_all(&staging);
+            return Ok(dir);
+        }
         fs::remove_dir_all(&dir).map_err(io(&dir))?;
     }
-    fs::rename(&staging, &dir).map_err(io(&dir))?;
+    if let Err(e) = fs::rename(&staging, &dir) {
+        let _ = fs::remove_dir_all(&staging);
+        // A fetch beside this one renamed its copy in first.
+        if verify(pkg, &dir).is_ok() {
+            return Ok(dir);
+        }
+        return Err(io(&dir)(e));
+    }
     verify(pkg, &dir)?;
     Ok(dir)
 }

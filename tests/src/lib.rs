@@ -68,6 +68,31 @@ pub struct Proc {
     pub name: String,
     /// The process.
     pub child: Child,
+    /// Where its stderr goes, when the test keeps it.
+    pub log: Option<PathBuf>,
+}
+
+impl Proc {
+    /// For a failing test: whether the process still ran, and the end of its log.
+    fn report(&mut self) {
+        let state = match self.child.try_wait() {
+            Ok(Some(status)) => format!("had ended: {status}"),
+            Ok(None) => "was still running".to_string(),
+            Err(e) => format!("could not be asked: {e}"),
+        };
+        eprintln!("--- {} (pid {}) {state}", self.name, self.child.id());
+        let Some(text) = self
+            .log
+            .as_ref()
+            .and_then(|l| std::fs::read_to_string(l).ok())
+        else {
+            return;
+        };
+        let lines: Vec<&str> = text.lines().collect();
+        for l in &lines[lines.len().saturating_sub(12)..] {
+            eprintln!("    {l}");
+        }
+    }
 }
 
 /// The processes of a test, killed (SIGKILL) and reaped when dropped, so that a failing
@@ -88,12 +113,14 @@ impl Procs {
         self.0.push(Proc {
             name: name.into(),
             child,
+            log: None,
         });
     }
 
     /// Starts `sayzen ARGS` as `name`, its stderr in `DIR/<name>.log`.
     pub fn spawn(&mut self, name: &str, args: &[&str], dir: &std::path::Path) {
-        let log = std::fs::File::create(dir.join(format!("{name}.log"))).expect("a log file");
+        let path = dir.join(format!("{name}.log"));
+        let log = std::fs::File::create(&path).expect("a log file");
         let child = std::process::Command::new(sayzen_bin())
             .args(args)
             .stdout(std::process::Stdio::null())
@@ -103,6 +130,7 @@ impl Procs {
         self.0.push(Proc {
             name: name.into(),
             child,
+            log: Some(path),
         });
     }
 
@@ -144,7 +172,11 @@ impl Procs {
 
 impl Drop for Procs {
     fn drop(&mut self) {
+        let failing = std::thread::panicking();
         for p in &mut self.0 {
+            if failing {
+                p.report();
+            }
             let _ = p.child.kill();
             let _ = p.child.wait();
         }

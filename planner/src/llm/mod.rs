@@ -14,6 +14,7 @@ use std::path::Path;
 
 use candle_core::quantized::gguf_file;
 
+use crate::kernels::Kernel;
 use crate::model::{Cache, Weights};
 use tokenizers::Tokenizer;
 
@@ -157,7 +158,10 @@ impl Llm {
             .unwrap_or(2048) as usize;
         let tokenizer = tokenizer_from_gguf(&content).map_err(&format)?;
         let context = context.clamp(1, 8192);
-        let weights = Weights::from_gguf(&content, &mut file, context)
+        let mut weights = Weights::from_gguf(&content, &mut file, context)
+            .map_err(|e| format(format!("weights: {e}")))?;
+        weights
+            .set_kernel(Kernel::from_env())
             .map_err(|e| format(format!("weights: {e}")))?;
         if weights.vocab != tokenizer.get_vocab_size(true) {
             return Err(format(format!(
@@ -186,12 +190,33 @@ impl Llm {
     /// Merges a trained adapter into the weights (for good: load the file again for the
     /// base model).
     pub fn apply_adapter(&mut self, adapter: &crate::tune::Adapter) -> Result<(), LlmError> {
+        let failed = |reason: String| LlmError::Format {
+            path: self.name.clone(),
+            reason,
+        };
         adapter
             .merge_into(&mut self.weights)
+            .map_err(|e| failed(e.to_string()))?;
+        // The 8-bit products are quantised from the merged weights.
+        let kernel = self.weights.kernel();
+        self.weights
+            .set_kernel(kernel)
+            .map_err(|e| failed(e.to_string()))
+    }
+
+    /// Runs the forward's products with `kernel` (the default: [`Kernel::from_env`]).
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), LlmError> {
+        self.weights
+            .set_kernel(kernel)
             .map_err(|e| LlmError::Format {
                 path: self.name.clone(),
                 reason: e.to_string(),
             })
+    }
+
+    /// The kernel the forward runs.
+    pub fn kernel(&self) -> Kernel {
+        self.weights.kernel()
     }
 
     /// The tokens of `text` (no BOS: the model adds none).
