@@ -119,7 +119,12 @@ impl Scenario {
     }
 }
 
+/// Runs one scenario, one at a time: each starts a whole stack and kills part of it, and
+/// the detection times it prints are the stack's own, not four others' competing for the
+/// same two cores. (A lock poisoned by a failed scenario still serialises the rest.)
 fn run(f: impl std::future::Future<Output = ()>) {
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
