@@ -50,9 +50,17 @@ impl Scenario {
         self.dir.join(file).to_string_lossy().to_string()
     }
 
-    /// `sayzen ARGS` as `name`, connected to the hub.
+    /// `sayzen ARGS` as `name`, a zenoh client of the hub.
+    ///
+    /// Clients, not peers: with peers, every actor also links to every other (gossip),
+    /// and a peer killed mid-goal is then one of those links dropping. In about one run
+    /// in ten here (and once in CI), the planner's zenoh session stalled for good right
+    /// after that (alive, no CPU, inside the `put` of a plan event; zenoh's reports of
+    /// routing-lock stalls under peer churn, eclipse-zenoh/zenoh#2581 and #2637, fit).
+    /// What these scenarios check is ours: liveliness-based detection, retries,
+    /// restarts, cancels; through a hub they need no peer links.
     fn spawn(&mut self, name: &str, args: &[&str]) {
-        let e = ["-e", self.ep.as_str(), "-l", "tcp/127.0.0.1:0"];
+        let e = ["-e", self.ep.as_str(), "-m", "client"];
         let all: Vec<&str> = args.iter().copied().chain(e).collect();
         self.procs.spawn(name, &all, &self.dir);
     }
