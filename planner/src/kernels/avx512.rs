@@ -17,6 +17,35 @@ pub(super) fn available() -> bool {
         && is_x86_feature_detected!("avx512vnni")
 }
 
+/// One block of [`BLOCK`] activations to bytes `q + 128` (`vcvtps2dq` rounds half to
+/// even, as the plain-Rust copy does); returns its scale. Bit for bit the plain-Rust
+/// result: the same maximum, the same products, the same rounding.
+///
+/// # Safety
+/// The CPU must have AVX-512F; `xs` and `us` are [`BLOCK`] long.
+#[target_feature(enable = "avx512f")]
+pub(super) unsafe fn quantize_block(xs: &[f32], us: &mut [u8]) -> f32 {
+    const _: () = assert!(BLOCK == 32);
+    let (a, b) = (
+        _mm512_loadu_ps(xs.as_ptr()),
+        _mm512_loadu_ps(xs.as_ptr().add(16)),
+    );
+    let amax = _mm512_reduce_max_ps(_mm512_max_ps(_mm512_abs_ps(a), _mm512_abs_ps(b)));
+    let s = if amax > 0.0 { amax / 127.0 } else { 1.0 };
+    let inv = _mm512_set1_ps(1.0 / s);
+    let (lo, hi) = (_mm512_set1_epi32(-127), _mm512_set1_epi32(127));
+    let off = _mm512_set1_epi32(128);
+    for (half, v) in [a, b].into_iter().enumerate() {
+        let q = _mm512_cvtps_epi32(_mm512_mul_ps(v, inv));
+        let q = _mm512_add_epi32(_mm512_min_epi32(_mm512_max_epi32(q, lo), hi), off);
+        _mm_storeu_si128(
+            us.as_mut_ptr().add(16 * half) as *mut __m128i,
+            _mm512_cvtepi32_epi8(q),
+        );
+    }
+    s
+}
+
 /// What one tile reads and writes.
 struct Tile {
     /// The tile's first activation byte (row stride `k`).

@@ -8,10 +8,10 @@
 //! - [`Kernel::F32`], the default: no quantisation, candle's f32 products (runtime-
 //!   dispatched AVX2 / AVX-512 in the `gemm` crate), on every CPU;
 //! - [`Kernel::Vnni`] (`SAYZEN_KERNEL=vnni`, where [`Kernel::detect`] finds AVX-512F/BW
-//!   and VNNI): [`avx512`]. Opt-in: measured on the 50-candidate step it is 1.9× the f32
-//!   path's speed, but its log-probs are up to 0.84 away from f32's (0.32 among the five
-//!   best) and the ranking of the 50 differs (the best is the same), outside the 0.05 the
-//!   planner's scores must keep (docs/BENCHMARKS.md);
+//!   and VNNI): [`avx512`]. Opt-in: measured on the 50-candidate step it is about 2.3×
+//!   the f32 path's speed, but its log-probs are up to 0.78 away from f32's (0.23 among
+//!   the five best) and the ranking of the 50 differs (the best is the same), outside the
+//!   0.05 the planner's scores must keep (docs/BENCHMARKS.md);
 //! - [`Kernel::Int8Portable`] (`SAYZEN_KERNEL=int8-portable`): the same integers in
 //!   plain Rust ([`portable`]); slow, the oracle the VNNI path is tested against.
 //!
@@ -167,33 +167,46 @@ pub struct QActs {
 }
 
 impl QActs {
-    /// Quantises `x`, row-major `(m, k)`; `k` a multiple of [`BLOCK`].
-    pub fn new(x: &[f32], m: usize, k: usize) -> QActs {
+    /// Quantises `x`, row-major `(m, k)`; `k` a multiple of [`BLOCK`]. With AVX-512
+    /// (`simd`) the same bytes and scales come from vector code.
+    pub fn new(x: &[f32], m: usize, k: usize, simd: bool) -> QActs {
         debug_assert!(k.is_multiple_of(BLOCK) && x.len() == m * k);
         let kb = k / BLOCK;
         let mut u = vec![0u8; m * k];
         let mut scale = vec![0f32; m * kb];
-        for r in 0..m {
-            for b in 0..kb {
-                let at = r * k + b * BLOCK;
-                let xs = &x[at..at + BLOCK];
-                let amax = xs.iter().fold(0f32, |a, v| a.max(v.abs()));
-                let s = if amax > 0.0 { amax / 127.0 } else { 1.0 };
-                let inv = 1.0 / s;
-                for (o, v) in u[at..at + BLOCK].iter_mut().zip(xs) {
-                    *o = ((v * inv).round().clamp(-127.0, 127.0) as i32 + 128) as u8;
-                }
-                scale[r * kb + b] = s;
-            }
+        for (i, (xs, us)) in x
+            .chunks_exact(BLOCK)
+            .zip(u.chunks_exact_mut(BLOCK))
+            .enumerate()
+        {
+            scale[i] = if simd && avx512::available() {
+                // SAFETY: the CPU has AVX-512F (checked just now); both blocks are
+                // BLOCK long.
+                unsafe { avx512::quantize_block(xs, us) }
+            } else {
+                quantize_block(xs, us)
+            };
         }
         QActs { m, k, u, scale }
     }
 }
 
+/// One block of activations to bytes `q + 128`, rounding half to even (as the vector
+/// code's conversion does); returns its scale.
+fn quantize_block(xs: &[f32], us: &mut [u8]) -> f32 {
+    let amax = xs.iter().fold(0f32, |a, v| a.max(v.abs()));
+    let s = if amax > 0.0 { amax / 127.0 } else { 1.0 };
+    let inv = 1.0 / s;
+    for (o, v) in us.iter_mut().zip(xs) {
+        *o = ((v * inv).round_ties_even().clamp(-127.0, 127.0) as i32 + 128) as u8;
+    }
+    s
+}
+
 /// `x · W` for `x` row-major `(m, w.k)`: row-major `(m, w.n)`. `kernel` must be an int8
 /// one ([`Kernel::F32`] runs the portable integers too).
 pub fn matmul(x: &[f32], m: usize, w: &QMatrix, kernel: Kernel) -> Vec<f32> {
-    let a = QActs::new(x, m, w.k);
+    let a = QActs::new(x, m, w.k, kernel == Kernel::Vnni);
     let mut out = vec![0f32; m * w.n];
     if kernel == Kernel::Vnni && avx512::available() {
         // SAFETY: the CPU has AVX-512F, BW and VNNI (checked just now), and the shapes
@@ -260,6 +273,20 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_vector_activation_quantiser_matches_the_plain_one_bit_for_bit() {
+        if !avx512::available() {
+            return;
+        }
+        // Random blocks, a zero block, and one whose values fall on halves (ties).
+        let mut x = matrix(9, 32, 3);
+        x.extend(std::iter::repeat_n(0.0, 32));
+        x.extend((0..32).map(|i| (i as f32 - 16.5) * (127.0 / 15.5) / 2.0));
+        let (plain, fast) = (QActs::new(&x, 11, 32, false), QActs::new(&x, 11, 32, true));
+        assert_eq!(plain.u, fast.u);
+        assert_eq!(plain.scale, fast.scale);
     }
 
     #[test]
