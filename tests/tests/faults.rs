@@ -133,8 +133,8 @@ fn run(f: impl std::future::Future<Output = ()>) {
 }
 
 /// Ignored by default (`cargo test -p sayzen-tests --test faults -- --ignored` runs it):
-/// in CI and in clean-clone runs here under load (4 of 4 of those, about one in ten of
-/// the runs in the tree) the planner's zenoh session stalls for good right after the
+/// in CI and in both clean-clone runs here under load (about one in ten of the runs
+/// in the tree) the planner's zenoh session stalls for good right after the
 /// killed instance's link drops — alive, idle, inside the `put` of the next plan event —
 /// with the actors as peers and also as clients of the hub. Our code holds no lock
 /// there; docs/RELIABILITY.md has what is known. Kept, and run by hand, until it is
