@@ -133,14 +133,14 @@ fn run(f: impl std::future::Future<Output = ()>) {
 }
 
 /// Ignored by default (`cargo test -p sayzen-tests --test faults -- --ignored` runs it):
-/// in CI and in both clean-clone runs here under load (about one in ten of the runs
-/// in the tree) the planner's zenoh session stalls for good right after the
-/// killed instance's link drops — alive, idle, inside the `put` of the next plan event —
-/// with the actors as peers and also as clients of the hub. Our code holds no lock
-/// there; docs/RELIABILITY.md has what is known. Kept, and run by hand, until it is
-/// found.
+/// in CI and in both clean-clone runs here under load (about one in ten of the runs in
+/// the tree) no retry came within 60 s. A thread dump of such a planner (caught once)
+/// shows every thread parked, no lock held: most likely the plan had ended right after
+/// its re-scoring, and this test, which waited only for a retry, ignored the end. It now
+/// fails at once with the plan's end state; which state, and whether the planner should
+/// have retried there, is not yet seen (docs/RELIABILITY.md).
 #[test]
-#[ignore = "a zenoh session stall after a peer is killed (docs/RELIABILITY.md)"]
+#[ignore = "the plan sometimes ends instead of retrying after the kill (docs/RELIABILITY.md)"]
 fn a_killed_skill_instance_fails_its_step_and_the_retry_runs_on_another() {
     run(async {
         let mut s = Scenario::new("faults-skill").await;
@@ -204,11 +204,23 @@ fn a_killed_skill_instance_fails_its_step_and_the_retry_runs_on_another() {
             detected.as_secs_f64() * 1e3
         );
         let retried = loop {
-            if let PlanEventKind::StepStarted {
-                instance: Some(i), ..
-            } = s.next_event(&plan, 60).await.kind
-            {
-                break i;
+            match s.next_event(&plan, 60).await.kind {
+                PlanEventKind::StepStarted {
+                    instance: Some(i), ..
+                } => break i,
+                PlanEventKind::PlanDone { state } => {
+                    panic!("the plan ended before a retry: {state}")
+                }
+                PlanEventKind::StepChosen { step, .. } => eprintln!(
+                    "chosen after the failure: {} ({})",
+                    step.text,
+                    step.candidates
+                        .iter()
+                        .map(|c| format!("{} {:.2}×{:.2}", c.text, c.llm_prob, c.affordance))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                _ => {}
             }
         };
         assert_ne!(retried, took, "the retry went to the dead instance");
