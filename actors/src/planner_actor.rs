@@ -131,6 +131,9 @@ pub async fn run_plan(
             match note {
                 Note::Status(s) => on_update(&s),
                 Note::Event(kind) => {
+                    if let PlanEventKind::PlanDone { state } = &kind {
+                        tracing::info!("plan {}: {state}", req.plan_id);
+                    }
                     let ev = PlanEvent {
                         header: stamper.next(0, now_ns()).with_plan(req.plan_id),
                         plan_id: req.plan_id.to_string(),
