@@ -174,14 +174,15 @@ impl QActs {
         let kb = k / BLOCK;
         let mut u = vec![0u8; m * k];
         let mut scale = vec![0f32; m * kb];
+        let simd = simd && avx512::available();
         for (i, (xs, us)) in x
             .chunks_exact(BLOCK)
             .zip(u.chunks_exact_mut(BLOCK))
             .enumerate()
         {
-            scale[i] = if simd && avx512::available() {
-                // SAFETY: the CPU has AVX-512F (checked just now); both blocks are
-                // BLOCK long.
+            scale[i] = if simd {
+                // SAFETY: the CPU has AVX-512F (checked above); both blocks are BLOCK
+                // long.
                 unsafe { avx512::quantize_block(xs, us) }
             } else {
                 quantize_block(xs, us)

@@ -190,28 +190,25 @@ impl Llm {
     /// Merges a trained adapter into the weights (for good: load the file again for the
     /// base model).
     pub fn apply_adapter(&mut self, adapter: &crate::tune::Adapter) -> Result<(), LlmError> {
-        let failed = |reason: String| LlmError::Format {
-            path: self.name.clone(),
-            reason,
-        };
         adapter
             .merge_into(&mut self.weights)
-            .map_err(|e| failed(e.to_string()))?;
+            .map_err(|e| self.format_error(e))?;
         // The 8-bit products are quantised from the merged weights.
-        let kernel = self.weights.kernel();
-        self.weights
-            .set_kernel(kernel)
-            .map_err(|e| failed(e.to_string()))
+        self.set_kernel(self.weights.kernel())
     }
 
     /// Runs the forward's products with `kernel` (the default: [`Kernel::from_env`]).
     pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), LlmError> {
         self.weights
             .set_kernel(kernel)
-            .map_err(|e| LlmError::Format {
-                path: self.name.clone(),
-                reason: e.to_string(),
-            })
+            .map_err(|e| self.format_error(e))
+    }
+
+    fn format_error(&self, e: impl std::fmt::Display) -> LlmError {
+        LlmError::Format {
+            path: self.name.clone(),
+            reason: e.to_string(),
+        }
     }
 
     /// The kernel the forward runs.
