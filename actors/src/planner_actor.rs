@@ -354,6 +354,7 @@ pub async fn serve(
     // Plan ids are unique across restarts of this planner: the session id, then a count.
     let stem: String = zid.chars().take(6).collect();
     let shelf = Arc::new(Mutex::new(open_shelf(&cfg, &stem)?));
+    let products = cfg.plan.scoring.kernel.clone();
     let wake = Arc::new(Notify::new());
     let runner = tokio::spawn(run_queue(
         session.clone(),
@@ -367,7 +368,7 @@ pub async fn serve(
     if let Some(tx) = ready {
         let _ = tx.send(());
     }
-    tracing::info!("planner ready");
+    tracing::info!("planner ready ({products} products)");
     let mut counters = Counters::new(PLANNER);
     loop {
         tokio::select! {

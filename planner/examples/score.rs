@@ -136,7 +136,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// The preamble's prefill and the batched step with the f32 products, then with the
 /// fastest kernel this CPU runs (`Kernel::detect`), in this process: p50s, prefill tokens/s,
 /// the largest log-prob difference and whether the 50 candidates rank alike. The rest
-/// of the example runs with `Kernel::from_env` (f32 unless `SAYZEN_KERNEL` says).
+/// of the example runs with `Kernel::from_env` (the fastest unless `SAYZEN_KERNEL`
+/// says).
 fn compare_kernels(
     llm: &mut Llm,
     pre_toks: &[u32],
@@ -147,7 +148,7 @@ fn compare_kernels(
     let fast = Kernel::detect();
     let mut runs = Vec::new();
     for kernel in [Kernel::F32, fast] {
-        llm.set_kernel(kernel)?;
+        llm.set_kernel(kernel);
         let mut prefill = Vec::new();
         let mut base = None;
         for _ in 0..reps.min(3) {
@@ -165,7 +166,7 @@ fn compare_kernels(
         );
         runs.push((p50(secs), lp));
     }
-    llm.set_kernel(Kernel::from_env())?;
+    llm.set_kernel(Kernel::from_env());
     let ((f32_secs, exact), (fast_secs, approx)) = (&runs[0], &runs[1]);
     let worst = exact
         .iter()

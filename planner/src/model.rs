@@ -1,6 +1,7 @@
-//! A llama-architecture transformer for scoring: the GGUF's weights dequantised once to
-//! f32 (SmolLM2-135M: 540 MB), run through candle's f32 matrix products, with two
-//! forwards:
+//! A llama-architecture transformer for scoring: its products run on the GGUF's own
+//! quantised blocks with the integer kernels where the CPU has them ([`crate::kernels`]),
+//! else on the weights dequantised once to f32 (SmolLM2-135M: 540 MB) through candle's
+//! f32 matrix products; two forwards:
 //! - [`Weights::extend`]: tokens appended causally to a KV cache (the preamble, a step's
 //!   prefix);
 //! - [`Weights::tree`]: many continuations at once, as one flattened prefix tree after
@@ -13,10 +14,12 @@
 //! are slow without `-C target-cpu=native`, while candle's f32 products (the `gemm`
 //! crate) pick their SIMD kernels at run time.
 
-use candle_core::quantized::gguf_file;
+use std::sync::Arc;
+
+use candle_core::quantized::{gguf_file, GgmlDType};
 use candle_core::{DType, Device, Tensor, D};
 
-use crate::kernels::{self, Kernel, QMatrix};
+use crate::kernels::{self, Kernel, Part, QMatrix, Quant};
 
 /// One transformer block's weights; the matrices are stored `(in, out)`, contiguous, so
 /// that `x · W` needs no transposed copy. Products that read the same input are joined
@@ -34,17 +37,53 @@ pub(crate) struct Layer {
     pub(crate) gate_up: Tensor,
     pub(crate) down: Tensor,
     pub(crate) ffn: usize,
-    /// The same four products quantised for an 8-bit [`Kernel`] (none for f32).
-    q: Option<Box<LayerQ>>,
+    /// The four products as the GGUF stores them, in the order above.
+    raw: [Vec<Raw>; 4],
+    /// The four products for an integer [`Kernel`] (none for f32).
+    q: Option<Box<[QMatrix; 4]>>,
+    /// Merged adapters' updates `(A, scale · B)` of the four products, for the integer
+    /// kernels, which run the GGUF's weights as they are and add `x · A · (scale · B)`
+    /// (the f32 products are updated in place).
+    pub(crate) lora: [Option<(Tensor, Tensor)>; 4],
 }
 
-/// A layer's products for the 8-bit kernels.
+/// A GGUF matrix as stored, `n` rows of `k` (the outputs and inputs), its values
+/// times `factor`.
 #[derive(Clone, Debug)]
-struct LayerQ {
-    wqkv: QMatrix,
-    wo: QMatrix,
-    gate_up: QMatrix,
-    down: QMatrix,
+struct Raw {
+    dtype: GgmlDType,
+    data: Arc<[u8]>,
+    n: usize,
+    k: usize,
+    factor: f32,
+}
+
+impl Raw {
+    fn part(&self) -> Result<Part<'_>, String> {
+        let quant = match self.dtype {
+            GgmlDType::Q4_0 => Quant::Q4_0,
+            GgmlDType::Q4_1 => Quant::Q4_1,
+            GgmlDType::Q8_0 => Quant::Q8_0,
+            t => {
+                return Err(format!(
+                    "{t:?} weights (the integer kernels read Q4_0, Q4_1, Q8_0)"
+                ))
+            }
+        };
+        Ok(Part {
+            quant,
+            data: &self.data,
+            n: self.n,
+            k: self.k,
+            factor: self.factor,
+        })
+    }
+}
+
+/// The parts side by side for the integer kernels.
+fn quantised(parts: &[Raw]) -> Result<QMatrix, String> {
+    let parts: Vec<Part> = parts.iter().map(Raw::part).collect::<Result<_, _>>()?;
+    QMatrix::from_parts(&parts).map_err(|e| e.to_string())
 }
 
 /// The model's weights and shape.
@@ -67,7 +106,8 @@ pub struct Weights {
     pub vocab: usize,
     /// Which products the forward runs ([`Weights::set_kernel`]).
     kernel: Kernel,
-    /// The output head quantised, for an 8-bit kernel.
+    /// The output head as stored, and for an integer kernel.
+    raw_output: Raw,
     qoutput: Option<QMatrix>,
 }
 
@@ -113,22 +153,35 @@ impl Weights {
                 "partial rotary embeddings ({rope_dim} of {head_dim}) are not supported"
             );
         }
-        let mut t = |name: &str, transpose: bool| -> candle_core::Result<Tensor> {
-            let w = content.tensor(reader, name, &dev)?.dequantize(&dev)?;
-            // GGUF matrices are (out, in); those multiplied are stored (in, out).
-            if transpose {
-                w.t()?.contiguous()
-            } else {
-                Ok(w)
+        // A tensor dequantised, and as stored (candle's dims: (out, in) for a matrix).
+        let mut read = |name: &str| -> candle_core::Result<(Tensor, Raw)> {
+            let q = content.tensor(reader, name, &dev)?;
+            let (n, k) = match q.shape().dims() {
+                [n, k] => (*n, *k),
+                [k] => (1, *k),
+                d => candle_core::bail!("`{name}`: a {}-dimensional tensor", d.len()),
+            };
+            let raw = Raw {
+                dtype: q.dtype(),
+                data: Arc::from(q.data()?.as_ref()),
+                n,
+                k,
+                factor: 1.0,
+            };
+            Ok((q.dequantize(&dev)?, raw))
+        };
+        // Those multiplied are stored (in, out).
+        let tr = |w: Tensor| w.t()?.contiguous();
+        let (embed, raw_embed) = read("token_embd.weight")?;
+        let (output, raw_output) = match content.tensor_infos.contains_key("output.weight") {
+            true => {
+                let (w, raw) = read("output.weight")?;
+                (tr(w)?, raw)
             }
-        };
-        let embed = t("token_embd.weight", false)?;
-        let output = match content.tensor_infos.contains_key("output.weight") {
-            true => t("output.weight", true)?,
             // Tied: the embedding, transposed.
-            false => embed.t()?.contiguous()?,
+            false => (tr(embed.clone())?, raw_embed),
         };
-        let norm = t("output_norm.weight", false)?;
+        let norm = read("output_norm.weight")?.0;
         let mut layers = Vec::with_capacity(n_layer);
         // The attention's 1/√head_dim folded into the query weights (the rotary embedding
         // is linear, so scaling before it is scaling after; for SmolLM2's 64 it is 1/8,
@@ -136,24 +189,33 @@ impl Weights {
         let scale = 1.0 / (head_dim as f64).sqrt();
         for i in 0..n_layer {
             let p = |s: &str| format!("blk.{i}.{s}.weight");
-            let wq = (t(&p("attn_q"), true)? * scale)?;
-            let wqkv = Tensor::cat(&[&wq, &t(&p("attn_k"), true)?, &t(&p("attn_v"), true)?], 1)?;
-            let gate = t(&p("ffn_gate"), true)?;
+            let ((wq, mut rq), (wk, rk), (wv, rv)) = (
+                read(&p("attn_q"))?,
+                read(&p("attn_k"))?,
+                read(&p("attn_v"))?,
+            );
+            rq.factor = scale as f32;
+            let wqkv = Tensor::cat(&[&(tr(wq)? * scale)?, &tr(wk)?, &tr(wv)?], 1)?;
+            let ((gate, rg), (up, ru)) = (read(&p("ffn_gate"))?, read(&p("ffn_up"))?);
+            let gate = tr(gate)?;
             let ffn = gate.dim(1)?;
-            let gate_up = Tensor::cat(&[&gate, &t(&p("ffn_up"), true)?], 1)?;
+            let gate_up = Tensor::cat(&[&gate, &tr(up)?], 1)?;
             if wqkv.dims() != [d, (n_head + 2 * n_kv) * head_dim] || gate_up.dims() != [d, 2 * ffn]
             {
                 candle_core::bail!("layer {i}: projection shapes do not fit the metadata");
             }
+            let ((wo, ro), (down, rd)) = (read(&p("attn_output"))?, read(&p("ffn_down"))?);
             layers.push(Layer {
-                attn_norm: t(&p("attn_norm"), false)?,
+                attn_norm: read(&p("attn_norm"))?.0,
                 wqkv,
-                wo: t(&p("attn_output"), true)?,
-                ffn_norm: t(&p("ffn_norm"), false)?,
+                wo: tr(wo)?,
+                ffn_norm: read(&p("ffn_norm"))?.0,
                 gate_up,
-                down: t(&p("ffn_down"), true)?,
+                down: tr(down)?,
                 ffn,
+                raw: [vec![rq, rk, rv], vec![ro], vec![rg, ru], vec![rd]],
                 q: None,
+                lora: Default::default(),
             });
         }
         let vocab = embed.dim(0)?;
@@ -182,36 +244,43 @@ impl Weights {
             max_positions,
             vocab,
             kernel: Kernel::F32,
+            raw_output,
             qoutput: None,
         })
     }
 
-    /// Runs the forward's products with `kernel` from now on, quantising the weights as
-    /// they are now (call it again after changing them: an adapter merged).
-    pub fn set_kernel(&mut self, kernel: Kernel) -> candle_core::Result<()> {
-        let quant = |t: &Tensor| -> candle_core::Result<QMatrix> {
-            let (k, n) = t.dims2()?;
-            QMatrix::new(&t.flatten_all()?.to_vec1::<f32>()?, k, n)
-                .map_err(|e| candle_core::Error::Msg(e.to_string()))
-        };
-        self.kernel = kernel;
+    /// Runs the forward's products with `kernel` from now on; returns the kernel that
+    /// runs: [`Kernel::F32`], and why, when the GGUF's weights are of a type the integer
+    /// kernels do not read.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> (Kernel, Option<String>) {
+        self.kernel = Kernel::F32;
         self.qoutput = None;
         for l in &mut self.layers {
             l.q = None;
         }
         if !kernel.is_int8() {
-            return Ok(());
+            return (Kernel::F32, None);
         }
-        for l in &mut self.layers {
-            l.q = Some(Box::new(LayerQ {
-                wqkv: quant(&l.wqkv)?,
-                wo: quant(&l.wo)?,
-                gate_up: quant(&l.gate_up)?,
-                down: quant(&l.down)?,
-            }));
+        let built = (|| -> Result<_, String> {
+            let layers: Vec<[QMatrix; 4]> = (self.layers.iter())
+                .map(|l| -> Result<[QMatrix; 4], String> {
+                    let [a, b, c, d] = &l.raw;
+                    Ok([quantised(a)?, quantised(b)?, quantised(c)?, quantised(d)?])
+                })
+                .collect::<Result<_, _>>()?;
+            Ok((layers, quantised(std::slice::from_ref(&self.raw_output))?))
+        })();
+        match built {
+            Ok((layers, output)) => {
+                for (l, q) in self.layers.iter_mut().zip(layers) {
+                    l.q = Some(Box::new(q));
+                }
+                self.qoutput = Some(output);
+                self.kernel = kernel;
+                (kernel, None)
+            }
+            Err(why) => (Kernel::F32, Some(why)),
         }
-        self.qoutput = Some(quant(&self.output)?);
-        Ok(())
     }
 
     /// The kernel the forward runs.
@@ -219,14 +288,25 @@ impl Weights {
         self.kernel
     }
 
-    /// `x · w`, through `q` where the kernel quantised it.
-    fn mm(&self, x: &Tensor, w: &Tensor, q: Option<&QMatrix>) -> candle_core::Result<Tensor> {
+    /// `x · w`, through `q` where the kernel runs the integers (plus an adapter's
+    /// update `x · A · (scale · B)`: the integers are the GGUF's weights).
+    fn mm(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        q: Option<&QMatrix>,
+        lora: Option<&(Tensor, Tensor)>,
+    ) -> candle_core::Result<Tensor> {
         let Some(q) = q else {
             return x.matmul(w);
         };
         let (m, _) = x.dims2()?;
         let out = kernels::matmul(&x.flatten_all()?.to_vec1::<f32>()?, m, q, self.kernel);
-        Tensor::from_vec(out, (m, q.n), x.device())
+        let out = Tensor::from_vec(out, (m, q.n), x.device())?;
+        match lora {
+            Some((a, sb)) => out + x.matmul(a)?.matmul(sb)?,
+            None => Ok(out),
+        }
     }
 
     /// An empty cache.
@@ -279,9 +359,10 @@ impl Weights {
             _ => Tensor::cat(&vec![mask; rep], 0)?,
         };
         for (i, l) in self.layers.iter().enumerate() {
-            let lq = l.q.as_deref();
+            let lq = |j: usize| l.q.as_deref().map(|q| &q[j]);
+            let lora = |j: usize| l.lora[j].as_ref();
             let h = candle_nn::ops::rms_norm(&x, &l.attn_norm, self.eps)?;
-            let qkv = self.mm(&h, &l.wqkv, lq.map(|q| &q.wqkv))?;
+            let qkv = self.mm(&h, &l.wqkv, lq(0), lora(0))?;
             let q = qkv
                 .narrow(1, 0, nq)?
                 .reshape((1, m, self.n_head, hd))?
@@ -314,12 +395,12 @@ impl Weights {
                 .reshape((1, self.n_head, m, hd))?
                 .transpose(1, 2)?
                 .reshape((m, nq))?;
-            x = (x + self.mm(&y, &l.wo, lq.map(|q| &q.wo))?)?;
+            x = (x + self.mm(&y, &l.wo, lq(1), lora(1))?)?;
             let h = candle_nn::ops::rms_norm(&x, &l.ffn_norm, self.eps)?;
-            let gu = self.mm(&h, &l.gate_up, lq.map(|q| &q.gate_up))?;
+            let gu = self.mm(&h, &l.gate_up, lq(2), lora(2))?;
             let g = candle_nn::ops::silu(&gu.narrow(1, 0, l.ffn)?)?;
             let u = gu.narrow(1, l.ffn, l.ffn)?;
-            x = (x + self.mm(&(g * u)?, &l.down, lq.map(|q| &q.down))?)?;
+            x = (x + self.mm(&(g * u)?, &l.down, lq(3), lora(3))?)?;
         }
         let x = candle_nn::ops::rms_norm(&x, &self.norm, self.eps)?;
         Ok((x, ks, vs))
@@ -332,7 +413,7 @@ impl Weights {
         }
         let idx = Tensor::new(rows, &Device::Cpu)?;
         let h = hidden.index_select(&idx, 0)?;
-        let logits = self.mm(&h, &self.output, self.qoutput.as_ref())?;
+        let logits = self.mm(&h, &self.output, self.qoutput.as_ref(), None)?;
         candle_nn::ops::log_softmax(&logits, D::Minus1)?.to_vec2::<f32>()
     }
 

@@ -22,6 +22,10 @@ use crate::lookahead::{look_ahead_state, Lookahead, LookaheadConfig};
 use crate::prompt::{self, Candidate};
 use crate::select::{self, candidate_inputs, rule_out_done, score_table, Plan, SelectConfig};
 
+mod messages;
+use messages::input_name;
+pub use messages::{AffordanceAsk, GoalOrder, Input, Note, Request, Step, WrongInput};
+
 /// How a planner plans.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlanConfig {
@@ -93,124 +97,6 @@ impl LookAheadJob {
     }
 }
 
-/// One skill's affordance question: these texts, in this order.
-#[derive(Clone, Debug, PartialEq)]
-pub struct AffordanceAsk {
-    /// The skill.
-    pub skill: String,
-    /// The candidate texts it would run.
-    pub texts: Vec<String>,
-}
-
-/// A step to run as a skill goal.
-#[derive(Clone, Debug, PartialEq)]
-pub struct GoalOrder {
-    /// Index of the step in the plan.
-    pub index: usize,
-    /// The skill that runs it.
-    pub skill: String,
-    /// The goal id, `<plan>-<index>`.
-    pub goal_id: String,
-    /// The skill text.
-    pub text: String,
-}
-
-/// What the actor is to do next.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Request {
-    /// Ask these skills to describe themselves: [`Input::Described`].
-    Describe(Vec<String>),
-    /// Read the world: [`Input::State`].
-    ReadState,
-    /// Run the look-ahead with the language model: [`Input::LookedAhead`].
-    LookAhead(Box<LookAheadJob>),
-    /// Ask each skill its affordances: [`Input::Affordances`], one list per ask.
-    Affordances(Vec<AffordanceAsk>),
-    /// Score `texts` after `history` with the language model: [`Input::Scores`].
-    Score {
-        /// The table's objects ([`prompt::scene_of`]).
-        scene: Vec<String>,
-        /// The steps done so far.
-        history: Vec<String>,
-        /// The candidates.
-        texts: Vec<String>,
-    },
-    /// Send the goal: [`Input::GoalStarted`] once a skill took it, else
-    /// [`Input::GoalEnded`]; [`Input::Cancel`] if a user cancels meanwhile.
-    StartGoal(GoalOrder),
-    /// Wait for the started goal's result: [`Input::GoalEnded`], or [`Input::Cancel`].
-    AwaitGoal(GoalOrder),
-    /// Cancel the running goal, then [`Input::GoalEnded`] with [`Outcome::Cancelled`].
-    CancelGoal(GoalOrder),
-    /// Let the last placed block settle, then read the world: [`Input::FinalState`].
-    Settle,
-    /// The plan has ended; nothing more to do.
-    Finished(PlanStatus),
-}
-
-/// What came of a request, or a user's cancel.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Input {
-    /// The skills' specs, in the order asked.
-    Described(Vec<SkillSpec>),
-    /// The world.
-    State(WorldState),
-    /// The look-ahead's plan and verdict.
-    LookedAhead(Lookahead),
-    /// Each ask's affordances, in order.
-    Affordances(Vec<Vec<f64>>),
-    /// The language model's scores of the texts, in order.
-    Scores(Vec<CandidateLp>),
-    /// A skill instance took the goal.
-    GoalStarted {
-        /// Its session id.
-        instance: Option<String>,
-    },
-    /// The goal ended (or could not start).
-    GoalEnded {
-        /// How.
-        outcome: Outcome,
-        /// Why, when it did not end with a skill result.
-        reason: Option<String>,
-    },
-    /// The world after the plan's end.
-    FinalState(WorldState),
-    /// A user cancelled the plan.
-    Cancel,
-    /// Something the plan cannot go on after (a bus error, the sim gone).
-    Failed(String),
-}
-
-/// Something to pass on while the plan goes.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Note {
-    /// The plan's status changed: keep it for `planner/plans/<plan>`.
-    Status(PlanStatus),
-    /// Publish this on `planner/events`.
-    Event(PlanEventKind),
-}
-
-/// The machine's answer to one input: notes to pass on, then the next request.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Step {
-    /// In order.
-    pub notes: Vec<Note>,
-    /// What to do next.
-    pub next: Request,
-}
-
-/// An input that does not answer what was asked (or comes after the end).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("plan {plan} was waiting for {waiting}, not {got}")]
-pub struct WrongInput {
-    /// The plan.
-    pub plan: String,
-    /// What it asked for.
-    pub waiting: String,
-    /// What came.
-    pub got: String,
-}
-
 /// One plan's closed loop.
 #[derive(Clone, Debug)]
 pub struct PlanLoop {
@@ -220,8 +106,15 @@ pub struct PlanLoop {
     cfg: PlanConfig,
     plan: Plan,
     skills: Vec<SkillSpec>,
-    /// The steps that succeeded, in order: what the language model is shown as done.
+    /// The steps that succeeded, in order, and failed ones whose effect the world shows
+    /// anyway (a pick whose skill died after its grasp): what the language model is
+    /// shown as done.
     history: Vec<String>,
+    /// The block held at the last state read.
+    held: Option<String>,
+    /// The last step, when it failed, and the block held when it began: checked against
+    /// the next state read.
+    failed: Option<(String, Option<String>)>,
     /// What the last table was scored after, and whether "done" was ruled out of it.
     scored_after: (Vec<String>, bool),
     /// The table's objects, from the last state read.
@@ -255,6 +148,8 @@ impl PlanLoop {
             plan,
             skills: Vec::new(),
             history: Vec::new(),
+            held: None,
+            failed: None,
             scored_after: (Vec::new(), false),
             scene: Vec::new(),
             looked_ahead: false,
@@ -347,8 +242,10 @@ impl PlanLoop {
                     outcome,
                     reason,
                 }));
-                if outcome == Outcome::Succeeded {
-                    self.history.push(g.text);
+                match outcome {
+                    Outcome::Succeeded => self.history.push(g.text),
+                    Outcome::Failed => self.failed = Some((g.text, self.held.clone())),
+                    Outcome::Cancelled => {}
                 }
                 let cmd = self.plan.handle(select::Event::StepFinished(outcome));
                 self.follow(cmd, &mut notes)
@@ -388,6 +285,12 @@ impl PlanLoop {
 
     /// The world of a new step: its candidates; the look-ahead first, once.
     fn on_state(&mut self, state: WorldState) -> Request {
+        if let Some((text, held)) = self.failed.take() {
+            if vocab::Task::parse(&text).is_some_and(|t| t.done_in(held.as_deref(), &state)) {
+                self.history.push(text);
+            }
+        }
+        self.held = state.held.clone();
         self.candidates = prompt::candidates(&self.skills, &state, false);
         self.scene = prompt::scene_of(&state);
         match &self.cfg.lookahead {
@@ -559,39 +462,6 @@ impl PlanLoop {
         notes.push(Note::Status(s.clone()));
         notes.push(Note::Event(PlanEventKind::PlanDone { state }));
         Request::Finished(s)
-    }
-}
-
-impl Request {
-    /// What the machine waits for, in words.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Request::Describe(_) => "the skills' specs",
-            Request::ReadState => "the world state",
-            Request::LookAhead(_) => "the look-ahead",
-            Request::Affordances(_) => "affordances",
-            Request::Score { .. } => "language-model scores",
-            Request::StartGoal(_) => "a goal to start",
-            Request::AwaitGoal(_) => "a goal's result",
-            Request::CancelGoal(_) => "a cancelled goal",
-            Request::Settle => "the final world state",
-            Request::Finished(_) => "nothing (it has ended)",
-        }
-    }
-}
-
-fn input_name(i: &Input) -> &'static str {
-    match i {
-        Input::Described(_) => "skill specs",
-        Input::State(_) => "a world state",
-        Input::LookedAhead(_) => "a look-ahead",
-        Input::Affordances(_) => "affordances",
-        Input::Scores(_) => "scores",
-        Input::GoalStarted { .. } => "a started goal",
-        Input::GoalEnded { .. } => "a goal's end",
-        Input::FinalState(_) => "a final world state",
-        Input::Cancel => "a cancel",
-        Input::Failed(_) => "a failure",
     }
 }
 

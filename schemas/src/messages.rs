@@ -559,10 +559,19 @@ pub struct ScoringInfo {
     /// field) or `scene-1` (a tuned model's: the table's objects before the instruction).
     #[serde(default = "few_shot")]
     pub format: String,
+    /// The products that ran the model: `f32`, or the integer kernels on the GGUF's own
+    /// weights, `int8-avx512-vnni` or `int8-portable` (the same integers; the two give
+    /// the same scores). Recordings made before this field ran `f32`.
+    #[serde(default = "f32_kernel")]
+    pub kernel: String,
 }
 
 fn few_shot() -> String {
     "few-shot".into()
+}
+
+fn f32_kernel() -> String {
+    "f32".into()
 }
 
 fn choose_best() -> String {

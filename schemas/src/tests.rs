@@ -105,7 +105,7 @@ proptest! {
         round_trip(InstructReply { header: h.clone(), plan_id: Some(a.clone()), reason: None });
         round_trip(PlanStatus { header: h.clone(), plan_id: a.clone(), instruction: b.clone(),
             state: PlanState::Executing { step: k }, steps: vec![step.clone()] });
-        for kind in [PlanEventKind::StepChosen { step, history: vec![a.clone()], scene: vec![a.clone()], done_ruled_out: k % 2 == 0 }, PlanEventKind::PlanStarted { instruction: a.clone(), scoring: ScoringInfo { model: a.clone(), model_sha256: "00".into(), normalise: "trie".into(), affordances: true, choose: "descend".into(), adapter: a.clone(), adapter_sha256: "01".into(), format: "scene-1".into() } }, PlanEventKind::StepStarted { index: k, goal_id: a.clone(), instance: Some(a.clone()) },
+        for kind in [PlanEventKind::StepChosen { step, history: vec![a.clone()], scene: vec![a.clone()], done_ruled_out: k % 2 == 0 }, PlanEventKind::PlanStarted { instruction: a.clone(), scoring: ScoringInfo { model: a.clone(), model_sha256: "00".into(), normalise: "trie".into(), affordances: true, choose: "descend".into(), adapter: a.clone(), adapter_sha256: "01".into(), format: "scene-1".into(), kernel: "f32".into() } }, PlanEventKind::StepStarted { index: k, goal_id: a.clone(), instance: Some(a.clone()) },
                      PlanEventKind::StepFinished { index: k, outcome: Outcome::Succeeded, reason: None },
                      PlanEventKind::PlanDone { state: PlanState::Failed { reason: b.clone() } }] {
             round_trip(PlanEvent { header: h.clone(), plan_id: a.clone(), kind });

@@ -1,7 +1,8 @@
 //! Faults with real processes on loopback, the test's own session as the hub every
 //! actor connects to, one scenario a test:
 //! - a skill actor killed mid-goal: the planner sees it through liveliness, fails the
-//!   step with that reason, and the retry runs on the other live instance;
+//!   step with that reason, and the next step (the pick again, or the place when the
+//!   block was already grasped) runs on the other live instance;
 //! - the recorder restarted: a new file, the other actors undisturbed;
 //! - the planner killed and restarted: finished and running plans' status kept;
 //! - the sim killed: the running plan fails with a reason, nothing hangs;
@@ -132,16 +133,13 @@ fn run(f: impl std::future::Future<Output = ()>) {
         .block_on(f)
 }
 
-/// Ignored by default (`cargo test -p sayzen-tests --test faults -- --ignored` runs it):
-/// in CI and in both clean-clone runs here under load (about one in ten of the runs in
-/// the tree) no retry came within 60 s. A thread dump of such a planner (caught once)
-/// shows every thread parked, no lock held: most likely the plan had ended right after
-/// its re-scoring, and this test, which waited only for a retry, ignored the end. It now
-/// fails at once with the plan's end state; which state, and whether the planner should
-/// have retried there, is not yet seen (docs/RELIABILITY.md).
+/// The next step after the kill runs on the live instance: a retry of the pick, or, when
+/// the killed pick had already grasped the block (the world shows it held; under load
+/// the kill lands later in the goal), the place. Before the planner read a failed step's
+/// effect off the world, that second case ended the plan "stuck" (the model, shown no
+/// pick, gave the place 0.002), about one run in ten here and in CI.
 #[test]
-#[ignore = "the plan sometimes ends instead of retrying after the kill (docs/RELIABILITY.md)"]
-fn a_killed_skill_instance_fails_its_step_and_the_retry_runs_on_another() {
+fn a_killed_skill_instance_fails_its_step_and_the_plan_goes_on_without_it() {
     run(async {
         let mut s = Scenario::new("faults-skill").await;
         s.spawn("sim", &["sim", "--speed", "1"]);
@@ -203,27 +201,27 @@ fn a_killed_skill_instance_fails_its_step_and_the_retry_runs_on_another() {
             "a killed skill actor was seen gone after {:.0} ms: {reason}",
             detected.as_secs_f64() * 1e3
         );
+        let mut next = String::new();
         let retried = loop {
             match s.next_event(&plan, 60).await.kind {
                 PlanEventKind::StepStarted {
                     instance: Some(i), ..
                 } => break i,
                 PlanEventKind::PlanDone { state } => {
-                    panic!("the plan ended before a retry: {state}")
+                    panic!("the plan ended before its next step: {state}")
                 }
-                PlanEventKind::StepChosen { step, .. } => eprintln!(
-                    "chosen after the failure: {} ({})",
-                    step.text,
-                    step.candidates
-                        .iter()
-                        .map(|c| format!("{} {:.2}×{:.2}", c.text, c.llm_prob, c.affordance))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
+                PlanEventKind::StepChosen { step, history, .. } => {
+                    eprintln!("chosen after the failure: {} after {history:?}", step.text);
+                    next = step.text;
+                }
                 _ => {}
             }
         };
-        assert_ne!(retried, took, "the retry went to the dead instance");
+        assert!(
+            next == "pick up the blue block" || next == "place it in the green bowl",
+            "{next}"
+        );
+        assert_ne!(retried, took, "the next step went to the dead instance");
         assert_eq!(s.until_done(&plan).await, PlanState::Succeeded);
         let _ = s.hub.close().await;
     });

@@ -66,7 +66,9 @@ fn the_look_ahead_plans_what_it_can_and_refuses_absent_objects() {
 
 /// The planner's step runs the step's prefix and the candidates' trie as one forward;
 /// its scores are those of the prefix run first and the trie after it (up to the order
-/// of float sums in larger products), and larger candidate sets fall back to that.
+/// of float sums in larger products, 10⁻³; with the integer kernels, whose activations
+/// are rounded to about 1/32,000 of their block's largest, a float sum that differs can
+/// move a rounding: 10⁻²), and larger candidate sets fall back to that.
 #[test]
 fn one_forward_for_prefix_and_trie_scores_as_two() {
     let model = PlannerArgs::default().model_path().expect("SmolLM2");
@@ -96,9 +98,10 @@ fn one_forward_for_prefix_and_trie_scores_as_two() {
     assert_eq!(llm.forwards - before, 1);
     let state = llm.extend(&base, &head).expect("prefix");
     let two = llm.score_detailed(&state, &cands).expect("trie");
+    let tol = if llm.kernel().is_int8() { 1e-2 } else { 1e-3 };
     for ((a, b), t) in one.iter().zip(&two).zip(texts) {
-        assert!((a.logprob - b.logprob).abs() < 1e-3, "{t}: {a:?} vs {b:?}");
-        assert!((a.constrained - b.constrained).abs() < 1e-3, "{t}");
+        assert!((a.logprob - b.logprob).abs() < tol, "{t}: {a:?} vs {b:?}");
+        assert!((a.constrained - b.constrained).abs() < tol, "{t}");
         assert_eq!(a.tokens, b.tokens);
     }
     let best = |v: &[sayzen_planner::llm::CandidateLp]| {
@@ -117,7 +120,7 @@ fn one_forward_for_prefix_and_trie_scores_as_two() {
     assert!(llm.forwards - before >= 3, "prefix and at least two groups");
     assert!(grouped
         .iter()
-        .all(|c| (c.logprob - two[0].logprob).abs() < 1e-3));
+        .all(|c| (c.logprob - two[0].logprob).abs() < tol));
 }
 
 /// The shipped adapter (`sayzen train --planner`), as `sayzen run` loads it: several

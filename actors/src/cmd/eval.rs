@@ -99,6 +99,7 @@ impl EvalArgs {
         serde_json::json!({
             "suite": self.suite,
             "model": cfg.plan.scoring.model,
+            "kernel": cfg.plan.scoring.kernel,
             "mode": mode(cfg),
             "normalise": self.planner.normalise,
             "lookahead": cfg.plan.lookahead.is_some(),

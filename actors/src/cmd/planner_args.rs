@@ -4,6 +4,7 @@
 use std::sync::{Arc, Mutex};
 
 use anyhow::{anyhow, Result};
+use sayzen_planner::kernels::Kernel;
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::LookaheadConfig;
 use sayzen_planner::plan_loop::PlanConfig;
@@ -53,6 +54,10 @@ pub struct PlannerArgs {
     /// `~/.local/state/sayzen/planner-<robot>.jsonl`; `none`: in memory only).
     #[arg(long)]
     pub state: Option<String>,
+    /// The products to run the model with, where not the fastest this CPU has
+    /// (`SAYZEN_KERNEL`'s): `verify` runs those a recording names.
+    #[arg(skip)]
+    pub kernel: Option<Kernel>,
 }
 
 impl Default for PlannerArgs {
@@ -67,6 +72,7 @@ impl Default for PlannerArgs {
             llm_only: false,
             no_lookahead: false,
             state: None,
+            kernel: None,
         }
     }
 }
@@ -129,6 +135,13 @@ impl PlannerArgs {
         let mut cfg = self.config()?;
         let path = self.model_path()?;
         let mut llm = Llm::load(&path).map_err(|e| anyhow!("{e}"))?;
+        if let Some(k) = self.kernel {
+            llm.set_kernel(k);
+        }
+        if let Some(why) = llm.kernel_note() {
+            tracing::warn!("the language model runs f32 products: {why}");
+        }
+        cfg.plan.scoring.kernel = llm.kernel().name().to_string();
         let sha = sayzen_skills::models::sha256_file(&path).map_err(|e| anyhow!("{e}"))?;
         cfg.plan.scoring.model = llm.name.clone();
         cfg.plan.scoring.model_sha256 = sha.clone();

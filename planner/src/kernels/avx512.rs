@@ -1,10 +1,12 @@
-//! The 8-bit products with AVX-512 VNNI. A tile of `R` rows × `V` panels (16 columns
-//! each) keeps `R·V` i32 sums of the current block and `R·V` f32 results in registers
-//! (4 × 3: 24 of the 32 vector registers); each group of four rows of `W` is one
-//! 64-byte load per panel and one broadcast of four activation bytes per row, then
-//! `R·V` `vpdpbusd`. At each block's end the sums are scaled into the results. Panels
-//! are the outer loop, so a group of panels (`3 · 16 · k` bytes: 27 KiB at k = 576) stays
-//! in cache while every row tile passes over it.
+//! The integer products with AVX-512 VNNI. A tile of `R` rows × `V` panels (16 columns
+//! each) keeps `2·R·V` i32 sums of the current block (one per activation byte) and `R·V`
+//! f32 results in registers (4 × 2: 24 of the 32 vector registers). Per block, each
+//! group of four rows of `W` is one 64-byte load per panel and two broadcasts of four
+//! activation bytes per row, then `2·R·V` `vpdpbusd`; at the block's end the sums are
+//! joined and scaled into the results. Panels are the outer loop, so a pair of panels
+//! (`2 · 16 · k` bytes: 18 KiB at k = 576) stays in cache while every row tile passes over
+//! it. (One set of sums, shifted between two passes over the block, keeps 4 × 3 tiles in
+//! registers only on paper: the compiler spills them; measured slower.)
 
 use std::arch::x86_64::*;
 
@@ -17,14 +19,14 @@ pub(super) fn available() -> bool {
         && is_x86_feature_detected!("avx512vnni")
 }
 
-/// One block of [`BLOCK`] activations to bytes `q + 128` (`vcvtps2dq` rounds half to
-/// even, as the plain-Rust copy does); returns its scale. Bit for bit the plain-Rust
-/// result: the same maximum, the same products, the same rounding.
+/// One block of [`BLOCK`] activations to two bytes each (`vcvtps2dq` rounds half to
+/// even, as the plain-Rust copy does); returns the first byte's scale. Bit for bit the plain-Rust result: the same
+/// maximum, the same products and differences, the same rounding.
 ///
 /// # Safety
-/// The CPU must have AVX-512F; `xs` and `us` are [`BLOCK`] long.
+/// The CPU must have AVX-512F; `xs`, `u1` and `u2` are [`BLOCK`] long.
 #[target_feature(enable = "avx512f")]
-pub(super) unsafe fn quantize_block(xs: &[f32], us: &mut [u8]) -> f32 {
+pub(super) unsafe fn split_block(xs: &[f32], u1: &mut [u8], u2: &mut [u8]) -> f32 {
     const _: () = assert!(BLOCK == 32);
     let (a, b) = (
         _mm512_loadu_ps(xs.as_ptr()),
@@ -33,30 +35,42 @@ pub(super) unsafe fn quantize_block(xs: &[f32], us: &mut [u8]) -> f32 {
     let amax = _mm512_reduce_max_ps(_mm512_max_ps(_mm512_abs_ps(a), _mm512_abs_ps(b)));
     let s = if amax > 0.0 { amax / 127.0 } else { 1.0 };
     let inv = _mm512_set1_ps(1.0 / s);
-    let (lo, hi) = (_mm512_set1_epi32(-127), _mm512_set1_epi32(127));
-    let off = _mm512_set1_epi32(128);
+    let (lo1, lo2, hi) = (
+        _mm512_set1_epi32(-127),
+        _mm512_set1_epi32(-128),
+        _mm512_set1_epi32(127),
+    );
+    let (off, k256) = (_mm512_set1_epi32(128), _mm512_set1_ps(256.0));
     for (half, v) in [a, b].into_iter().enumerate() {
-        let q = _mm512_cvtps_epi32(_mm512_mul_ps(v, inv));
-        let q = _mm512_add_epi32(_mm512_min_epi32(_mm512_max_epi32(q, lo), hi), off);
-        _mm_storeu_si128(
-            us.as_mut_ptr().add(16 * half) as *mut __m128i,
-            _mm512_cvtepi32_epi8(q),
-        );
+        let t = _mm512_mul_ps(v, inv);
+        let a1 = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvtps_epi32(t), lo1), hi);
+        let rest = _mm512_mul_ps(_mm512_sub_ps(t, _mm512_cvtepi32_ps(a1)), k256);
+        let a2 = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvtps_epi32(rest), lo2), hi);
+        for (u, q) in [(&mut *u1, a1), (&mut *u2, a2)] {
+            _mm_storeu_si128(
+                u.as_mut_ptr().add(16 * half) as *mut __m128i,
+                _mm512_cvtepi32_epi8(_mm512_add_epi32(q, off)),
+            );
+        }
     }
     s
 }
 
 /// What one tile reads and writes.
 struct Tile {
-    /// The tile's first activation byte (row stride `k`).
-    x: *const u8,
-    /// Its rows' block scales (row stride `kb`).
+    /// The tile's first and second activation bytes (row stride `k`).
+    x1: *const u8,
+    x2: *const u8,
+    /// Its rows' block scales and sums (row stride `kb`).
     sx: *const f32,
+    sum: *const f32,
     /// Its first panel (panel stride `16 · k`).
     w: *const i8,
-    /// Its first column's scales and corrections (block stride `n`).
-    sw: *const f32,
-    corr: *const f32,
+    /// Its first column's scales, minimums (null: none) and sums' starts (block stride
+    /// `n`).
+    d: *const f32,
+    mn: *const f32,
+    start: *const i32,
     /// Its first result (row stride `n`).
     out: *mut f32,
     k: usize,
@@ -74,31 +88,33 @@ pub(super) unsafe fn matmul(a: &QActs, w: &QMatrix, out: &mut [f32]) {
     let panels = n / PANEL;
     let mut p = 0;
     while p < panels {
-        let v = (panels - p).min(3);
+        let v = (panels - p).min(2);
         let mut r = 0;
         while r < m {
             let rows = (m - r).min(4);
             let t = Tile {
-                x: a.u.as_ptr().add(r * k),
+                x1: a.u1.as_ptr().add(r * k),
+                x2: a.u2.as_ptr().add(r * k),
                 sx: a.scale.as_ptr().add(r * (k / BLOCK)),
+                sum: a.sum.as_ptr().add(r * (k / BLOCK)),
                 w: w.q.as_ptr().add(p * k * PANEL),
-                sw: w.scale.as_ptr().add(p * PANEL),
-                corr: w.corr.as_ptr().add(p * PANEL),
+                d: w.d.as_ptr().add(p * PANEL),
+                mn: match w.mn.is_empty() {
+                    true => std::ptr::null(),
+                    false => w.mn.as_ptr().add(p * PANEL),
+                },
+                start: w.start.as_ptr().add(p * PANEL),
                 out: out.as_mut_ptr().add(r * n + p * PANEL),
                 k,
                 n,
             };
             match (rows, v) {
-                (4, 3) => tile::<4, 3>(&t),
                 (4, 2) => tile::<4, 2>(&t),
                 (4, _) => tile::<4, 1>(&t),
-                (3, 3) => tile::<3, 3>(&t),
                 (3, 2) => tile::<3, 2>(&t),
                 (3, _) => tile::<3, 1>(&t),
-                (2, 3) => tile::<2, 3>(&t),
                 (2, 2) => tile::<2, 2>(&t),
                 (2, _) => tile::<2, 1>(&t),
-                (_, 3) => tile::<1, 3>(&t),
                 (_, 2) => tile::<1, 2>(&t),
                 _ => tile::<1, 1>(&t),
             }
@@ -115,27 +131,51 @@ unsafe fn tile<const R: usize, const V: usize>(t: &Tile) {
     let kb = k / BLOCK;
     let mut o = [[_mm512_setzero_ps(); V]; R];
     for b in 0..kb {
-        let mut acc = [[_mm512_setzero_si512(); V]; R];
+        // The block's products with both bytes of the activations, summed apart from
+        // their start, then joined.
+        let mut hi = [[_mm512_setzero_si512(); V]; R];
+        let mut lo = [[_mm512_setzero_si512(); V]; R];
+        for v in 0..V {
+            let start = _mm512_loadu_si512(t.start.add(b * n + v * PANEL) as *const __m512i);
+            for r in 0..R {
+                (hi[r][v], lo[r][v]) = (start, start);
+            }
+        }
         for s in b * BLOCK / 4..(b + 1) * BLOCK / 4 {
             let mut wv = [_mm512_setzero_si512(); V];
-            for (v, x) in wv.iter_mut().enumerate() {
-                *x = _mm512_loadu_si512(t.w.add(v * k * PANEL + s * 4 * PANEL) as *const __m512i);
+            for (v, w) in wv.iter_mut().enumerate() {
+                *w = _mm512_loadu_si512(t.w.add(v * k * PANEL + s * 4 * PANEL) as *const __m512i);
             }
-            for (r, accr) in acc.iter_mut().enumerate() {
-                let four = (t.x.add(r * k + s * 4) as *const i32).read_unaligned();
-                let xv = _mm512_set1_epi32(four);
-                for (a, x) in accr.iter_mut().zip(&wv) {
-                    *a = _mm512_dpbusd_epi32(*a, xv, *x);
+            for r in 0..R {
+                let at = r * k + s * 4;
+                let x1 = _mm512_set1_epi32((t.x1.add(at) as *const i32).read_unaligned());
+                let x2 = _mm512_set1_epi32((t.x2.add(at) as *const i32).read_unaligned());
+                for v in 0..V {
+                    hi[r][v] = _mm512_dpbusd_epi32(hi[r][v], x1, wv[v]);
+                    lo[r][v] = _mm512_dpbusd_epi32(lo[r][v], x2, wv[v]);
                 }
             }
         }
+        let mut acc = [[_mm512_setzero_si512(); V]; R];
+        for r in 0..R {
+            for v in 0..V {
+                acc[r][v] = _mm512_add_epi32(_mm512_slli_epi32::<8>(hi[r][v]), lo[r][v]);
+            }
+        }
         for v in 0..V {
-            let sw = _mm512_loadu_ps(t.sw.add(b * n + v * PANEL));
-            let corr = _mm512_loadu_ps(t.corr.add(b * n + v * PANEL));
+            let at = b * n + v * PANEL;
+            let d = _mm512_loadu_ps(t.d.add(at));
             for r in 0..R {
                 let sx = _mm512_set1_ps(*t.sx.add(r * kb + b));
-                let d = _mm512_fmsub_ps(_mm512_cvtepi32_ps(acc[r][v]), sw, corr);
-                o[r][v] = _mm512_fmadd_ps(d, sx, o[r][v]);
+                let x = _mm512_mul_ps(_mm512_cvtepi32_ps(acc[r][v]), d);
+                o[r][v] = _mm512_fmadd_ps(x, sx, o[r][v]);
+            }
+            if !t.mn.is_null() {
+                let mn = _mm512_loadu_ps(t.mn.add(at));
+                for (r, or) in o.iter_mut().enumerate() {
+                    let sum = _mm512_set1_ps(*t.sum.add(r * kb + b));
+                    or[v] = _mm512_fmadd_ps(mn, sum, or[v]);
+                }
             }
         }
     }

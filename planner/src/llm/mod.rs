@@ -117,6 +117,9 @@ pub struct Llm {
     weights: Weights,
     tokenizer: Tokenizer,
     context: usize,
+    /// Why the integer kernels do not run, where the CPU has them but the file's weights
+    /// are of a type they do not read.
+    kernel_note: Option<String>,
     /// Forward passes run so far (each over one or more tokens).
     pub forwards: u64,
     /// The file's name, for reports.
@@ -160,9 +163,7 @@ impl Llm {
         let context = context.clamp(1, 8192);
         let mut weights = Weights::from_gguf(&content, &mut file, context)
             .map_err(|e| format(format!("weights: {e}")))?;
-        weights
-            .set_kernel(Kernel::from_env())
-            .map_err(|e| format(format!("weights: {e}")))?;
+        let (_, kernel_note) = weights.set_kernel(Kernel::from_env());
         if weights.vocab != tokenizer.get_vocab_size(true) {
             return Err(format(format!(
                 "{} embeddings for {} tokens",
@@ -174,6 +175,7 @@ impl Llm {
             weights,
             tokenizer,
             context,
+            kernel_note,
             forwards: 0,
             name: path
                 .file_name()
@@ -192,16 +194,21 @@ impl Llm {
     pub fn apply_adapter(&mut self, adapter: &crate::tune::Adapter) -> Result<(), LlmError> {
         adapter
             .merge_into(&mut self.weights)
-            .map_err(|e| self.format_error(e))?;
-        // The 8-bit products are quantised from the merged weights.
-        self.set_kernel(self.weights.kernel())
+            .map_err(|e| self.format_error(e))
     }
 
-    /// Runs the forward's products with `kernel` (the default: [`Kernel::from_env`]).
-    pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), LlmError> {
-        self.weights
-            .set_kernel(kernel)
-            .map_err(|e| self.format_error(e))
+    /// Runs the forward's products with `kernel` (the default: [`Kernel::from_env`]);
+    /// returns the kernel that runs ([`Kernel::F32`] where the file's weights are of a
+    /// type the integer kernels do not read: [`Llm::kernel_note`] says which).
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Kernel {
+        let (runs, note) = self.weights.set_kernel(kernel);
+        self.kernel_note = note;
+        runs
+    }
+
+    /// Why the integer kernels asked for do not run, if they do not.
+    pub fn kernel_note(&self) -> Option<&str> {
+        self.kernel_note.as_deref()
     }
 
     fn format_error(&self, e: impl std::fmt::Display) -> LlmError {

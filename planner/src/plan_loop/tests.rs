@@ -258,6 +258,43 @@ fn a_failed_step_is_scored_again_and_retried_within_the_budget() {
 }
 
 #[test]
+fn a_failed_step_whose_effect_the_world_shows_counts_as_done() {
+    let cfg = PlanConfig {
+        select: SelectConfig {
+            retries: 2,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut d = Drive::new(cfg, &[]);
+    d.choose(&world(false), &[PICK]);
+    // The pick's skill died after its grasp: the step failed, the block is held.
+    d.feed(Input::GoalStarted { instance: None });
+    d.feed(Input::GoalEnded {
+        outcome: Outcome::Failed,
+        reason: Some("the pick actor z1 that ran goal p1-0 is gone".into()),
+    });
+    let held = WorldState {
+        held: Some("red block".into()),
+        ..world(false)
+    };
+    let texts = d.answer_until_scores(&held);
+    let Request::Score { history, .. } = &d.next else {
+        unreachable!()
+    };
+    assert_eq!(history, &[PICK.to_string()]);
+    d.feed(Input::Scores(scores_for(&texts, &[PLACE])));
+    assert_eq!(d.goal().text, PLACE);
+    // The place's skill died too, after the release: the block rests in the bowl.
+    d.run_goal(Outcome::Failed);
+    d.answer_until_scores(&world(true));
+    let Request::Score { history, .. } = &d.next else {
+        unreachable!()
+    };
+    assert_eq!(history, &[PICK.to_string(), PLACE.to_string()]);
+}
+
+#[test]
 fn the_look_ahead_refuses_before_anything_moves() {
     let mut d = Drive::new(PlanConfig::default(), &[]);
     d.feed(Input::Described(skill_specs(&SKILLS)));

@@ -210,8 +210,9 @@ impl Adapter {
         for (i, (l, ad)) in top.iter_mut().zip(&self.layers).enumerate() {
             let i = i + self.first_layer;
             let mats = [&mut l.wqkv, &mut l.wo, &mut l.gate_up, &mut l.down];
-            for ((m, (a, b)), t) in mats.into_iter().zip(ad).zip(TARGETS) {
-                let delta = (a.matmul(b).map_err(err)? * self.scale).map_err(err)?;
+            for (((m, (a, b)), t), lora) in mats.into_iter().zip(ad).zip(TARGETS).zip(&mut l.lora) {
+                let sb = (b * self.scale).map_err(err)?;
+                let delta = a.matmul(&sb).map_err(err)?;
                 if delta.dims() != m.dims() {
                     return Err(AdapterError::Mismatch(format!(
                         "layer {i} {t}: update {:?} for weights {:?}",
@@ -220,6 +221,14 @@ impl Adapter {
                     )));
                 }
                 *m = (&*m + delta).map_err(err)?;
+                // The integer kernels add the update as a product of its own.
+                *lora = Some(match lora.take() {
+                    Some((a0, b0)) => (
+                        Tensor::cat(&[&a0, a], 1).map_err(err)?,
+                        Tensor::cat(&[&b0, &sb], 0).map_err(err)?,
+                    ),
+                    None => (a.clone(), sb),
+                });
             }
         }
         Ok(())

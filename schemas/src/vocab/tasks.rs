@@ -2,7 +2,7 @@
 //! planner fills, what a skill actor accepts, what an expert is asked, what training
 //! pairs with a demonstration.
 
-use crate::{ArgKind, SkillSpec};
+use crate::{ArgKind, SkillSpec, WorldState};
 
 use super::predicates::{Predicate, Zone};
 
@@ -117,6 +117,16 @@ impl Task {
             Task::PlaceIn(y) => Predicate::In(held.to_string(), y.clone()),
             Task::PlaceOn(y) => Predicate::On(held.to_string(), y.clone()),
             Task::PlaceAt(z) => Predicate::At(held.to_string(), *z),
+        }
+    }
+
+    /// Whether `state` shows the task done, `held` the block held when it began (a place
+    /// with nothing held does nothing).
+    pub fn done_in(&self, held: Option<&str>, state: &WorldState) -> bool {
+        match (self, held) {
+            (Task::Pick(_), _) => self.goal("").holds(state),
+            (_, Some(h)) => self.goal(h).holds(state),
+            (_, None) => false,
         }
     }
 }

@@ -1,0 +1,210 @@
+use super::*;
+
+/// Seeded values in [-0.5, 0.5), a few four times that (outliers a block's scale must
+/// absorb).
+fn values(len: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed;
+    (0..len)
+        .map(|i| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let v = ((s >> 33) as f32 / (1u64 << 31) as f32) - 0.5;
+            if i % 97 == 0 {
+                v * 4.0
+            } else {
+                v
+            }
+        })
+        .collect()
+}
+
+fn bytes(len: usize, seed: u64) -> Vec<u8> {
+    values(len, seed)
+        .iter()
+        .map(|v| ((v + 2.0) * 1000.0) as u32 as u8)
+        .collect()
+}
+
+fn reference(x: &[f32], w: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
+    let mut out = vec![0f32; m * n];
+    for r in 0..m {
+        for c in 0..n {
+            out[r * n + c] = (0..k)
+                .map(|i| x[r * k + i] as f64 * w[i * n + c] as f64)
+                .sum::<f64>() as f32;
+        }
+    }
+    out
+}
+
+fn f16_bytes(v: f32) -> [u8; 2] {
+    half::f16::from_f32(v).to_bits().to_le_bytes()
+}
+
+/// A GGUF `(n, k)` tensor of `quant` blocks, seeded, and its values as f32 `(k, n)`.
+fn gguf(quant: Quant, n: usize, k: usize, seed: u64) -> (Vec<u8>, Vec<f32>) {
+    let kb = k / BLOCK;
+    let (mut data, mut w) = (Vec::new(), vec![0f32; k * n]);
+    let raw = bytes(n * k, seed);
+    for c in 0..n {
+        for b in 0..kb {
+            let d = 0.001 + 0.0003 * ((c * 7 + b * 3) % 11) as f32;
+            let mn = -0.002 * ((c + b) % 5) as f32;
+            let (d16, m16) = (f16_bytes(d), f16_bytes(mn));
+            let (d, mn) = (
+                half::f16::from_le_bytes(d16).to_f32(),
+                half::f16::from_le_bytes(m16).to_f32(),
+            );
+            let q: Vec<u8> = (0..BLOCK).map(|j| raw[c * k + b * BLOCK + j]).collect();
+            let at = |j: usize| b * BLOCK + j;
+            match quant {
+                Quant::Q8_0 => {
+                    data.extend(d16);
+                    for (j, &v) in q.iter().enumerate() {
+                        data.push(v);
+                        w[at(j) * n + c] = d * v as i8 as f32;
+                    }
+                }
+                Quant::Q4_0 | Quant::Q4_1 => {
+                    data.extend(d16);
+                    if quant == Quant::Q4_1 {
+                        data.extend(m16);
+                    }
+                    for j in 0..BLOCK / 2 {
+                        let (lo, hi) = (q[j] & 15, q[j + BLOCK / 2] & 15);
+                        data.push(lo | (hi << 4));
+                        for (t, v) in [(j, lo), (j + BLOCK / 2, hi)] {
+                            w[at(t) * n + c] = match quant {
+                                Quant::Q4_0 => (v as f32 - 8.0) * d,
+                                _ => v as f32 * d + mn,
+                            };
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (data, w)
+}
+
+/// The largest difference between `a` and `b`, as a share of `a`'s largest value.
+fn rel(a: &[f32], b: &[f32]) -> f32 {
+    let scale = a.iter().fold(0f32, |s, v| s.max(v.abs())).max(1e-12);
+    a.iter().zip(b).fold(0f32, |e, (x, y)| e.max((x - y).abs())) / scale
+}
+
+#[test]
+fn gguf_blocks_multiply_as_their_dequantised_values_do() {
+    // Every row tile (1–4 rows left over) and panel group (1–3 panels) is reached; two
+    // parts side by side, one scaled by 1/8 (as the query weights are).
+    for quant in [Quant::Q4_0, Quant::Q4_1, Quant::Q8_0] {
+        for (m, k, n) in [(1, 32, 16), (7, 64, 48), (13, 96, 80), (5, 576, 112)] {
+            let x = values(m * k, 1);
+            let (d1, w1) = gguf(quant, n / 2, k, 2);
+            let (d2, w2) = gguf(quant, n - n / 2, k, 3);
+            let q = QMatrix::from_parts(&[
+                Part {
+                    quant,
+                    data: &d1,
+                    n: n / 2,
+                    k,
+                    factor: 0.125,
+                },
+                Part {
+                    quant,
+                    data: &d2,
+                    n: n - n / 2,
+                    k,
+                    factor: 1.0,
+                },
+            ])
+            .unwrap();
+            // The same columns as f32, the first part's scaled.
+            let mut w = vec![0f32; k * n];
+            for i in 0..k {
+                for c in 0..n {
+                    w[i * n + c] = match c < n / 2 {
+                        true => w1[i * (n / 2) + c] * 0.125,
+                        false => w2[i * (n - n / 2) + c - n / 2],
+                    };
+                }
+            }
+            let exact = reference(&x, &w, m, k, n);
+            let port = matmul(&x, m, &q, Kernel::Int8Portable);
+            // Only the activations' second byte rounds: about 1/65,000 of a block's
+            // largest value per product.
+            assert!(
+                rel(&exact, &port) < 2e-4,
+                "{quant:?} ({m},{k},{n}): {}",
+                rel(&exact, &port)
+            );
+            if avx512::available() {
+                let fast = matmul(&x, m, &q, Kernel::Vnni);
+                assert!(
+                    rel(&port, &fast) < 1e-6,
+                    "{quant:?} ({m},{k},{n}): {}",
+                    rel(&port, &fast)
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn f32_weights_quantise_to_eight_bits_near_their_values() {
+    let (m, k, n) = (6, 64, 48);
+    let (x, w) = (values(m * k, 4), values(k * n, 5));
+    let q = QMatrix::new(&w, k, n).unwrap();
+    let exact = reference(&x, &w, m, k, n);
+    let port = matmul(&x, m, &q, Kernel::Int8Portable);
+    assert!(rel(&exact, &port) < 0.02, "{}", rel(&exact, &port));
+    if avx512::available() {
+        assert!(rel(&port, &matmul(&x, m, &q, Kernel::Vnni)) < 1e-6);
+    }
+}
+
+#[test]
+fn activations_split_in_two_bytes_to_a_65000th_and_the_vector_split_matches_bit_for_bit() {
+    // Random blocks, a zero block, and one whose values fall on halves (ties).
+    let mut x = values(9 * 32, 3);
+    x.extend(std::iter::repeat_n(0.0, 32));
+    x.extend((0..32).map(|i| (i as f32 - 16.5) * (127.0 / 15.5) / 2.0));
+    let plain = QActs::new(&x, 11, 32, false);
+    for (r, xs) in x.chunks_exact(32).enumerate() {
+        let amax = xs.iter().fold(0f32, |a, v| a.max(v.abs()));
+        for (i, v) in xs.iter().enumerate() {
+            let at = r * 32 + i;
+            let back = plain.scale[r]
+                * (256.0 * (plain.u1[at] as f32 - 128.0) + (plain.u2[at] as f32 - 128.0));
+            assert!((back - v).abs() <= amax / 60_000.0, "{v} came back {back}");
+        }
+        assert_eq!(plain.sum[r], xs.iter().sum::<f32>());
+    }
+    if avx512::available() {
+        let fast = QActs::new(&x, 11, 32, true);
+        assert_eq!((plain.u1, plain.u2), (fast.u1, fast.u2));
+        assert_eq!(plain.scale, fast.scale);
+    }
+}
+
+#[test]
+fn unfit_shapes_and_short_data_are_refused() {
+    assert!(QMatrix::new(&[0.0; 33 * 16], 33, 16).is_err());
+    assert!(QMatrix::new(&[0.0; 32 * 15], 32, 15).is_err());
+    assert!(QMatrix::new(&[0.0; 10], 32, 16).is_err());
+    let short = [0u8; 20 * 15];
+    let part = Part {
+        quant: Quant::Q4_1,
+        data: &short,
+        n: 16,
+        k: 32,
+        factor: 1.0,
+    };
+    assert!(QMatrix::from_parts(&[part]).is_err());
+    let zero = QMatrix::new(&[0.0; 32 * 16], 32, 16).unwrap();
+    assert_eq!(
+        matmul(&[1.0; 32], 1, &zero, Kernel::Int8Portable),
+        vec![0.0; 16]
+    );
+}
