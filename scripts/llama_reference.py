@@ -9,7 +9,11 @@ token ids and log-probs as sayzen computed them) and
      ids with sayzen's;
   2. scores every candidate the llama.cpp way (the prompt evaluated once, its state saved
      and restored for each candidate) and compares ranking and log-probs;
-  3. times that scoring.
+  3. times that scoring;
+  4. times the same work as sayzen's step in one llama.cpp batch: after the kept
+     preamble, the step prefix and every candidate's tokens (what llama.cpp would batch
+     without a trie), beside sayzen's own step measured in the same run (the score
+     example run again with SCORE_KERNEL_ONLY=1: the kernel this CPU runs by default).
 
 Reference only: never a dependency of sayzen. Build (the default build crashed on this
 machine's CPU, AMX):
@@ -17,6 +21,9 @@ machine's CPU, AMX):
     -DGGML_AMX_INT8=OFF -DGGML_AMX_TILE=OFF -DGGML_AMX_BF16=OFF" pip install llama-cpp-python
 Usage: python3 scripts/llama_reference.py MODEL.gguf [target/score-candidates.json] [REPS]
 """
+import os
+import re
+import subprocess
 import json
 import math
 import statistics
@@ -79,6 +86,43 @@ def main():
           f"{statistics.median(cand_times):.3f} s for the candidates alone")
     for i in rank_ref[:5]:
         print(f"  {lps[i]:8.3f} (sayzen {ours[i]:8.3f}) {ref['candidates'][i]!r}")
+    same_work(llm, model, ref, ids, cand_ids, reps)
+
+
+def same_work(llm, model, ref, ids, cand_ids, reps):
+    """4. The step's work in one llama.cpp batch, then sayzen's step, in this run."""
+    n_pre = ref.get("preamble_tokens")
+    if n_pre is None:
+        print("no preamble_tokens in the JSON (an older score example): same-work timing skipped")
+        return
+    pre, head = ids[:n_pre], ids[n_pre:]
+    batch = head + [t for c in cand_ids for t in c]
+    llm.reset()
+    llm.eval(pre)
+    state = llm.save_state()
+    times = []
+    for _ in range(reps):
+        llm.load_state(state)
+        t = time.perf_counter()
+        llm.eval(batch)
+        times.append(time.perf_counter() - t)
+    theirs = statistics.median(times)
+    print(f"llama.cpp, the step prefix and every candidate's tokens ({len(batch)}) in one "
+          f"batch after the kept {len(pre)}-token preamble: p50 {theirs:.3f} s over {reps}")
+    exe = os.environ.get("SAYZEN_SCORE", "target/release/examples/score")
+    if not os.path.exists(exe):
+        print(f"{exe} not built: `cargo build --release -p sayzen-planner --examples`")
+        return
+    env = dict(os.environ, SCORE_KERNEL_ONLY="1", SCORE_BATCHED_ONLY="1")
+    out = subprocess.run([exe, model, str(max(reps, 5))], env=env, capture_output=True,
+                         text=True, check=True).stdout
+    m = re.search(r"^batched: p50 ([0-9.]+) s", out, re.M)
+    if not m:
+        print("no `batched: p50` line from the score example")
+        return
+    ours = float(m.group(1))
+    print(f"sayzen, the same step (prefix and trie in one forward): p50 {ours:.3f} s; "
+          f"{theirs / ours:.1f}x llama.cpp's time")
 
 
 if __name__ == "__main__":

@@ -33,6 +33,9 @@ use crate::plan_log::PlanLog;
 
 /// How long the last placed block is left to settle before the success check.
 const SETTLE: Duration = Duration::from_millis(500);
+/// How long the settling waits to see whether the sim's time moves at all (at 10 Hz, at
+/// least one tick passes in any 200 ms of wall-clock time).
+const SETTLE_PROBE: Duration = Duration::from_millis(200);
 
 /// How a planner plans, and where it keeps its plans.
 #[derive(Clone, Debug, PartialEq, Default)]
@@ -188,10 +191,7 @@ impl Io<'_> {
             Request::StartGoal(g) => return self.start(&g).await,
             Request::AwaitGoal(g) => return self.wait(&g).await,
             Request::CancelGoal(g) => return self.cancel_goal(&g).await,
-            Request::Settle => {
-                tokio::time::sleep(SETTLE).await;
-                self.state().await.map(Input::FinalState)
-            }
+            Request::Settle => self.settle().await.map(Input::FinalState),
             Request::Finished(_) => return Input::Failed("the plan has ended".into()),
         };
         r.unwrap_or_else(|e| Input::Failed(format!("{e:#}")))
@@ -207,6 +207,21 @@ impl Io<'_> {
 
     async fn state(&self) -> Result<WorldState> {
         bus::get(self.session, &self.keys.sim_state(), ASK).await
+    }
+
+    /// The world once the last placed block has settled ([`SETTLE`] of wall-clock time).
+    /// In lockstep no skill drives the sim after the plan's last goal (whose skill held
+    /// still for its block to land), so its time stands still: when the tick has not
+    /// moved after [`SETTLE_PROBE`], there is nothing to wait for.
+    async fn settle(&self) -> Result<WorldState> {
+        let before = self.state().await?;
+        tokio::time::sleep(SETTLE_PROBE).await;
+        let now = self.state().await?;
+        if now.tick == before.tick {
+            return Ok(now);
+        }
+        tokio::time::sleep(SETTLE.saturating_sub(SETTLE_PROBE)).await;
+        self.state().await
     }
 
     async fn affordances(&self, asks: &[AffordanceAsk]) -> Result<Vec<Vec<f64>>> {

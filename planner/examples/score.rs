@@ -50,7 +50,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pre_toks.len(),
         prefix_toks.len()
     );
-    compare_kernels(&mut llm, &pre_toks, &prefix_toks, &toks, reps)?;
+    // SCORE_KERNEL_ONLY: the kernel `SAYZEN_KERNEL` names alone (to profile it).
+    if std::env::var_os("SCORE_KERNEL_ONLY").is_none() {
+        compare_kernels(&mut llm, &pre_toks, &prefix_toks, &toks, reps)?;
+    }
     let t = Instant::now();
     let base = llm.prime(&pre_toks)?;
     let prefill = t.elapsed().as_secs_f64();
@@ -338,6 +341,7 @@ fn write_json(
         "candidates": conts,
         "logprobs": result.iter().map(|c| c.logprob).collect::<Vec<_>>(),
         "prompt_tokens": prompt_tokens,
+        "preamble_tokens": pre_toks.len(),
         "candidate_tokens": toks,
     });
     std::fs::create_dir_all("target")?;

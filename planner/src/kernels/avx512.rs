@@ -84,11 +84,35 @@ struct Tile {
 /// [`QMatrix::new`] built them, `a.k == w.k`, and `out.len() == a.m * w.n`.
 #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
 pub(super) unsafe fn matmul(a: &QActs, w: &QMatrix, out: &mut [f32]) {
+    let panels = w.n / PANEL;
+    let out = Out(out.as_mut_ptr());
+    let threads = super::threads();
+    if threads < 2 || panels < 4 || a.m * w.k * w.n < 1 << 20 {
+        return panel_range(a, w, out, 0..panels);
+    }
+    // Two halves of the panels (an even count each where it can), on rayon's pool.
+    let half = (panels / 2 + 1) & !1;
+    rayon::join(
+        // SAFETY (both): as this function's; the halves write disjoint columns of `out`.
+        || unsafe { panel_range(a, w, out, 0..half) },
+        || unsafe { panel_range(a, w, out, half..panels) },
+    );
+}
+
+/// The result, shared by the threads that write disjoint columns of it.
+#[derive(Clone, Copy)]
+struct Out(*mut f32);
+// SAFETY: each thread writes only its own panels' columns (see `matmul`).
+unsafe impl Send for Out {}
+unsafe impl Sync for Out {}
+
+/// The panels `range` of `out = a · w`.
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+unsafe fn panel_range(a: &QActs, w: &QMatrix, out: Out, range: std::ops::Range<usize>) {
     let (k, n, m) = (w.k, w.n, a.m);
-    let panels = n / PANEL;
-    let mut p = 0;
-    while p < panels {
-        let v = (panels - p).min(2);
+    let mut p = range.start;
+    while p < range.end {
+        let v = (range.end - p).min(2);
         let mut r = 0;
         while r < m {
             let rows = (m - r).min(4);
@@ -104,7 +128,7 @@ pub(super) unsafe fn matmul(a: &QActs, w: &QMatrix, out: &mut [f32]) {
                     false => w.mn.as_ptr().add(p * PANEL),
                 },
                 start: w.start.as_ptr().add(p * PANEL),
-                out: out.as_mut_ptr().add(r * n + p * PANEL),
+                out: out.0.add(r * n + p * PANEL),
                 k,
                 n,
             };

@@ -26,7 +26,9 @@
 
 mod avx512;
 mod ggml;
+pub mod ops;
 mod portable;
+pub mod softmax;
 
 pub use ggml::{Part, Quant};
 
@@ -279,6 +281,19 @@ fn split_block(xs: &[f32], u1: &mut [u8], u2: &mut [u8]) -> f32 {
         *o2 = (a2 as i32 + OFFSET) as u8;
     }
     s
+}
+
+/// Threads the vector kernels split a large product over: `SAYZEN_THREADS`, else the
+/// CPUs this process may run on (read once).
+fn threads() -> usize {
+    static N: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *N.get_or_init(|| {
+        std::env::var("SAYZEN_THREADS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .max(1)
+    })
 }
 
 /// `x · W` for `x` row-major `(m, w.k)`: row-major `(m, w.n)`. `kernel` must be an

@@ -21,6 +21,8 @@ use candle_core::{DType, Device, Tensor, D};
 
 use crate::kernels::{self, Kernel, Part, QMatrix, Quant};
 
+mod forward;
+
 /// One transformer block's weights; the matrices are stored `(in, out)`, contiguous, so
 /// that `x · W` needs no transposed copy. Products that read the same input are joined
 /// into one matrix (fewer, larger products: at a step's 30–100 rows the cost of a
@@ -288,122 +290,9 @@ impl Weights {
         self.kernel
     }
 
-    /// `x · w`, through `q` where the kernel runs the integers (plus an adapter's
-    /// update `x · A · (scale · B)`: the integers are the GGUF's weights).
-    fn mm(
-        &self,
-        x: &Tensor,
-        w: &Tensor,
-        q: Option<&QMatrix>,
-        lora: Option<&(Tensor, Tensor)>,
-    ) -> candle_core::Result<Tensor> {
-        let Some(q) = q else {
-            return x.matmul(w);
-        };
-        let (m, _) = x.dims2()?;
-        let out = kernels::matmul(&x.flatten_all()?.to_vec1::<f32>()?, m, q, self.kernel);
-        let out = Tensor::from_vec(out, (m, q.n), x.device())?;
-        match lora {
-            Some((a, sb)) => out + x.matmul(a)?.matmul(sb)?,
-            None => Ok(out),
-        }
-    }
-
     /// An empty cache.
     pub fn empty(&self) -> Cache {
         Cache::default()
-    }
-
-    /// The rotary embedding at the positions whose tables are `cos`, `sin` (rows of
-    /// [`Weights::cos`], [`Weights::sin`], selected once per forward).
-    fn rope(&self, x: &Tensor, cos: &Tensor, sin: &Tensor) -> candle_core::Result<Tensor> {
-        let x = x.contiguous()?;
-        if self.neox {
-            candle_nn::rotary_emb::rope(&x, cos, sin)
-        } else {
-            candle_nn::rotary_emb::rope_i(&x, cos, sin)
-        }
-    }
-
-    /// Runs `tokens` at `positions` after `cache`; `mask` is `(m, cache.len + m)`,
-    /// 0 where attention is allowed and −∞ where not. Returns the final hidden states
-    /// `(m, d)` and the new tokens' keys and values per layer.
-    fn forward(
-        &self,
-        cache: &Cache,
-        tokens: &[u32],
-        positions: &[u32],
-        mask: &Tensor,
-    ) -> candle_core::Result<(Tensor, Vec<Tensor>, Vec<Tensor>)> {
-        let dev = Device::Cpu;
-        let m = tokens.len();
-        let ids = Tensor::new(tokens, &dev)?;
-        let pos = Tensor::new(positions, &dev)?;
-        let mut x = self.embed.index_select(&ids, 0)?;
-        let (cos, sin) = (
-            self.cos.index_select(&pos, 0)?,
-            self.sin.index_select(&pos, 0)?,
-        );
-        let (mut ks, mut vs) = (Vec::new(), Vec::new());
-        let rep = self.n_head / self.n_kv;
-        let (hd, nq, nkv) = (
-            self.head_dim,
-            self.n_head * self.head_dim,
-            self.n_kv * self.head_dim,
-        );
-        // Grouped-query attention without copying keys and values per query head: the
-        // `rep` query heads of one key/value head are stacked as `rep·m` rows of one
-        // product, so the mask is stacked `rep` times too (once per forward).
-        let mask = match rep {
-            1 => mask.clone(),
-            _ => Tensor::cat(&vec![mask; rep], 0)?,
-        };
-        for (i, l) in self.layers.iter().enumerate() {
-            let lq = |j: usize| l.q.as_deref().map(|q| &q[j]);
-            let lora = |j: usize| l.lora[j].as_ref();
-            let h = candle_nn::ops::rms_norm(&x, &l.attn_norm, self.eps)?;
-            let qkv = self.mm(&h, &l.wqkv, lq(0), lora(0))?;
-            let q = qkv
-                .narrow(1, 0, nq)?
-                .reshape((1, m, self.n_head, hd))?
-                .transpose(1, 2)?;
-            let k = qkv
-                .narrow(1, nq, nkv)?
-                .reshape((1, m, self.n_kv, hd))?
-                .transpose(1, 2)?;
-            let v = qkv
-                .narrow(1, nq + nkv, nkv)?
-                .reshape((1, m, self.n_kv, hd))?
-                .transpose(1, 2)?
-                .contiguous()?;
-            // (1, n_head, m, hd) contiguous: heads h = g·rep + r, so this is
-            // (1, n_kv, rep·m, hd) with no copy.
-            let q = self
-                .rope(&q, &cos, &sin)?
-                .reshape((1, self.n_kv, rep * m, hd))?;
-            let k = self.rope(&k, &cos, &sin)?;
-            let (k_all, v_all) = match (cache.k.get(i), cache.v.get(i)) {
-                (Some(kc), Some(vc)) => (Tensor::cat(&[kc, &k], 2)?, Tensor::cat(&[vc, &v], 2)?),
-                _ => (k.clone(), v.clone()),
-            };
-            ks.push(k);
-            vs.push(v);
-            let att = q.matmul(&k_all.t()?)?.broadcast_add(&mask)?;
-            let att = candle_nn::ops::softmax_last_dim(&att)?;
-            let y = att
-                .matmul(&v_all)?
-                .reshape((1, self.n_head, m, hd))?
-                .transpose(1, 2)?
-                .reshape((m, nq))?;
-            x = (x + self.mm(&y, &l.wo, lq(1), lora(1))?)?;
-            let h = candle_nn::ops::rms_norm(&x, &l.ffn_norm, self.eps)?;
-            let gu = self.mm(&h, &l.gate_up, lq(2), lora(2))?;
-            let g = candle_nn::ops::silu(&gu.narrow(1, 0, l.ffn)?)?;
-            let u = gu.narrow(1, l.ffn, l.ffn)?;
-            x = (x + self.mm(&(g * u)?, &l.down, lq(3), lora(3))?)?;
-        }
-        let x = candle_nn::ops::rms_norm(&x, &self.norm, self.eps)?;
-        Ok((x, ks, vs))
     }
 
     /// Log-probabilities of the next token after each of `rows` of `hidden`, `(rows, vocab)`.
@@ -413,8 +302,23 @@ impl Weights {
         }
         let idx = Tensor::new(rows, &Device::Cpu)?;
         let h = hidden.index_select(&idx, 0)?;
-        let logits = self.mm(&h, &self.output, self.qoutput.as_ref(), None)?;
-        candle_nn::ops::log_softmax(&logits, D::Minus1)?.to_vec2::<f32>()
+        let Some(q) = &self.qoutput else {
+            let logits = h.matmul(&self.output)?;
+            return candle_nn::ops::log_softmax(&logits, D::Minus1)?.to_vec2::<f32>();
+        };
+        // The integer kernels' logits stay a plain vector: one pass for each row's
+        // log-sum-exp, one to write its log-probabilities.
+        let logits = kernels::matmul(
+            &h.flatten_all()?.to_vec1::<f32>()?,
+            rows.len(),
+            q,
+            self.kernel,
+        );
+        Ok(kernels::softmax::log_softmax_rows(
+            &logits,
+            q.n,
+            self.kernel == Kernel::Vnni,
+        ))
     }
 
     fn check_positions(&self, last: usize) -> candle_core::Result<()> {

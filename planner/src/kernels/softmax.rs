@@ -1,0 +1,165 @@
+//! Log-softmax of the output head's rows without candle: the largest logit, a sum of
+//! exponentials by a polynomial (AVX-512 where the CPU has it: libm's `expf` one value
+//! at a time was 7% of a step), and each row's log-probabilities written once. The
+//! vector and plain code run the same operations in the same order (16 lanes, then the
+//! lanes summed in a fixed order), so an integer kernel's scores do not depend on which
+//! of the two ran.
+
+use std::arch::x86_64::*;
+
+const LANES: usize = 16;
+
+/// `e^x` for `x ≤ 0` (below −87, `e^−87`) to a few ulp: `x = n·ln 2 + r`, a degree-6
+/// polynomial in `r`, times `2^n`.
+pub(super) fn exp(x: f32) -> f32 {
+    let x = x.max(-87.0);
+    let n = (x * std::f32::consts::LOG2_E).round_ties_even();
+    let r = n.mul_add(-LN2_HI, x);
+    let r = n.mul_add(-LN2_LO, r);
+    let mut p = C[0];
+    for c in &C[1..] {
+        p = p.mul_add(r, *c);
+    }
+    p * f32::from_bits(((n as i32 + 127) << 23) as u32)
+}
+
+const LN2_HI: f32 = 0.693_145_75;
+const LN2_LO: f32 = 1.428_606_8e-6;
+/// Taylor coefficients of `e^r`, highest first.
+const C: [f32; 7] = [
+    1.0 / 720.0,
+    1.0 / 120.0,
+    1.0 / 24.0,
+    1.0 / 6.0,
+    0.5,
+    1.0,
+    1.0,
+];
+
+/// [`exp`] of 16 lanes, the same operations.
+///
+/// # Safety
+/// The CPU must have AVX-512F.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub(super) unsafe fn exp16(x: __m512) -> __m512 {
+    let x = _mm512_max_ps(x, _mm512_set1_ps(-87.0));
+    let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(
+        _mm512_mul_ps(x, _mm512_set1_ps(std::f32::consts::LOG2_E)),
+    );
+    let r = _mm512_fmadd_ps(n, _mm512_set1_ps(-LN2_HI), x);
+    let r = _mm512_fmadd_ps(n, _mm512_set1_ps(-LN2_LO), r);
+    let mut p = _mm512_set1_ps(C[0]);
+    for c in &C[1..] {
+        p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(*c));
+    }
+    let two_n = _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(
+        _mm512_cvtps_epi32(n),
+        _mm512_set1_epi32(127),
+    )));
+    _mm512_mul_ps(p, two_n)
+}
+
+/// The sum of 16 lanes in a fixed order (pairs, then pairs of pairs).
+fn lanes_sum(mut l: [f32; LANES]) -> f32 {
+    let mut w = LANES;
+    while w > 1 {
+        w /= 2;
+        for i in 0..w {
+            l[i] += l[i + w];
+        }
+    }
+    l[0]
+}
+
+/// `log Σ e^x` of one row, in plain Rust.
+fn lse(row: &[f32]) -> f32 {
+    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut acc = [0f32; LANES];
+    let chunks = row.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += exp(v - max);
+        }
+    }
+    let mut s = lanes_sum(acc);
+    for &v in tail {
+        s += exp(v - max);
+    }
+    max + s.ln()
+}
+
+/// The same as [`lse`] with AVX-512.
+///
+/// # Safety
+/// The CPU must have AVX-512F.
+#[target_feature(enable = "avx512f")]
+unsafe fn lse_avx512(row: &[f32]) -> f32 {
+    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let vmax = _mm512_set1_ps(max);
+    let mut acc = _mm512_setzero_ps();
+    let chunks = row.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for c in chunks {
+        acc = _mm512_add_ps(acc, exp16(_mm512_sub_ps(_mm512_loadu_ps(c.as_ptr()), vmax)));
+    }
+    let mut l = [0f32; LANES];
+    _mm512_storeu_ps(l.as_mut_ptr(), acc);
+    let mut s = lanes_sum(l);
+    for &v in tail {
+        s += exp(v - max);
+    }
+    max + s.ln()
+}
+
+/// The log-softmax of each `vocab`-long row of `logits`, vector code where `simd` and the
+/// CPU has AVX-512F.
+pub fn log_softmax_rows(logits: &[f32], vocab: usize, simd: bool) -> Vec<Vec<f32>> {
+    let simd = simd && is_x86_feature_detected!("avx512f");
+    logits
+        .chunks_exact(vocab.max(1))
+        .map(|row| {
+            // SAFETY: the CPU has AVX-512F (checked above).
+            let l = if simd {
+                unsafe { lse_avx512(row) }
+            } else {
+                lse(row)
+            };
+            row.iter().map(|v| v - l).collect()
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_polynomial_exp_is_libms_within_eight_ulp() {
+        for i in 0..=1740 {
+            let x = -(i as f32) * 0.05;
+            let (a, b) = (exp(x), x.exp());
+            assert!((a - b).abs() <= 8.0 * f32::EPSILON * b, "{x}: {a} vs {b}");
+        }
+        // Below −87 it stays at e^−87 (a sum's negligible part), never 0 or NaN.
+        assert_eq!(exp(f32::NEG_INFINITY), exp(-87.0));
+        assert!(exp(-87.0) > 0.0);
+    }
+
+    #[test]
+    fn rows_sum_to_one_and_the_vector_code_matches_the_plain_bit_for_bit() {
+        let vocab = 1000 + 7;
+        let logits: Vec<f32> = (0..3 * vocab)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.3)
+            .collect();
+        let plain = log_softmax_rows(&logits, vocab, false);
+        for row in &plain {
+            let total: f64 = row.iter().map(|&v| (v as f64).exp()).sum();
+            assert!((total - 1.0).abs() < 1e-5, "{total}");
+        }
+        if is_x86_feature_detected!("avx512f") {
+            assert_eq!(plain, log_softmax_rows(&logits, vocab, true));
+        }
+    }
+}

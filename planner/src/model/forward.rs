@@ -1,0 +1,187 @@
+//! The forward: embeddings, the layers (attention with a tree mask over the cache, the
+//! gated feed-forward), the final norm. Two copies of the layer: candle's tensors with
+//! the f32 products, and plain vectors with the integer kernels' products and their own
+//! elementwise code ([`kernels::ops`]), which skips candle's per-op overhead.
+
+use candle_core::{Device, Tensor};
+
+use super::{Cache, Layer, Weights};
+use crate::kernels::{self, ops, Kernel, QMatrix};
+
+impl Weights {
+    /// The rotary embedding at the positions whose tables are `cos`, `sin` (rows of
+    /// [`Weights::cos`], [`Weights::sin`], selected once per forward).
+    fn rope(&self, x: &Tensor, cos: &Tensor, sin: &Tensor) -> candle_core::Result<Tensor> {
+        let x = x.contiguous()?;
+        if self.neox {
+            candle_nn::rotary_emb::rope(&x, cos, sin)
+        } else {
+            candle_nn::rotary_emb::rope_i(&x, cos, sin)
+        }
+    }
+
+    /// Runs `tokens` at `positions` after `cache`; `mask` is `(m, cache.len + m)`,
+    /// 0 where attention is allowed and −∞ where not. Returns the final hidden states
+    /// `(m, d)` and the new tokens' keys and values per layer.
+    pub(super) fn forward(
+        &self,
+        cache: &Cache,
+        tokens: &[u32],
+        positions: &[u32],
+        mask: &Tensor,
+    ) -> candle_core::Result<(Tensor, Vec<Tensor>, Vec<Tensor>)> {
+        let dev = Device::Cpu;
+        let m = tokens.len();
+        let ids = Tensor::new(tokens, &dev)?;
+        let pos = Tensor::new(positions, &dev)?;
+        let x = self.embed.index_select(&ids, 0)?;
+        let rep = self.n_head / self.n_kv;
+        // Grouped-query attention without copying keys and values per query head: the
+        // `rep` query heads of one key/value head are stacked as `rep·m` rows of one
+        // product, so the mask is stacked `rep` times too (once per forward).
+        let at = At {
+            cache,
+            cos: self.cos.index_select(&pos, 0)?,
+            sin: self.sin.index_select(&pos, 0)?,
+            mask: match rep {
+                1 => mask.clone(),
+                _ => Tensor::cat(&vec![mask; rep], 0)?,
+            },
+            m,
+        };
+        let (mut ks, mut vs) = (Vec::new(), Vec::new());
+        let x = if self.kernel.is_int8() {
+            let mut x = x.flatten_all()?.to_vec1::<f32>()?;
+            for (i, l) in self.layers.iter().enumerate() {
+                let q = l.q.as_deref().ok_or_else(|| {
+                    candle_core::Error::Msg(format!("layer {i} has no integer weights"))
+                })?;
+                x = self.layer_int(x, l, q, i, &at, (&mut ks, &mut vs))?;
+            }
+            Tensor::from_vec(x, (m, self.embed.dim(1)?), &dev)?
+        } else {
+            let mut x = x;
+            for (i, l) in self.layers.iter().enumerate() {
+                x = self.layer_f32(&x, l, i, &at, (&mut ks, &mut vs))?;
+            }
+            x
+        };
+        let x = candle_nn::ops::rms_norm(&x, &self.norm, self.eps)?;
+        Ok((x, ks, vs))
+    }
+
+    /// Attention of layer `i` given its `(m, q | k | v)` projections: `(m, n_head ·
+    /// head_dim)`; the new keys and values are pushed.
+    fn attention(
+        &self,
+        qkv: &Tensor,
+        i: usize,
+        at: &At,
+        (ks, vs): (&mut Vec<Tensor>, &mut Vec<Tensor>),
+    ) -> candle_core::Result<Tensor> {
+        let (m, hd, rep) = (at.m, self.head_dim, self.n_head / self.n_kv);
+        let (nq, nkv) = (self.n_head * hd, self.n_kv * hd);
+        let q = qkv
+            .narrow(1, 0, nq)?
+            .reshape((1, m, self.n_head, hd))?
+            .transpose(1, 2)?;
+        let k = qkv
+            .narrow(1, nq, nkv)?
+            .reshape((1, m, self.n_kv, hd))?
+            .transpose(1, 2)?;
+        let v = qkv
+            .narrow(1, nq + nkv, nkv)?
+            .reshape((1, m, self.n_kv, hd))?
+            .transpose(1, 2)?
+            .contiguous()?;
+        // (1, n_head, m, hd) contiguous: heads h = g·rep + r, so this is
+        // (1, n_kv, rep·m, hd) with no copy.
+        let q = self
+            .rope(&q, &at.cos, &at.sin)?
+            .reshape((1, self.n_kv, rep * m, hd))?;
+        let k = self.rope(&k, &at.cos, &at.sin)?;
+        let (k_all, v_all) = match (at.cache.k.get(i), at.cache.v.get(i)) {
+            (Some(kc), Some(vc)) => (Tensor::cat(&[kc, &k], 2)?, Tensor::cat(&[vc, &v], 2)?),
+            _ => (k.clone(), v.clone()),
+        };
+        ks.push(k);
+        vs.push(v);
+        let att = q.matmul(&k_all.t()?)?.broadcast_add(&at.mask)?;
+        let att = candle_nn::ops::softmax_last_dim(&att)?;
+        att.matmul(&v_all)?
+            .reshape((1, self.n_head, m, hd))?
+            .transpose(1, 2)?
+            .reshape((m, nq))
+    }
+
+    /// Layer `i` with candle's tensors and f32 products.
+    fn layer_f32(
+        &self,
+        x: &Tensor,
+        l: &Layer,
+        i: usize,
+        at: &At,
+        kv: (&mut Vec<Tensor>, &mut Vec<Tensor>),
+    ) -> candle_core::Result<Tensor> {
+        let h = candle_nn::ops::rms_norm(x, &l.attn_norm, self.eps)?;
+        let y = self.attention(&h.matmul(&l.wqkv)?, i, at, kv)?;
+        let x = (x + y.matmul(&l.wo)?)?;
+        let h = candle_nn::ops::rms_norm(&x, &l.ffn_norm, self.eps)?;
+        let gu = h.matmul(&l.gate_up)?;
+        let g = candle_nn::ops::silu(&gu.narrow(1, 0, l.ffn)?)?;
+        let u = gu.narrow(1, l.ffn, l.ffn)?;
+        x + (g * u)?.matmul(&l.down)?
+    }
+
+    /// Layer `i` on plain vectors with the integer kernels' products `q` (and an
+    /// adapter's updates beside them); attention through candle.
+    fn layer_int(
+        &self,
+        mut x: Vec<f32>,
+        l: &Layer,
+        q: &[QMatrix; 4],
+        i: usize,
+        at: &At,
+        kv: (&mut Vec<Tensor>, &mut Vec<Tensor>),
+    ) -> candle_core::Result<Vec<f32>> {
+        let m = at.m;
+        let simd = self.kernel == Kernel::Vnni;
+        let h = ops::rms_norm(&x, &l.attn_norm.to_vec1::<f32>()?, self.eps);
+        let qkv = self.mm_int(&h, m, &q[0], l.lora[0].as_ref())?;
+        let qkv = Tensor::from_vec(qkv, (m, q[0].n), &Device::Cpu)?;
+        let y = self.attention(&qkv, i, at, kv)?;
+        let y = y.flatten_all()?.to_vec1::<f32>()?;
+        ops::add_into(&mut x, &self.mm_int(&y, m, &q[1], l.lora[1].as_ref())?);
+        let h = ops::rms_norm(&x, &l.ffn_norm.to_vec1::<f32>()?, self.eps);
+        let gu = self.mm_int(&h, m, &q[2], l.lora[2].as_ref())?;
+        let act = ops::silu_mul(&gu, l.ffn, simd);
+        ops::add_into(&mut x, &self.mm_int(&act, m, &q[3], l.lora[3].as_ref())?);
+        Ok(x)
+    }
+
+    /// `x · W` with the integer kernel, `x` `(m, W.k)`, plus an adapter's `x · A · (s·B)`.
+    fn mm_int(
+        &self,
+        x: &[f32],
+        m: usize,
+        q: &QMatrix,
+        lora: Option<&(Tensor, Tensor)>,
+    ) -> candle_core::Result<Vec<f32>> {
+        let mut out = kernels::matmul(x, m, q, self.kernel);
+        if let Some((a, sb)) = lora {
+            let xt = Tensor::from_slice(x, (m, q.k), &Device::Cpu)?;
+            let up = xt.matmul(a)?.matmul(sb)?.flatten_all()?.to_vec1::<f32>()?;
+            ops::add_into(&mut out, &up);
+        }
+        Ok(out)
+    }
+}
+
+/// What every layer's attention of one forward shares.
+pub(super) struct At<'a> {
+    cache: &'a Cache,
+    cos: Tensor,
+    sin: Tensor,
+    mask: Tensor,
+    m: usize,
+}
