@@ -47,6 +47,10 @@ impl Weights {
                 1 => mask.clone(),
                 _ => Tensor::cat(&vec![mask; rep], 0)?,
             },
+            flat_mask: match self.kernel.is_int8() {
+                true => Some(mask.flatten_all()?.to_vec1::<f32>()?),
+                false => None,
+            },
             m,
         };
         let (mut ks, mut vs) = (Vec::new(), Vec::new());
@@ -106,8 +110,18 @@ impl Weights {
         };
         ks.push(k);
         vs.push(v);
-        let att = q.matmul(&k_all.t()?)?.broadcast_add(&at.mask)?;
-        let att = candle_nn::ops::softmax_last_dim(&att)?;
+        let att = q.matmul(&k_all.t()?)?;
+        let att = match &at.flat_mask {
+            // The integer path's softmax on a plain vector, the mask added row by row.
+            Some(mask) => {
+                let dims = att.dims().to_vec();
+                let t = att.dim(3)?;
+                let mut v = att.flatten_all()?.to_vec1::<f32>()?;
+                kernels::softmax::masked_softmax(&mut v, mask, t, self.kernel == Kernel::Vnni);
+                Tensor::from_vec(v, dims, &Device::Cpu)?
+            }
+            None => candle_nn::ops::softmax_last_dim(&att.broadcast_add(&at.mask)?)?,
+        };
         att.matmul(&v_all)?
             .reshape((1, self.n_head, m, hd))?
             .transpose(1, 2)?
@@ -183,5 +197,7 @@ pub(super) struct At<'a> {
     cos: Tensor,
     sin: Tensor,
     mask: Tensor,
+    /// The unstacked mask as a plain vector, for the integer path's own softmax.
+    flat_mask: Option<Vec<f32>>,
     m: usize,
 }
