@@ -77,26 +77,33 @@ struct Tile {
     n: usize,
 }
 
-/// `out = a · w`.
+/// `out = a · w`, every one of the `a.m · w.n` results written.
 ///
 /// # Safety
 /// The CPU must have AVX-512F, BW and VNNI; `a` and `w` as [`QActs::new`] and
-/// [`QMatrix::new`] built them, `a.k == w.k`, and `out.len() == a.m * w.n`.
+/// [`QMatrix::new`] built them, `a.k == w.k`, and `out` valid for `a.m * w.n` writes.
 #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
-pub(super) unsafe fn matmul(a: &QActs, w: &QMatrix, out: &mut [f32]) {
+pub(super) unsafe fn matmul(a: &QActs, w: &QMatrix, out: *mut f32) {
     let panels = w.n / PANEL;
-    let out = Out(out.as_mut_ptr());
+    let out = Out(out);
     let threads = super::threads();
     if threads < 2 || panels < 4 || a.m * w.k * w.n < 1 << 20 {
         return panel_range(a, w, out, 0..panels);
     }
-    // Two halves of the panels (an even count each where it can), on rayon's pool.
+    // Two halves of the panels (an even count each where it can), on the forward's pool
+    // (entered here when the caller is not on it already).
     let half = (panels / 2 + 1) & !1;
-    rayon::join(
-        // SAFETY (both): as this function's; the halves write disjoint columns of `out`.
-        || unsafe { panel_range(a, w, out, 0..half) },
-        || unsafe { panel_range(a, w, out, half..panels) },
-    );
+    let split = || {
+        rayon::join(
+            // SAFETY (both): as this function's; the halves write disjoint columns.
+            || unsafe { panel_range(a, w, out, 0..half) },
+            || unsafe { panel_range(a, w, out, half..panels) },
+        )
+    };
+    match super::pool() {
+        Some(pool) if pool.current_thread_index().is_none() => pool.install(split),
+        _ => split(),
+    };
 }
 
 /// The result, shared by the threads that write disjoint columns of it.

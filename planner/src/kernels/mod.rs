@@ -296,19 +296,43 @@ fn threads() -> usize {
     })
 }
 
+/// The threads the forward runs on when the products are split ([`threads`] ≥ 2), made
+/// once; `None` for one thread.
+pub fn pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        (threads() >= 2)
+            .then(|| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads())
+                    .thread_name(|i| format!("sayzen-llm-{i}"))
+                    .build()
+                    .ok()
+            })
+            .flatten()
+    })
+    .as_ref()
+}
+
 /// `x · W` for `x` row-major `(m, w.k)`: row-major `(m, w.n)`. `kernel` must be an
 /// integer one ([`Kernel::F32`] runs the portable integers too).
 pub fn matmul(x: &[f32], m: usize, w: &QMatrix, kernel: Kernel) -> Vec<f32> {
     let simd = kernel == Kernel::Vnni;
     let a = QActs::new(x, m, w.k, simd);
-    let mut out = vec![0f32; m * w.n];
     if simd && avx512::available() {
+        let mut out = Vec::with_capacity(m * w.n);
         // SAFETY: the CPU has AVX-512F, BW and VNNI (checked just now), and the shapes
-        // are the ones `QMatrix` and `QActs::new` checked and built.
-        unsafe { avx512::matmul(&a, w, &mut out) }
-    } else {
-        portable::matmul(&a, w, &mut out);
+        // are the ones `QMatrix` and `QActs::new` checked and built; the kernel writes
+        // every one of the `m · n` results (each row tile of each panel) before the
+        // length is set, so nothing is zeroed first.
+        unsafe {
+            avx512::matmul(&a, w, out.as_mut_ptr());
+            out.set_len(m * w.n);
+        }
+        return out;
     }
+    let mut out = vec![0f32; m * w.n];
+    portable::matmul(&a, w, &mut out);
     out
 }
 

@@ -30,6 +30,22 @@ impl Weights {
         positions: &[u32],
         mask: &Tensor,
     ) -> candle_core::Result<(Tensor, Vec<Tensor>, Vec<Tensor>)> {
+        // On a pool thread, so that each product's split (`rayon::join`) runs one half
+        // here and hands the other to the pool's other thread, instead of waking two
+        // pool threads and sleeping until both are done.
+        match kernels::pool() {
+            Some(pool) => pool.install(|| self.forward_here(cache, tokens, positions, mask)),
+            None => self.forward_here(cache, tokens, positions, mask),
+        }
+    }
+
+    fn forward_here(
+        &self,
+        cache: &Cache,
+        tokens: &[u32],
+        positions: &[u32],
+        mask: &Tensor,
+    ) -> candle_core::Result<(Tensor, Vec<Tensor>, Vec<Tensor>)> {
         let dev = Device::Cpu;
         let m = tokens.len();
         let ids = Tensor::new(tokens, &dev)?;
@@ -51,8 +67,16 @@ impl Weights {
                 true => Some(mask.flatten_all()?.to_vec1::<f32>()?),
                 false => None,
             },
+            rope: None,
             m,
         };
+        let mut at = at;
+        if self.kernel.is_int8() {
+            at.rope = Some((
+                at.cos.flatten_all()?.to_vec1::<f32>()?,
+                at.sin.flatten_all()?.to_vec1::<f32>()?,
+            ));
+        }
         let (mut ks, mut vs) = (Vec::new(), Vec::new());
         let x = if self.kernel.is_int8() {
             let mut x = x.flatten_all()?.to_vec1::<f32>()?;
@@ -110,22 +134,79 @@ impl Weights {
         };
         ks.push(k);
         vs.push(v);
-        let att = q.matmul(&k_all.t()?)?;
-        let att = match &at.flat_mask {
-            // The integer path's softmax on a plain vector, the mask added row by row.
-            Some(mask) => {
-                let dims = att.dims().to_vec();
-                let t = att.dim(3)?;
-                let mut v = att.flatten_all()?.to_vec1::<f32>()?;
-                kernels::softmax::masked_softmax(&mut v, mask, t, self.kernel == Kernel::Vnni);
-                Tensor::from_vec(v, dims, &Device::Cpu)?
-            }
-            None => candle_nn::ops::softmax_last_dim(&att.broadcast_add(&at.mask)?)?,
-        };
+        let att = q.matmul(&k_all.t()?)?.broadcast_add(&at.mask)?;
+        let att = candle_nn::ops::softmax_last_dim(&att)?;
         att.matmul(&v_all)?
             .reshape((1, self.n_head, m, hd))?
             .transpose(1, 2)?
             .reshape((m, nq))
+    }
+
+    /// [`Weights::attention`] for the integer path, from and to plain vectors: the heads
+    /// split out of `qkv` with their rotary embedding in one pass (no transposed copies),
+    /// candle's products against the cache, its softmax on a plain vector; `(m, n_head ·
+    /// head_dim)` row-major.
+    fn attention_int(
+        &self,
+        qkv: &[f32],
+        i: usize,
+        at: &At,
+        (ks, vs): (&mut Vec<Tensor>, &mut Vec<Tensor>),
+    ) -> candle_core::Result<Vec<f32>> {
+        let (m, hd, rep) = (at.m, self.head_dim, self.n_head / self.n_kv);
+        let (nq, nkv, half) = (self.n_head * hd, self.n_kv * hd, hd / 2);
+        let (cos, sin) = at
+            .rope
+            .as_ref()
+            .ok_or_else(|| candle_core::Error::Msg("no rotary tables".into()))?;
+        let width = nq + 2 * nkv;
+        let (mut q, mut k) = (vec![0f32; nq * m], vec![0f32; nkv * m]);
+        let mut v = vec![0f32; nkv * m];
+        for (r, row) in qkv.chunks_exact(width).enumerate() {
+            let (c, s) = (
+                &cos[r * half..(r + 1) * half],
+                &sin[r * half..(r + 1) * half],
+            );
+            // Head h's row r at (h, r): heads h = g·rep + j, so q is (n_kv, rep·m, hd).
+            for h in 0..self.n_head {
+                rope_i(
+                    &row[h * hd..(h + 1) * hd],
+                    c,
+                    s,
+                    &mut q[(h * m + r) * hd..][..hd],
+                );
+            }
+            for g in 0..self.n_kv {
+                let at_g = (g * m + r) * hd;
+                rope_i(&row[nq + g * hd..][..hd], c, s, &mut k[at_g..at_g + hd]);
+                v[at_g..at_g + hd].copy_from_slice(&row[nq + nkv + g * hd..][..hd]);
+            }
+        }
+        let dev = Device::Cpu;
+        let q = Tensor::from_vec(q, (1, self.n_kv, rep * m, hd), &dev)?;
+        let k = Tensor::from_vec(k, (1, self.n_kv, m, hd), &dev)?;
+        let v = Tensor::from_vec(v, (1, self.n_kv, m, hd), &dev)?;
+        let (k_all, v_all) = match (at.cache.k.get(i), at.cache.v.get(i)) {
+            (Some(kc), Some(vc)) => (Tensor::cat(&[kc, &k], 2)?, Tensor::cat(&[vc, &v], 2)?),
+            _ => (k.clone(), v.clone()),
+        };
+        ks.push(k);
+        vs.push(v);
+        let att = q.matmul(&k_all.t()?)?;
+        let t = att.dim(3)?;
+        let mut p = att.flatten_all()?.to_vec1::<f32>()?;
+        let mask = at.flat_mask.as_deref().unwrap_or_default();
+        kernels::softmax::masked_softmax(&mut p, mask, t, self.kernel == Kernel::Vnni);
+        let p = Tensor::from_vec(p, (1, self.n_kv, rep * m, t), &dev)?;
+        let y = p.matmul(&v_all)?.flatten_all()?.to_vec1::<f32>()?;
+        // (n_head, m, hd) to (m, n_head · hd).
+        let mut out = vec![0f32; m * nq];
+        for h in 0..self.n_head {
+            for r in 0..m {
+                out[r * nq + h * hd..][..hd].copy_from_slice(&y[(h * m + r) * hd..][..hd]);
+            }
+        }
+        Ok(out)
     }
 
     /// Layer `i` with candle's tensors and f32 products.
@@ -162,9 +243,7 @@ impl Weights {
         let simd = self.kernel == Kernel::Vnni;
         let h = ops::rms_norm(&x, &l.attn_norm.to_vec1::<f32>()?, self.eps);
         let qkv = self.mm_int(&h, m, &q[0], l.lora[0].as_ref())?;
-        let qkv = Tensor::from_vec(qkv, (m, q[0].n), &Device::Cpu)?;
-        let y = self.attention(&qkv, i, at, kv)?;
-        let y = y.flatten_all()?.to_vec1::<f32>()?;
+        let y = self.attention_int(&qkv, i, at, kv)?;
         ops::add_into(&mut x, &self.mm_int(&y, m, &q[1], l.lora[1].as_ref())?);
         let h = ops::rms_norm(&x, &l.ffn_norm.to_vec1::<f32>()?, self.eps);
         let gu = self.mm_int(&h, m, &q[2], l.lora[2].as_ref())?;
@@ -191,6 +270,16 @@ impl Weights {
     }
 }
 
+/// The interleaved rotary embedding of one head's row `x` (pairs `2j, 2j+1` turned by
+/// `cos[j]`, `sin[j]`), as candle's `rope_i` computes it.
+fn rope_i(x: &[f32], cos: &[f32], sin: &[f32], out: &mut [f32]) {
+    for (j, (c, s)) in cos.iter().zip(sin).enumerate() {
+        let (a, b) = (x[2 * j], x[2 * j + 1]);
+        out[2 * j] = a * c - b * s;
+        out[2 * j + 1] = a * s + b * c;
+    }
+}
+
 /// What every layer's attention of one forward shares.
 pub(super) struct At<'a> {
     cache: &'a Cache,
@@ -199,5 +288,8 @@ pub(super) struct At<'a> {
     mask: Tensor,
     /// The unstacked mask as a plain vector, for the integer path's own softmax.
     flat_mask: Option<Vec<f32>>,
+    /// The rotary tables' rows of this forward's positions as plain vectors `(m, hd/2)`,
+    /// for the integer path.
+    rope: Option<(Vec<f32>, Vec<f32>)>,
     m: usize,
 }
