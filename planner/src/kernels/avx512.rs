@@ -12,6 +12,11 @@ use std::arch::x86_64::*;
 
 use super::{QActs, QMatrix, BLOCK, PANEL};
 
+/// Whether this CPU has AVX-512F (the elementwise vector code's need).
+pub(super) fn has_avx512f() -> bool {
+    is_x86_feature_detected!("avx512f")
+}
+
 /// Whether this CPU runs the kernels here.
 pub(super) fn available() -> bool {
     is_x86_feature_detected!("avx512f")

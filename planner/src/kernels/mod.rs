@@ -24,6 +24,11 @@
 //! q[i, c]) + Σ_{i∈b} q[i, c] · u2 − 128 · Σ_{i∈b} q[i, c]) + mn[b, c] · Σ_{i∈b} x[r, i]`:
 //! both bytes' sums start at `−128 · Σ q`, and the first's move up a byte.
 
+#[cfg(all(target_arch = "x86_64", not(sayzen_no_simd)))]
+mod avx512;
+/// Other targets: no vector kernels ([`Kernel::detect`] gives f32).
+#[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
+#[path = "no_avx512.rs"]
 mod avx512;
 mod ggml;
 pub mod ops;
@@ -281,6 +286,11 @@ fn split_block(xs: &[f32], u1: &mut [u8], u2: &mut [u8]) -> f32 {
         *o2 = (a2 as i32 + OFFSET) as u8;
     }
     s
+}
+
+/// Whether the vector code for the elementwise parts may run: AVX-512F on x86-64.
+pub(crate) fn has_avx512f() -> bool {
+    avx512::has_avx512f()
 }
 
 /// Threads the vector kernels split a large product over: `SAYZEN_THREADS`, else the

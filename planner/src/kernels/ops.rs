@@ -3,9 +3,7 @@
 //! unit `silu(g) · u` with the polynomial exponential (AVX-512 where asked and the CPU
 //! has it, the same operations as the plain code, bit for bit).
 
-use std::arch::x86_64::*;
-
-use super::softmax::{exp, exp16};
+use super::softmax::exp;
 
 /// Each `w.len()`-long row of `x` divided by its root mean square (plus `eps`), times `w`.
 pub fn rms_norm(x: &[f32], w: &[f32], eps: f32) -> Vec<f32> {
@@ -28,14 +26,14 @@ pub fn add_into(x: &mut [f32], y: &[f32]) {
 
 /// `silu(g) · u` for rows `[g | u]` of `2·ffn`: `(rows, ffn)`.
 pub fn silu_mul(gu: &[f32], ffn: usize, simd: bool) -> Vec<f32> {
-    let simd = simd && is_x86_feature_detected!("avx512f");
+    let simd = simd && super::has_avx512f();
     let mut out = vec![0f32; gu.len() / 2];
     for (row, o) in gu.chunks_exact(2 * ffn).zip(out.chunks_exact_mut(ffn)) {
         let (g, u) = row.split_at(ffn);
         let mut done = 0;
         if simd {
             // SAFETY: the CPU has AVX-512F (checked above).
-            done = unsafe { silu_mul_avx512(g, u, o) };
+            done = unsafe { simd::silu_mul_avx512(g, u, o) };
         }
         for i in done..ffn {
             o[i] = silu(g[i]) * u[i];
@@ -52,25 +50,42 @@ fn silu(g: f32) -> f32 {
     g * s
 }
 
-/// [`silu_mul`]'s row in 16 lanes; returns how many it did.
-///
-/// # Safety
-/// The CPU must have AVX-512F.
-#[target_feature(enable = "avx512f")]
-unsafe fn silu_mul_avx512(g: &[f32], u: &[f32], o: &mut [f32]) -> usize {
-    let n = g.len() / 16 * 16;
-    let (one, sign) = (_mm512_set1_ps(1.0), _mm512_set1_ps(-0.0));
-    for i in (0..n).step_by(16) {
-        let gv = _mm512_loadu_ps(g.as_ptr().add(i));
-        let neg_abs = _mm512_or_ps(gv, sign);
-        let e = exp16(neg_abs);
-        let den = _mm512_add_ps(one, e);
-        let pos = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(gv, _mm512_setzero_ps());
-        let s = _mm512_mask_blend_ps(pos, _mm512_div_ps(e, den), _mm512_div_ps(one, den));
-        let y = _mm512_mul_ps(_mm512_mul_ps(gv, s), _mm512_loadu_ps(u.as_ptr().add(i)));
-        _mm512_storeu_ps(o.as_mut_ptr().add(i), y);
+/// The vector code (x86-64 with AVX-512F, checked by the callers).
+#[cfg(all(target_arch = "x86_64", not(sayzen_no_simd)))]
+mod simd {
+    use std::arch::x86_64::*;
+
+    use super::super::softmax::simd::exp16;
+
+    /// [`silu_mul`]'s row in 16 lanes; returns how many it did.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn silu_mul_avx512(g: &[f32], u: &[f32], o: &mut [f32]) -> usize {
+        let n = g.len() / 16 * 16;
+        let (one, sign) = (_mm512_set1_ps(1.0), _mm512_set1_ps(-0.0));
+        for i in (0..n).step_by(16) {
+            let gv = _mm512_loadu_ps(g.as_ptr().add(i));
+            let neg_abs = _mm512_or_ps(gv, sign);
+            let e = exp16(neg_abs);
+            let den = _mm512_add_ps(one, e);
+            let pos = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(gv, _mm512_setzero_ps());
+            let s = _mm512_mask_blend_ps(pos, _mm512_div_ps(e, den), _mm512_div_ps(one, den));
+            let y = _mm512_mul_ps(_mm512_mul_ps(gv, s), _mm512_loadu_ps(u.as_ptr().add(i)));
+            _mm512_storeu_ps(o.as_mut_ptr().add(i), y);
+        }
+        n
     }
-    n
+}
+
+/// Other targets: nothing done in lanes (never reached: [`super::has_avx512f`] is false).
+#[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
+mod simd {
+    /// Does nothing; the plain loop does every column.
+    pub(super) unsafe fn silu_mul_avx512(_: &[f32], _: &[f32], _: &mut [f32]) -> usize {
+        0
+    }
 }
 
 #[cfg(test)]
