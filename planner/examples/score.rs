@@ -93,28 +93,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &prefix_toks,
         &toks,
     )?;
-    // The tuned model's prompt (`scene-1`): a one-line preamble, the table's objects in
-    // the step prefix; the same candidates, the same batched forward.
-    let scene: Vec<String> = [
-        "red block",
-        "blue block",
-        "yellow block",
-        "green bowl",
-        "red bowl",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let scene_prefix = llm.tokenize(&Format::Scene.step_prompt(&scene, instruction, &history))?;
-    let scene_base = llm.prime(&llm.tokenize(Format::Scene.preamble())?)?;
-    let (scene_secs, _) = score_batched(&mut llm, &scene_base, &scene_prefix, &toks, reps, true)?;
-    let (b, sc) = (p50(batched.clone()), p50(scene_secs));
-    println!(
-        "scene-1 prompt (step prefix {} tokens after a {}-token preamble): p50 {sc:.3} s; few-shot {b:.3} s ({:+.1}%)",
-        scene_prefix.len(),
-        scene_base.len(),
-        100.0 * (sc / b - 1.0)
-    );
+    let b = p50(batched.clone());
+    scene_prompt(&mut llm, instruction, &history, &toks, reps, b)?;
     if std::env::var_os("SCORE_BATCHED_ONLY").is_some() {
         println!("batched: p50 {b:.3} s over {reps}");
         return Ok(());
@@ -133,6 +113,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &i in order.iter().take(5) {
         println!("  {:8.3}  {}", result[i].logprob, texts[i]);
     }
+    Ok(())
+}
+
+/// The tuned model's prompt (`scene-1`): a one-line preamble, the table's objects in the
+/// step prefix; the same candidates, the same batched forward, against the few-shot
+/// step's `few_shot` seconds.
+fn scene_prompt(
+    llm: &mut Llm,
+    instruction: &str,
+    history: &[String],
+    toks: &[Vec<u32>],
+    reps: usize,
+    few_shot: f64,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let scene: Vec<String> = [
+        "red block",
+        "blue block",
+        "yellow block",
+        "green bowl",
+        "red bowl",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let scene_prefix = llm.tokenize(&Format::Scene.step_prompt(&scene, instruction, history))?;
+    let scene_base = llm.prime(&llm.tokenize(Format::Scene.preamble())?)?;
+    let (scene_secs, _) = score_batched(llm, &scene_base, &scene_prefix, toks, reps, true)?;
+    let sc = p50(scene_secs);
+    println!(
+        "scene-1 prompt (step prefix {} tokens after a {}-token preamble): p50 {sc:.3} s; few-shot {few_shot:.3} s ({:+.1}%)",
+        scene_prefix.len(),
+        scene_base.len(),
+        100.0 * (sc / few_shot - 1.0)
+    );
     Ok(())
 }
 

@@ -129,6 +129,61 @@ fn md<'a>(c: &'a gguf_file::Content, k: &str) -> candle_core::Result<&'a gguf_fi
         .ok_or_else(|| candle_core::Error::Msg(format!("no `{k}` in the metadata")))
 }
 
+/// The sizes a layer's products must have.
+struct Shape {
+    d: usize,
+    n_head: usize,
+    n_kv: usize,
+    head_dim: usize,
+}
+
+/// Matrices multiplied are stored (in, out): GGUF's (out, in) transposed.
+fn tr(w: Tensor) -> candle_core::Result<Tensor> {
+    w.t()?.contiguous()
+}
+
+/// Layer `i`'s weights, each read by `read` (dequantised, and as stored).
+fn read_layer(
+    read: &mut impl FnMut(&str) -> candle_core::Result<(Tensor, Raw)>,
+    i: usize,
+    s: &Shape,
+) -> candle_core::Result<Layer> {
+    let p = |name: &str| format!("blk.{i}.{name}.weight");
+    // The attention's 1/√head_dim folded into the query weights (the rotary embedding is
+    // linear, so scaling before it is scaling after; for SmolLM2's 64 it is 1/8, exact in
+    // floating point).
+    let scale = 1.0 / (s.head_dim as f64).sqrt();
+    let ((wq, mut rq), (wk, rk), (wv, rv)) = (
+        read(&p("attn_q"))?,
+        read(&p("attn_k"))?,
+        read(&p("attn_v"))?,
+    );
+    rq.factor = scale as f32;
+    let wqkv = Tensor::cat(&[&(tr(wq)? * scale)?, &tr(wk)?, &tr(wv)?], 1)?;
+    let ((gate, rg), (up, ru)) = (read(&p("ffn_gate"))?, read(&p("ffn_up"))?);
+    let gate = tr(gate)?;
+    let ffn = gate.dim(1)?;
+    let gate_up = Tensor::cat(&[&gate, &tr(up)?], 1)?;
+    if wqkv.dims() != [s.d, (s.n_head + 2 * s.n_kv) * s.head_dim]
+        || gate_up.dims() != [s.d, 2 * ffn]
+    {
+        candle_core::bail!("layer {i}: projection shapes do not fit the metadata");
+    }
+    let ((wo, ro), (down, rd)) = (read(&p("attn_output"))?, read(&p("ffn_down"))?);
+    Ok(Layer {
+        attn_norm: read(&p("attn_norm"))?.0,
+        wqkv,
+        wo: tr(wo)?,
+        ffn_norm: read(&p("ffn_norm"))?.0,
+        gate_up,
+        down: tr(down)?,
+        ffn,
+        raw: [vec![rq, rk, rv], vec![ro], vec![rg, ru], vec![rd]],
+        q: None,
+        lora: Default::default(),
+    })
+}
+
 impl Weights {
     /// Reads and dequantises a llama GGUF's weights.
     pub fn from_gguf<R: std::io::Read + std::io::Seek>(
@@ -172,8 +227,6 @@ impl Weights {
             };
             Ok((q.dequantize(&dev)?, raw))
         };
-        // Those multiplied are stored (in, out).
-        let tr = |w: Tensor| w.t()?.contiguous();
         let (embed, raw_embed) = read("token_embd.weight")?;
         let (output, raw_output) = match content.tensor_infos.contains_key("output.weight") {
             true => {
@@ -184,42 +237,15 @@ impl Weights {
             false => (tr(embed.clone())?, raw_embed),
         };
         let norm = read("output_norm.weight")?.0;
-        let mut layers = Vec::with_capacity(n_layer);
-        // The attention's 1/√head_dim folded into the query weights (the rotary embedding
-        // is linear, so scaling before it is scaling after; for SmolLM2's 64 it is 1/8,
-        // exact in floating point).
-        let scale = 1.0 / (head_dim as f64).sqrt();
-        for i in 0..n_layer {
-            let p = |s: &str| format!("blk.{i}.{s}.weight");
-            let ((wq, mut rq), (wk, rk), (wv, rv)) = (
-                read(&p("attn_q"))?,
-                read(&p("attn_k"))?,
-                read(&p("attn_v"))?,
-            );
-            rq.factor = scale as f32;
-            let wqkv = Tensor::cat(&[&(tr(wq)? * scale)?, &tr(wk)?, &tr(wv)?], 1)?;
-            let ((gate, rg), (up, ru)) = (read(&p("ffn_gate"))?, read(&p("ffn_up"))?);
-            let gate = tr(gate)?;
-            let ffn = gate.dim(1)?;
-            let gate_up = Tensor::cat(&[&gate, &tr(up)?], 1)?;
-            if wqkv.dims() != [d, (n_head + 2 * n_kv) * head_dim] || gate_up.dims() != [d, 2 * ffn]
-            {
-                candle_core::bail!("layer {i}: projection shapes do not fit the metadata");
-            }
-            let ((wo, ro), (down, rd)) = (read(&p("attn_output"))?, read(&p("ffn_down"))?);
-            layers.push(Layer {
-                attn_norm: read(&p("attn_norm"))?.0,
-                wqkv,
-                wo: tr(wo)?,
-                ffn_norm: read(&p("ffn_norm"))?.0,
-                gate_up,
-                down: tr(down)?,
-                ffn,
-                raw: [vec![rq, rk, rv], vec![ro], vec![rg, ru], vec![rd]],
-                q: None,
-                lora: Default::default(),
-            });
-        }
+        let shape = Shape {
+            d,
+            n_head,
+            n_kv,
+            head_dim,
+        };
+        let layers = (0..n_layer)
+            .map(|i| read_layer(&mut read, i, &shape))
+            .collect::<candle_core::Result<Vec<Layer>>>()?;
         let vocab = embed.dim(0)?;
         let theta: Vec<f32> = (0..head_dim)
             .step_by(2)
