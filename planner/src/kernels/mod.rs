@@ -4,8 +4,9 @@
 //! activations per row and block in two bytes (a first byte and the rounding left over
 //! in a second at 1/256 of its scale: about 1/65,000 of the block's largest value), and
 //! the integer dot products run by AVX-512 VNNI (`vpdpbusd`: 64 byte products a lane
-//! group) where the CPU has it. Nothing is rounded but the activations' second byte, so
-//! the log-probabilities stay within about 10⁻³ of the f32 path's (docs/PLANNER.md).
+//! group) where the CPU has it. Nothing is rounded but the activations' second byte: the
+//! 50-candidate step's log-probabilities stay within 0.004 of the f32 path's, the dev
+//! suite's step tables within 0.02, in the same order (docs/PLANNER.md).
 //!
 //! Three paths, chosen at run time ([`Kernel::from_env`]):
 //! - [`Kernel::Vnni`] where [`Kernel::detect`] finds AVX-512F/BW and VNNI: [`avx512`];
