@@ -169,16 +169,18 @@ impl Weights {
             );
             // Head h's row r at (h, r): heads h = g·rep + j, so q is (n_kv, rep·m, hd).
             for h in 0..self.n_head {
-                rope_i(
-                    &row[h * hd..(h + 1) * hd],
-                    c,
-                    s,
-                    &mut q[(h * m + r) * hd..][..hd],
-                );
+                let out = &mut q[(h * m + r) * hd..][..hd];
+                rope_row(&row[h * hd..(h + 1) * hd], c, s, self.neox, out);
             }
             for g in 0..self.n_kv {
                 let at_g = (g * m + r) * hd;
-                rope_i(&row[nq + g * hd..][..hd], c, s, &mut k[at_g..at_g + hd]);
+                rope_row(
+                    &row[nq + g * hd..][..hd],
+                    c,
+                    s,
+                    self.neox,
+                    &mut k[at_g..at_g + hd],
+                );
                 v[at_g..at_g + hd].copy_from_slice(&row[nq + nkv + g * hd..][..hd]);
             }
         }
@@ -270,13 +272,20 @@ impl Weights {
     }
 }
 
-/// The interleaved rotary embedding of one head's row `x` (pairs `2j, 2j+1` turned by
-/// `cos[j]`, `sin[j]`), as candle's `rope_i` computes it.
-fn rope_i(x: &[f32], cos: &[f32], sin: &[f32], out: &mut [f32]) {
+/// The rotary embedding of one head's row `x`: pairs `2j, 2j+1` (interleaved, as
+/// candle's `rope_i`) or, `neox`, `j, j + hd/2` (as candle's `rope`), turned by `cos[j]`,
+/// `sin[j]`.
+fn rope_row(x: &[f32], cos: &[f32], sin: &[f32], neox: bool, out: &mut [f32]) {
+    let half = cos.len();
     for (j, (c, s)) in cos.iter().zip(sin).enumerate() {
-        let (a, b) = (x[2 * j], x[2 * j + 1]);
-        out[2 * j] = a * c - b * s;
-        out[2 * j + 1] = a * s + b * c;
+        let (i1, i2) = if neox {
+            (j, j + half)
+        } else {
+            (2 * j, 2 * j + 1)
+        };
+        let (a, b) = (x[i1], x[i2]);
+        out[i1] = a * c - b * s;
+        out[i2] = a * s + b * c;
     }
 }
 
