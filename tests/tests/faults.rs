@@ -281,11 +281,16 @@ fn a_restarted_planner_keeps_its_finished_and_running_plans() {
             .instruct("pick up the red block", &["held(red block)"])
             .await;
         assert_eq!(s.until_done(&done).await, PlanState::Succeeded);
-        // Kill the planner while a plan runs, and start it again on the same state. An
-        // instruction this planner has not scored before (it answers a step it has
-        // scored lately from memory), so that 300 ms in it is still planning.
+        // Kill the planner while a plan runs, and start it again on the same state: at
+        // the plan's start (its status is kept before the event goes out), while its
+        // look-ahead runs (the planner scores a step in well under a second now, so a
+        // fixed wait can outlast the plan).
         let running = s.instruct("put the red block in the green bowl", &[]).await;
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        loop {
+            if let PlanEventKind::PlanStarted { .. } = s.next_event(&running, 30).await.kind {
+                break;
+            }
+        }
         s.procs.kill("planner");
         s.spawn("planner2", &["planner", "--state", &state]);
         let kept = loop {
