@@ -2,11 +2,12 @@
 //! inputs (instruction, steps so far, candidate texts, affordances) with the same model,
 //! and compared with what was recorded.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 use sayzen_schemas::{PlanEvent, PlanEventKind, PlanStep, ScoredCandidate, ScoringInfo};
 use serde::Serialize;
 
+use crate::kernels::Kernel;
 use crate::llm::{CandidateLp, LlmError};
 use crate::select::{candidate_inputs, rule_out_done, score_table, Choose, Normalise};
 
@@ -90,6 +91,35 @@ pub struct PlanCheck {
     pub max_score_diff: f64,
     /// The first difference, if any.
     pub mismatch: Option<String>,
+}
+
+/// The products the plans of `started` were scored with, to score them again alike:
+/// f32, or the integer kernels (VNNI where this CPU has it, else the same integers in
+/// plain Rust). Unknown or mixed products are an error, in words.
+pub fn recorded_kernel(
+    started: &BTreeMap<String, (String, ScoringInfo)>,
+) -> Result<Kernel, String> {
+    let names: BTreeSet<&str> = (started.values())
+        .map(|(_, s)| match s.kernel.as_str() {
+            "" => "f32",
+            k => k,
+        })
+        .collect();
+    let names: Vec<&str> = names.into_iter().collect();
+    match names.as_slice() {
+        ["f32"] | [] => Ok(Kernel::F32),
+        [one] => Kernel::from_name(one)
+            .map(Kernel::same_integers)
+            .ok_or_else(|| {
+                format!(
+                    "the plans were scored with `{one}` products, which this build does not have"
+                )
+            }),
+        _ => Err(format!(
+            "the plans were scored with different products ({}): verify them one file each",
+            names.join(", ")
+        )),
+    }
 }
 
 /// How each recorded plan was scored (its `plan_started` event): instruction and

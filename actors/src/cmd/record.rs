@@ -2,16 +2,14 @@
 //! `replay/control`), `verify` (re-simulate and re-score), `recover` (a clean file from
 //! a damaged one), `inspect` (what a file holds).
 
-use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use sayzen_planner::kernels::Kernel;
 use sayzen_planner::rescore::{self, PlanCheck};
 use sayzen_recorder::replay::{Player, ReplayConfig};
 use sayzen_recorder::Recording;
-use sayzen_schemas::{decode, PlanEvent, ScoringInfo};
+use sayzen_schemas::{decode, PlanEvent};
 use sayzen_sim::verify::{self, Record, Verdict};
 
 use super::common::keys_of;
@@ -294,7 +292,7 @@ fn rescore_plans(
         }
     }
     let mut planner = planner.clone();
-    planner.kernel = Some(recorded_kernel(&started)?);
+    planner.kernel = Some(rescore::recorded_kernel(&started).map_err(usage)?);
     let (scorer, cfg) = planner.load()?;
     for (plan, (_, s)) in &started {
         if s.adapter_sha256 != cfg.plan.scoring.adapter_sha256 {
@@ -316,29 +314,6 @@ fn rescore_plans(
         scorer.step(scene, instruction, history, texts)
     })
     .map_err(|e| anyhow!("{e}"))
-}
-
-/// The products the plans were scored with, to score them again alike: f32, or the
-/// integer kernels (VNNI where this CPU has it, else the same integers in plain Rust).
-fn recorded_kernel(started: &BTreeMap<String, (String, ScoringInfo)>) -> Result<Kernel> {
-    let names: BTreeSet<&str> = (started.values())
-        .map(|(_, s)| match s.kernel.as_str() {
-            "" => "f32",
-            k => k,
-        })
-        .collect();
-    let names: Vec<&str> = names.into_iter().collect();
-    match names.as_slice() {
-        ["f32"] | [] => Ok(Kernel::F32),
-        [one] if Kernel::from_name(one).is_some() => Ok(Kernel::Vnni.same_integers()),
-        [one] => Err(usage(format!(
-            "the plans were scored with `{one}` products, which this build does not have"
-        ))),
-        _ => Err(usage(format!(
-            "the plans were scored with different products ({}): verify them one file each",
-            names.join(", ")
-        ))),
-    }
 }
 
 /// `sayzen recover IN.mcap OUT.mcap`.

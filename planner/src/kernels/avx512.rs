@@ -95,20 +95,15 @@ pub(super) unsafe fn matmul(a: &QActs, w: &QMatrix, out: *mut f32) {
     if threads < 2 || panels < 4 || a.m * w.k * w.n < 1 << 20 {
         return panel_range(a, w, out, 0..panels);
     }
-    // Two halves of the panels (an even count each where it can), on the forward's pool
-    // (entered here when the caller is not on it already).
+    // Two halves of the panels (an even count each where it can), on the forward's pool.
     let half = (panels / 2 + 1) & !1;
-    let split = || {
+    super::on_pool(|| {
         rayon::join(
             // SAFETY (both): as this function's; the halves write disjoint columns.
             || unsafe { panel_range(a, w, out, 0..half) },
             || unsafe { panel_range(a, w, out, half..panels) },
         )
-    };
-    match super::pool() {
-        Some(pool) if pool.current_thread_index().is_none() => pool.install(split),
-        _ => split(),
-    };
+    });
 }
 
 /// The result, shared by the threads that write disjoint columns of it.

@@ -309,7 +309,7 @@ fn threads() -> usize {
 
 /// The threads the forward runs on when the products are split ([`threads`] ≥ 2), made
 /// once; `None` for one thread.
-pub fn pool() -> Option<&'static rayon::ThreadPool> {
+fn pool() -> Option<&'static rayon::ThreadPool> {
     static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
     POOL.get_or_init(|| {
         (threads() >= 2)
@@ -323,6 +323,17 @@ pub fn pool() -> Option<&'static rayon::ThreadPool> {
             .flatten()
     })
     .as_ref()
+}
+
+/// `f` on the forward's pool (in place when already on it, or with one thread), so that
+/// a split product (`rayon::join`) runs one half on the calling thread and hands the
+/// other to the pool's other thread, instead of waking two pool threads and sleeping
+/// until both are done.
+pub fn on_pool<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    match pool() {
+        Some(pool) => pool.install(f),
+        None => f(),
+    }
 }
 
 /// `x · W` for `x` row-major `(m, w.k)`: row-major `(m, w.n)`. `kernel` must be an

@@ -30,13 +30,8 @@ impl Weights {
         positions: &[u32],
         mask: &Tensor,
     ) -> candle_core::Result<(Tensor, Vec<Tensor>, Vec<Tensor>)> {
-        // On a pool thread, so that each product's split (`rayon::join`) runs one half
-        // here and hands the other to the pool's other thread, instead of waking two
-        // pool threads and sleeping until both are done.
-        match kernels::pool() {
-            Some(pool) => pool.install(|| self.forward_here(cache, tokens, positions, mask)),
-            None => self.forward_here(cache, tokens, positions, mask),
-        }
+        // Every product's split runs from one pool thread (`kernels::on_pool`).
+        kernels::on_pool(|| self.forward_here(cache, tokens, positions, mask))
     }
 
     fn forward_here(

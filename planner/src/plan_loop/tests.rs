@@ -57,6 +57,17 @@ fn scores_for(texts: &[String], prefs: &[&str]) -> Vec<CandidateLp> {
         .collect()
 }
 
+/// The default plan settings with `retries` failed steps allowed.
+fn with_retries(retries: u32) -> PlanConfig {
+    PlanConfig {
+        select: SelectConfig {
+            retries,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
 struct Drive {
     plan: PlanLoop,
     next: Request,
@@ -133,6 +144,15 @@ impl Drive {
             outcome,
             reason: None,
         })
+    }
+
+    /// The skill instance running the goal died under it: a failed step.
+    fn instance_died(&mut self) {
+        self.feed(Input::GoalStarted { instance: None });
+        self.feed(Input::GoalEnded {
+            outcome: Outcome::Failed,
+            reason: Some("the pick actor z1 that ran goal p1-0 is gone".into()),
+        });
     }
 
     fn finished(&self) -> PlanStatus {
@@ -222,21 +242,10 @@ fn unmet_predicates_fail_a_plan_that_ended_with_done() {
 
 #[test]
 fn a_failed_step_is_scored_again_and_retried_within_the_budget() {
-    let cfg = PlanConfig {
-        select: SelectConfig {
-            retries: 1,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let mut d = Drive::new(cfg, &[]);
+    let mut d = Drive::new(with_retries(1), &[]);
     d.choose(&world(false), &[PICK]);
     // The skill instance died under the goal: a failed step, not a failed plan.
-    d.feed(Input::GoalStarted { instance: None });
-    d.feed(Input::GoalEnded {
-        outcome: Outcome::Failed,
-        reason: Some("the pick actor z1 that ran goal p1-0 is gone".into()),
-    });
+    d.instance_died();
     assert_eq!(d.next, Request::ReadState);
     let texts = d.answer_until_scores(&world(false));
     // A failed step is no history, and "done" is still ruled out.
@@ -259,21 +268,10 @@ fn a_failed_step_is_scored_again_and_retried_within_the_budget() {
 
 #[test]
 fn a_failed_step_whose_effect_the_world_shows_counts_as_done() {
-    let cfg = PlanConfig {
-        select: SelectConfig {
-            retries: 2,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let mut d = Drive::new(cfg, &[]);
+    let mut d = Drive::new(with_retries(2), &[]);
     d.choose(&world(false), &[PICK]);
     // The pick's skill died after its grasp: the step failed, the block is held.
-    d.feed(Input::GoalStarted { instance: None });
-    d.feed(Input::GoalEnded {
-        outcome: Outcome::Failed,
-        reason: Some("the pick actor z1 that ran goal p1-0 is gone".into()),
-    });
+    d.instance_died();
     let held = WorldState {
         held: Some("red block".into()),
         ..world(false)
