@@ -54,14 +54,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if std::env::var_os("SCORE_KERNEL_ONLY").is_none() {
         compare_kernels(&mut llm, &pre_toks, &prefix_toks, &toks, reps)?;
     }
-    let t = Instant::now();
-    let base = llm.prime(&pre_toks)?;
-    let prefill = t.elapsed().as_secs_f64();
+    // The preamble's prefill `reps` times: the first (the pool's threads start, the
+    // buffers' pages are first touched) and the p50.
+    let mut prefill = Vec::new();
+    let mut base = None;
+    for _ in 0..reps {
+        let t = Instant::now();
+        base = Some(llm.prime(&pre_toks)?);
+        prefill.push(t.elapsed().as_secs_f64());
+    }
+    let base = base.ok_or("no repetitions")?;
+    let p = p50(prefill.clone());
     println!(
-        "prefill: {} tokens in {:.3} s = {:.0} tokens/s",
+        "prefill: {} tokens p50 {:.3} s over {reps} = {:.0} tokens/s (the first {:.3} s)",
         pre_toks.len(),
-        prefill,
-        pre_toks.len() as f64 / prefill
+        p,
+        pre_toks.len() as f64 / p,
+        prefill[0]
     );
 
     let t = Instant::now();

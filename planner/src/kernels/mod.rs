@@ -25,6 +25,7 @@
 //! q[i, c]) + Σ_{i∈b} q[i, c] · u2 − 128 · Σ_{i∈b} q[i, c]) + mn[b, c] · Σ_{i∈b} x[r, i]`:
 //! both bytes' sums start at `−128 · Σ q`, and the first's move up a byte.
 
+pub mod attention;
 #[cfg(all(target_arch = "x86_64", not(sayzen_no_simd)))]
 mod avx512;
 /// Other targets: no vector kernels ([`Kernel::detect`] gives f32).

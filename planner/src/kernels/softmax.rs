@@ -74,21 +74,25 @@ pub fn masked_softmax(x: &mut [f32], mask: &[f32], t: usize, simd: bool) {
     let simd = simd && super::has_avx512f();
     let rows = mask.len() / t.max(1);
     for (r, row) in x.chunks_exact_mut(t.max(1)).enumerate() {
-        let m = &mask[(r % rows.max(1)) * t..][..t];
-        for (v, k) in row.iter_mut().zip(m) {
-            *v += k;
-        }
-        let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        // SAFETY: the CPU has AVX-512F (checked above).
-        let sum = if simd {
-            unsafe { simd::exp_sum_avx512(row, max) }
-        } else {
-            exp_sum(row, max)
-        };
-        let inv = 1.0 / sum;
-        for v in row.iter_mut() {
-            *v *= inv;
-        }
+        softmax_row(row, &mask[(r % rows.max(1)) * t..][..t], simd);
+    }
+}
+
+/// One row of [`masked_softmax`]; `simd` only where the CPU has AVX-512F.
+pub(super) fn softmax_row(row: &mut [f32], mask: &[f32], simd: bool) {
+    for (v, k) in row.iter_mut().zip(mask) {
+        *v += k;
+    }
+    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    // SAFETY: the caller checked that the CPU has AVX-512F.
+    let sum = if simd {
+        unsafe { simd::exp_sum_avx512(row, max) }
+    } else {
+        exp_sum(row, max)
+    };
+    let inv = 1.0 / sum;
+    for v in row.iter_mut() {
+        *v *= inv;
     }
 }
 

@@ -208,3 +208,88 @@ fn unfit_shapes_and_short_data_are_refused() {
         vec![0.0; 16]
     );
 }
+
+/// The attention in f64 with every key (masked ones given nothing): what
+/// [`attention::attend`] must come near.
+fn attention_reference(h: &attention::Heads) -> Vec<f32> {
+    let (m, t, hd) = (h.m, h.t0 + h.m, h.hd);
+    let key = |s: &[f32], n: &[f32], g: usize, j: usize| -> Vec<f32> {
+        match j < h.t0 {
+            true => s[(g * h.t0 + j) * hd..][..hd].to_vec(),
+            false => n[(g * m + j - h.t0) * hd..][..hd].to_vec(),
+        }
+    };
+    let width = h.n_kv * h.rep * hd;
+    let mut out = vec![0f32; m * width];
+    for g in 0..h.n_kv {
+        for row in 0..h.rep * m {
+            let (j, r) = (row / m, row % m);
+            let q = &h.q[(g * h.rep * m + row) * hd..][..hd];
+            let s: Vec<f64> = (0..t)
+                .map(|c| {
+                    let k = key(h.k_cache, h.k_new, g, c);
+                    let dot: f64 = q.iter().zip(&k).map(|(a, b)| *a as f64 * *b as f64).sum();
+                    dot + h.mask[r * t + c] as f64
+                })
+                .collect();
+            let max = s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let e: Vec<f64> = s.iter().map(|v| (v - max).exp()).collect();
+            let sum: f64 = e.iter().sum();
+            for d in 0..hd {
+                let y: f64 = (0..t)
+                    .map(|c| e[c] / sum * key(h.v_cache, h.v_new, g, c)[d] as f64)
+                    .sum();
+                out[r * width + (g * h.rep + j) * hd + d] = y as f32;
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_attention_skips_masked_chunks_and_the_vector_code_matches_the_plain_bit_for_bit() {
+    let (n_kv, rep, hd) = (3, 3, 64);
+    // A causal prefill (no cache), a causal extension of a cache, and a tree after a
+    // cache (each node sees the cache, its parent's line and itself).
+    for (t0, m, tree) in [(0, 45, false), (37, 21, false), (40, 50, true)] {
+        let t = t0 + m;
+        let mut mask = vec![0f32; m * t];
+        for i in 0..m {
+            for j in 0..m {
+                let parent_line = match tree {
+                    true => j <= i && (i - j) % 7 == 0,
+                    false => j <= i,
+                };
+                if !parent_line {
+                    mask[i * t + t0 + j] = f32::NEG_INFINITY;
+                }
+            }
+        }
+        let q = values(n_kv * rep * m * hd, 1);
+        let (kc, vc) = (values(n_kv * t0 * hd, 2), values(n_kv * t0 * hd, 3));
+        let (kn, vn) = (values(n_kv * m * hd, 4), values(n_kv * m * hd, 5));
+        let h = attention::Heads {
+            q: &q,
+            k_cache: &kc,
+            v_cache: &vc,
+            k_new: &kn,
+            v_new: &vn,
+            mask: &mask,
+            m,
+            t0,
+            n_kv,
+            rep,
+            hd,
+        };
+        let plain = attention::attend(&h, false);
+        let want = attention_reference(&h);
+        assert!(
+            rel(&plain, &want) < 1e-5,
+            "{t0} {m}: {}",
+            rel(&plain, &want)
+        );
+        if avx512::available() {
+            assert_eq!(plain, attention::attend(&h, true), "{t0} {m}");
+        }
+    }
+}

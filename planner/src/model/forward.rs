@@ -179,30 +179,35 @@ impl Weights {
                 v[at_g..at_g + hd].copy_from_slice(&row[nq + nkv + g * hd..][..hd]);
             }
         }
-        let dev = Device::Cpu;
-        let q = Tensor::from_vec(q, (1, self.n_kv, rep * m, hd), &dev)?;
-        let k = Tensor::from_vec(k, (1, self.n_kv, m, hd), &dev)?;
-        let v = Tensor::from_vec(v, (1, self.n_kv, m, hd), &dev)?;
-        let (k_all, v_all) = match (at.cache.k.get(i), at.cache.v.get(i)) {
-            (Some(kc), Some(vc)) => (Tensor::cat(&[kc, &k], 2)?, Tensor::cat(&[vc, &v], 2)?),
-            _ => (k.clone(), v.clone()),
-        };
-        ks.push(k);
-        vs.push(v);
-        let att = q.matmul(&k_all.t()?)?;
-        let t = att.dim(3)?;
-        let mut p = att.flatten_all()?.to_vec1::<f32>()?;
         let mask = at.flat_mask.as_deref().unwrap_or_default();
-        kernels::softmax::masked_softmax(&mut p, mask, t, self.kernel == Kernel::Vnni);
-        let p = Tensor::from_vec(p, (1, self.n_kv, rep * m, t), &dev)?;
-        let y = p.matmul(&v_all)?.flatten_all()?.to_vec1::<f32>()?;
-        // (n_head, m, hd) to (m, n_head · hd).
-        let mut out = vec![0f32; m * nq];
-        for h in 0..self.n_head {
-            for r in 0..m {
-                out[r * nq + h * hd..][..hd].copy_from_slice(&y[(h * m + r) * hd..][..hd]);
-            }
-        }
+        let empty = Tensor::zeros((1, self.n_kv, 0, hd), candle_core::DType::F32, &Device::Cpu)?;
+        let (kc, vc) = match (at.cache.k.get(i), at.cache.v.get(i)) {
+            (Some(kc), Some(vc)) => (kc, vc),
+            _ => (&empty, &empty),
+        };
+        let out = with_f32(kc, |k_cache| {
+            with_f32(vc, |v_cache| {
+                kernels::attention::attend(
+                    &kernels::attention::Heads {
+                        q: &q,
+                        k_cache,
+                        v_cache,
+                        k_new: &k,
+                        v_new: &v,
+                        mask,
+                        m,
+                        t0: at.cache.len,
+                        n_kv: self.n_kv,
+                        rep,
+                        hd,
+                    },
+                    self.kernel == Kernel::Vnni,
+                )
+            })
+        })??;
+        let dev = Device::Cpu;
+        ks.push(Tensor::from_vec(k, (1, self.n_kv, m, hd), &dev)?);
+        vs.push(Tensor::from_vec(v, (1, self.n_kv, m, hd), &dev)?);
         Ok(out)
     }
 
@@ -282,6 +287,19 @@ fn rope_row(x: &[f32], cos: &[f32], sin: &[f32], neox: bool, out: &mut [f32]) {
         out[i1] = a * c - b * s;
         out[i2] = a * s + b * c;
     }
+}
+
+/// `f` on a contiguous CPU tensor's f32 values where they lie (the cache's keys and
+/// values, read without a copy).
+fn with_f32<T>(t: &Tensor, f: impl FnOnce(&[f32]) -> T) -> candle_core::Result<T> {
+    let (storage, layout) = t.storage_and_layout();
+    let candle_core::Storage::Cpu(cpu) = &*storage else {
+        candle_core::bail!("the cache is not on the CPU");
+    };
+    let Some((a, b)) = layout.contiguous_offsets() else {
+        candle_core::bail!("the cache is not contiguous");
+    };
+    Ok(f(&cpu.as_slice::<f32>()?[a..b]))
 }
 
 /// What every layer's attention of one forward shares.
