@@ -11,7 +11,7 @@
 //! chunk's weights are exactly 0 and a sum that starts at +0 is not changed by adding
 //! them.
 
-use super::softmax::softmax_row;
+use super::softmax::{exp, lanes_sum, LANES};
 
 /// Keys per chunk (one vector of f32 lanes).
 pub const CHUNK: usize = 16;
@@ -86,7 +86,7 @@ pub fn attend(h: &Heads, simd: bool) -> Vec<f32> {
     let mut out = vec![0f32; h.m * h.n_kv * h.rep * hd];
     let at = Out(out.as_mut_ptr());
     let run = |part: usize, of: usize| {
-        let mut s = vec![0f32; ROWS * t];
+        let mut s = vec![0f32; ROWS * t.div_ceil(CHUNK) * CHUNK];
         for &(g, r0) in tiles.iter().skip(part).step_by(of) {
             // SAFETY: each tile writes only its own rows' heads (see `tile`).
             unsafe { tile(h, (g, r0), &kt, &live, &mut s, at, simd) };
@@ -110,7 +110,7 @@ unsafe impl Send for Out {}
 unsafe impl Sync for Out {}
 
 /// One tile: query rows `r0..` of head `g` (at most [`ROWS`]), through its own score
-/// buffer `s` (`ROWS · t`).
+/// buffer `s` (`ROWS` rows of `chunks · CHUNK`, only the live chunks written).
 ///
 /// # Safety
 /// `out` is valid for `m · n_kv · rep · hd` writes and no other tile writes these rows'
@@ -127,55 +127,33 @@ unsafe fn tile(
     let (t, hd, m) = (h.t(), h.hd, h.m);
     let n = (h.rep * m - r0).min(ROWS);
     let chunks = t.div_ceil(CHUNK);
+    let tp = chunks * CHUNK;
     let tile_live: Vec<usize> = (0..chunks)
         .filter(|&c| (r0..r0 + n).any(|r| live[(r % m) * chunks + c]))
         .collect();
-    let q = |i: usize| &h.q[(g * h.rep * m + r0 + i) * hd..][..hd];
-    let s = &mut s[..n * t];
-    s.fill(0.0);
-    for &c in &tile_live {
-        let keys = c * CHUNK..(c * CHUNK + CHUNK).min(t);
-        let kt_g = &kt[g * hd * chunks * CHUNK..];
-        if simd && n == ROWS {
-            simd::scores4(
-                [q(0), q(1), q(2), q(3)],
-                kt_g,
-                chunks * CHUNK,
-                c,
-                keys.len(),
-                s,
-                t,
-            );
-        } else {
-            for i in 0..n {
-                for j in keys.clone() {
-                    let mut acc = 0f32;
-                    for (d, &x) in q(i).iter().enumerate() {
-                        acc = x.mul_add(kt_g[d * chunks * CHUNK + j], acc);
-                    }
-                    s[i * t + j] = acc;
-                }
-            }
+    let q: Vec<&[f32]> = (0..n)
+        .map(|i| &h.q[(g * h.rep * m + r0 + i) * hd..][..hd])
+        .collect();
+    let kt_g = &kt[g * hd * tp..][..hd * tp];
+    // The tile's output rows (on the stack for heads up to 64 wide).
+    let (mut small, mut big) = ([0f32; ROWS * 64], Vec::new());
+    let acc = match n * hd <= small.len() {
+        true => &mut small[..n * hd],
+        false => {
+            big.resize(n * hd, 0f32);
+            &mut big[..]
         }
-    }
-    for (i, row) in s.chunks_exact_mut(t).enumerate() {
-        softmax_row(row, &h.mask[((r0 + i) % m) * t..][..t], simd);
-    }
-    let mut acc = vec![0f32; n * hd];
-    if simd && n == ROWS {
-        simd::weighted4(h, g, &tile_live, s, &mut acc);
+    };
+    if simd {
+        let at = (g, r0);
+        match n {
+            4 => simd::tile::<4>(h, at, &q, kt_g, &tile_live, s, acc),
+            3 => simd::tile::<3>(h, at, &q, kt_g, &tile_live, s, acc),
+            2 => simd::tile::<2>(h, at, &q, kt_g, &tile_live, s, acc),
+            _ => simd::tile::<1>(h, at, &q, kt_g, &tile_live, s, acc),
+        }
     } else {
-        for &c in &tile_live {
-            for j in c * CHUNK..(c * CHUNK + CHUNK).min(t) {
-                let v = h.row(h.v_cache, h.v_new, g, j);
-                for i in 0..n {
-                    let p = s[i * t + j];
-                    for (a, &x) in acc[i * hd..(i + 1) * hd].iter_mut().zip(v) {
-                        *a = p.mul_add(x, *a);
-                    }
-                }
-            }
-        }
+        plain_tile(h, (g, r0), &q, kt_g, &tile_live, s, acc);
     }
     let width = h.n_kv * h.rep * hd;
     for i in 0..n {
@@ -187,71 +165,131 @@ unsafe fn tile(
     }
 }
 
+/// [`tile`]'s work in plain Rust, the vector code's operations in its order: each live
+/// chunk's scores (a fused multiply-add per dimension), plus the mask (−∞ past `t`);
+/// the largest; `e^(s − max)` summed in 16 lanes over the live chunks, the lanes summed
+/// as [`lanes_sum`]; the weights times the values over the live chunks' keys.
+fn plain_tile(
+    h: &Heads,
+    (g, r0): (usize, usize),
+    q: &[&[f32]],
+    kt: &[f32],
+    live: &[usize],
+    s: &mut [f32],
+    acc: &mut [f32],
+) {
+    let (t, hd, m) = (h.t(), h.hd, h.m);
+    let tp = t.div_ceil(CHUNK) * CHUNK;
+    for (i, q) in q.iter().enumerate() {
+        let row = &mut s[i * tp..(i + 1) * tp];
+        let mask = &h.mask[((r0 + i) % m) * t..][..t];
+        for &c in live {
+            for j in c * CHUNK..(c + 1) * CHUNK {
+                let mut a = 0f32;
+                for (d, &x) in q.iter().enumerate() {
+                    a = x.mul_add(kt[d * tp + j], a);
+                }
+                row[j] = a + mask.get(j).copied().unwrap_or(f32::NEG_INFINITY);
+            }
+        }
+        let max = live
+            .iter()
+            .flat_map(|&c| &row[c * CHUNK..(c + 1) * CHUNK])
+            .fold(f32::NEG_INFINITY, |a, &b| a.max(b));
+        let mut lanes = [0f32; LANES];
+        for &c in live {
+            for (l, v) in row[c * CHUNK..(c + 1) * CHUNK].iter_mut().enumerate() {
+                *v = exp(*v - max);
+                lanes[l] += *v;
+            }
+        }
+        let inv = 1.0 / lanes_sum(lanes);
+        let out = &mut acc[i * hd..(i + 1) * hd];
+        for &c in live {
+            for j in c * CHUNK..((c + 1) * CHUNK).min(t) {
+                let p = row[j] * inv;
+                for (a, &x) in out.iter_mut().zip(h.row(h.v_cache, h.v_new, g, j)) {
+                    *a = p.mul_add(x, *a);
+                }
+            }
+        }
+    }
+}
+
 #[cfg(all(target_arch = "x86_64", not(sayzen_no_simd)))]
 mod simd {
     use std::arch::x86_64::*;
 
+    use super::super::softmax::{lanes_sum, simd::exp16, LANES};
     use super::{Heads, CHUNK};
 
-    /// Four rows' scores against chunk `c` of the transposed keys `kt` (row stride `tp`),
-    /// the first `len` of its keys written to `s` (row stride `t`); `hd` 64.
+    /// [`super::plain_tile`] with AVX-512 for `R` rows and `hd` 64 (`acc` `R · 64`).
     ///
     /// # Safety
-    /// The CPU must have AVX-512F.
+    /// The CPU must have AVX-512F; `h.hd` is 64, `q` has `R` rows.
+    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn scores4(
-        q: [&[f32]; 4],
-        kt: &[f32],
-        tp: usize,
-        c: usize,
-        len: usize,
-        s: &mut [f32],
-        t: usize,
-    ) {
-        let mut acc = [_mm512_setzero_ps(); 4];
-        for d in 0..64 {
-            let k = _mm512_loadu_ps(kt[d * tp + c * CHUNK..][..CHUNK].as_ptr());
-            for (a, q) in acc.iter_mut().zip(q) {
-                *a = _mm512_fmadd_ps(_mm512_set1_ps(q[d]), k, *a);
-            }
-        }
-        let keep = ((1u32 << len) - 1) as u16;
-        for (i, a) in acc.iter().enumerate() {
-            let dst = &mut s[i * t + c * CHUNK..][..len];
-            _mm512_mask_storeu_ps(dst.as_mut_ptr(), keep, *a);
-        }
-    }
-
-    /// `acc` (`4 · 64`) = the four rows' weights `s` (row stride `t`) times head `g`'s
-    /// values, over the keys of the chunks `live`, in order.
-    ///
-    /// # Safety
-    /// The CPU must have AVX-512F; `h.hd` is 64.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn weighted4(
+    pub(super) unsafe fn tile<const R: usize>(
         h: &Heads,
-        g: usize,
+        (g, r0): (usize, usize),
+        q: &[&[f32]],
+        kt: &[f32],
         live: &[usize],
-        s: &[f32],
+        s: &mut [f32],
         acc: &mut [f32],
     ) {
-        let t = h.t();
-        let mut a = [[_mm512_setzero_ps(); 4]; 4];
+        let (t, m) = (h.t(), h.m);
+        let tp = t.div_ceil(CHUNK) * CHUNK;
+        let ninf = _mm512_set1_ps(f32::NEG_INFINITY);
+        let mut max = [ninf; R];
+        let masks: [&[f32]; R] = std::array::from_fn(|i| &h.mask[((r0 + i) % m) * t..][..t]);
         for &c in live {
-            for j in c * CHUNK..(c * CHUNK + CHUNK).min(t) {
+            let mut a = [_mm512_setzero_ps(); R];
+            for d in 0..64 {
+                let k = _mm512_loadu_ps(kt[d * tp + c * CHUNK..][..CHUNK].as_ptr());
+                for (a, q) in a.iter_mut().zip(q) {
+                    *a = _mm512_fmadd_ps(_mm512_set1_ps(*q.get_unchecked(d)), k, *a);
+                }
+            }
+            let len = (t - c * CHUNK).min(CHUNK);
+            let keep = ((1u32 << len) - 1) as u16;
+            for i in 0..R {
+                let mk = _mm512_mask_loadu_ps(ninf, keep, masks[i][c * CHUNK..].as_ptr());
+                let v = _mm512_add_ps(a[i], mk);
+                max[i] = _mm512_max_ps(max[i], v);
+                _mm512_storeu_ps(s[i * tp + c * CHUNK..][..CHUNK].as_mut_ptr(), v);
+            }
+        }
+        let mut inv = [_mm512_setzero_ps(); R];
+        for i in 0..R {
+            let mx = _mm512_set1_ps(_mm512_reduce_max_ps(max[i]));
+            let mut sum = _mm512_setzero_ps();
+            for &c in live {
+                let p = s[i * tp + c * CHUNK..][..CHUNK].as_mut_ptr();
+                let e = exp16(_mm512_sub_ps(_mm512_loadu_ps(p), mx));
+                _mm512_storeu_ps(p, e);
+                sum = _mm512_add_ps(sum, e);
+            }
+            let mut l = [0f32; LANES];
+            _mm512_storeu_ps(l.as_mut_ptr(), sum);
+            inv[i] = _mm512_set1_ps(1.0 / lanes_sum(l));
+        }
+        let mut o = [[_mm512_setzero_ps(); 4]; R];
+        for &c in live {
+            for j in c * CHUNK..((c + 1) * CHUNK).min(t) {
                 let v = &h.row(h.v_cache, h.v_new, g, j)[..64];
                 let vs = [0, 16, 32, 48].map(|o| _mm512_loadu_ps(v[o..].as_ptr()));
-                for (i, ai) in a.iter_mut().enumerate() {
-                    let p = _mm512_set1_ps(s[i * t + j]);
-                    for (al, v) in ai.iter_mut().zip(&vs) {
-                        *al = _mm512_fmadd_ps(p, *v, *al);
+                for (i, oi) in o.iter_mut().enumerate() {
+                    let p = _mm512_mul_ps(_mm512_set1_ps(*s.get_unchecked(i * tp + j)), inv[i]);
+                    for (ol, v) in oi.iter_mut().zip(&vs) {
+                        *ol = _mm512_fmadd_ps(p, *v, *ol);
                     }
                 }
             }
         }
-        for (i, ai) in a.iter().enumerate() {
-            for (l, al) in ai.iter().enumerate() {
-                _mm512_storeu_ps(acc[i * 64 + l * 16..][..16].as_mut_ptr(), *al);
+        for (i, oi) in o.iter().enumerate() {
+            for (l, ol) in oi.iter().enumerate() {
+                _mm512_storeu_ps(acc[i * 64 + l * 16..][..16].as_mut_ptr(), *ol);
             }
         }
     }
@@ -260,22 +298,14 @@ mod simd {
 /// Other targets: never reached (`simd` is false there).
 #[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
 mod simd {
-    pub(super) unsafe fn scores4(
-        _: [&[f32]; 4],
-        _: &[f32],
-        _: usize,
-        _: usize,
-        _: usize,
-        _: &mut [f32],
-        _: usize,
-    ) {
-        unreachable!("no vector attention on this target")
-    }
-    pub(super) unsafe fn weighted4(
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn tile<const R: usize>(
         _: &super::Heads,
-        _: usize,
-        _: &[usize],
+        _: (usize, usize),
+        _: &[&[f32]],
         _: &[f32],
+        _: &[usize],
+        _: &mut [f32],
         _: &mut [f32],
     ) {
         unreachable!("no vector attention on this target")

@@ -251,7 +251,7 @@ fn the_attention_skips_masked_chunks_and_the_vector_code_matches_the_plain_bit_f
     let (n_kv, rep, hd) = (3, 3, 64);
     // A causal prefill (no cache), a causal extension of a cache, and a tree after a
     // cache (each node sees the cache, its parent's line and itself).
-    for (t0, m, tree) in [(0, 45, false), (37, 21, false), (40, 50, true)] {
+    for (t0, m, tree) in [(0, 43, false), (37, 21, false), (40, 50, true)] {
         let t = t0 + m;
         let mut mask = vec![0f32; m * t];
         for i in 0..m {
