@@ -206,8 +206,9 @@ fn plain_tile(
         let inv = 1.0 / lanes_sum(lanes);
         let out = &mut acc[i * hd..(i + 1) * hd];
         for &c in live {
-            for j in c * CHUNK..((c + 1) * CHUNK).min(t) {
-                let p = row[j] * inv;
+            let keys = c * CHUNK..((c + 1) * CHUNK).min(t);
+            for (j, &w) in keys.clone().zip(&row[keys]) {
+                let p = w * inv;
                 for (a, &x) in out.iter_mut().zip(h.row(h.v_cache, h.v_new, g, j)) {
                     *a = p.mul_add(x, *a);
                 }
