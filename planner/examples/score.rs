@@ -72,6 +72,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pre_toks.len() as f64 / p,
         prefill[0]
     );
+    // SCORE_PREFILL_ONLY: no more (to profile the prefill).
+    if std::env::var_os("SCORE_PREFILL_ONLY").is_some() {
+        return Ok(());
+    }
 
     let t = Instant::now();
     for _ in 0..5 {

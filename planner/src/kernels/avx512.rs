@@ -162,14 +162,13 @@ unsafe fn tile<const R: usize, const V: usize>(t: &Tile) {
     let kb = k / BLOCK;
     let mut o = [[_mm512_setzero_ps(); V]; R];
     for b in 0..kb {
-        // The block's products with both bytes of the activations, summed apart from
-        // their start, then joined.
+        // The block's products with both bytes of the activations, summed apart (the
+        // second's from both offsets), then joined.
         let mut hi = [[_mm512_setzero_si512(); V]; R];
         let mut lo = [[_mm512_setzero_si512(); V]; R];
         for v in 0..V {
-            let start = _mm512_loadu_si512(t.start.add(b * n + v * PANEL) as *const __m512i);
-            for r in 0..R {
-                (hi[r][v], lo[r][v]) = (start, start);
+            for l in lo.iter_mut() {
+                l[v] = _mm512_loadu_si512(t.start.add(b * n + v * PANEL) as *const __m512i);
             }
         }
         for s in b * BLOCK / 4..(b + 1) * BLOCK / 4 {

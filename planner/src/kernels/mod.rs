@@ -23,7 +23,8 @@
 //! stored as unsigned bytes `u = a + 128`, what `vpdpbusd` multiplies),
 //! `(x · W)[r, c] = Σ_b d[b, c] · s[r, b] · (256 · (Σ_{i∈b} q[i, c] · u1 − 128 · Σ_{i∈b}
 //! q[i, c]) + Σ_{i∈b} q[i, c] · u2 − 128 · Σ_{i∈b} q[i, c]) + mn[b, c] · Σ_{i∈b} x[r, i]`:
-//! both bytes' sums start at `−128 · Σ q`, and the first's move up a byte.
+//! both bytes' offsets, `−128 · Σ q` each, the first's a byte up, are where the
+//! second's sum starts (`−257 · 128 · Σ q`), and the first's starts at 0.
 
 pub mod attention;
 #[cfg(all(target_arch = "x86_64", not(sayzen_no_simd)))]
@@ -125,8 +126,9 @@ pub struct QMatrix {
     d: Vec<f32>,
     /// `(k / BLOCK, n)`: each column's minimum in each block; empty when every one is 0.
     mn: Vec<f32>,
-    /// `(k / BLOCK, n)`: −[`OFFSET`] · the block's sum of the column's integers, where
-    /// both bytes' integer sums start.
+    /// `(k / BLOCK, n)`: −257 · [`OFFSET`] · the block's sum of the column's integers:
+    /// where the second byte's integer sum starts, so that the first's starts at 0 (both
+    /// bytes' offsets, the first's a byte up).
     start: Vec<i32>,
 }
 
@@ -205,7 +207,7 @@ impl QMatrix {
         }
         let at = b * self.n + c;
         self.d[at] = d;
-        self.start[at] = -OFFSET * sum;
+        self.start[at] = -257 * OFFSET * sum;
         if let Some(m) = self.mn.get_mut(at) {
             *m = mn;
         }

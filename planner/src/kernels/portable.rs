@@ -17,7 +17,7 @@ pub(super) fn matmul(a: &QActs, w: &QMatrix, out: &mut [f32]) {
                         .sum()
                 };
                 let start = w.start[b * n + c];
-                let acc = ((start + dot(u1)) << 8) + start + dot(u2);
+                let acc = (dot(u1) << 8) + start + dot(u2);
                 // Fused as the vector kernel's are, so the two round alike.
                 o = (acc as f32 * w.d[b * n + c]).mul_add(a.scale[r * kb + b], o);
                 if let Some(mn) = w.mn.get(b * n + c) {
