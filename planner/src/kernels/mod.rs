@@ -247,21 +247,21 @@ impl QActs {
     pub fn new(x: &[f32], m: usize, k: usize, simd: bool) -> QActs {
         debug_assert!(k.is_multiple_of(BLOCK) && x.len() == m * k);
         let kb = k / BLOCK;
-        let (mut u1, mut u2) = (vec![0u8; m * k], vec![0u8; m * k]);
-        let mut scale = vec![0f32; m * kb];
+        // Filled a block at a time (not zeroed first).
+        let (mut u1, mut u2) = (Vec::with_capacity(m * k), Vec::with_capacity(m * k));
+        let mut scale = Vec::with_capacity(m * kb);
         let simd = simd && avx512::available();
-        for (i, ((xs, a), b)) in x
-            .chunks_exact(BLOCK)
-            .zip(u1.chunks_exact_mut(BLOCK))
-            .zip(u2.chunks_exact_mut(BLOCK))
-            .enumerate()
-        {
-            scale[i] = if simd {
+        for xs in x.chunks_exact(BLOCK) {
+            let (mut a, mut b) = ([0u8; BLOCK], [0u8; BLOCK]);
+            let s = if simd {
                 // SAFETY: the CPU has AVX-512F (checked above); the blocks are BLOCK long.
-                unsafe { avx512::split_block(xs, a, b) }
+                unsafe { avx512::split_block(xs, &mut a, &mut b) }
             } else {
-                split_block(xs, a, b)
-            } / 256.0;
+                split_block(xs, &mut a, &mut b)
+            };
+            scale.push(s / 256.0);
+            u1.extend_from_slice(&a);
+            u2.extend_from_slice(&b);
         }
         let sum = x.chunks_exact(BLOCK).map(|b| b.iter().sum()).collect();
         QActs {

@@ -71,7 +71,8 @@ mod simd {
             let e = exp16(neg_abs);
             let den = _mm512_add_ps(one, e);
             let pos = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(gv, _mm512_setzero_ps());
-            let s = _mm512_mask_blend_ps(pos, _mm512_div_ps(e, den), _mm512_div_ps(one, den));
+            // One division: the numerator chosen first (`1` where g ≥ 0, else `e`).
+            let s = _mm512_div_ps(_mm512_mask_blend_ps(pos, e, one), den);
             let y = _mm512_mul_ps(_mm512_mul_ps(gv, s), _mm512_loadu_ps(u.as_ptr().add(i)));
             _mm512_storeu_ps(o.as_mut_ptr().add(i), y);
         }
