@@ -168,7 +168,8 @@ unsafe fn tile(
 /// [`tile`]'s work in plain Rust, the vector code's operations in its order: each live
 /// chunk's scores (a fused multiply-add per dimension), plus the mask (−∞ past `t`);
 /// the largest; `e^(s − max)` summed in 16 lanes over the live chunks, the lanes summed
-/// as [`lanes_sum`]; the weights times the values over the live chunks' keys.
+/// as [`lanes_sum`]; those exponentials times the values over the live chunks' keys,
+/// divided by their sum at the end.
 fn plain_tile(
     h: &Heads,
     (g, r0): (usize, usize),
@@ -208,11 +209,13 @@ fn plain_tile(
         for &c in live {
             let keys = c * CHUNK..((c + 1) * CHUNK).min(t);
             for (j, &w) in keys.clone().zip(&row[keys]) {
-                let p = w * inv;
                 for (a, &x) in out.iter_mut().zip(h.row(h.v_cache, h.v_new, g, j)) {
-                    *a = p.mul_add(x, *a);
+                    *a = w.mul_add(x, *a);
                 }
             }
+        }
+        for a in out.iter_mut() {
+            *a *= inv;
         }
     }
 }
@@ -244,21 +247,30 @@ mod simd {
         let ninf = _mm512_set1_ps(f32::NEG_INFINITY);
         let mut max = [ninf; R];
         let masks: [&[f32]; R] = std::array::from_fn(|i| &h.mask[((r0 + i) % m) * t..][..t]);
-        for &c in live {
-            let mut a = [_mm512_setzero_ps(); R];
+        // Two chunks at a time where there are two: two key loads serve each row's
+        // broadcast.
+        for pair in live.chunks(2) {
+            let (c0, c1) = (pair[0], pair[pair.len() - 1]);
+            let mut a = [[_mm512_setzero_ps(); 2]; R];
             for d in 0..64 {
-                let k = _mm512_loadu_ps(kt[d * tp + c * CHUNK..][..CHUNK].as_ptr());
+                let row = &kt[d * tp..][..tp];
+                let k0 = _mm512_loadu_ps(row[c0 * CHUNK..][..CHUNK].as_ptr());
+                let k1 = _mm512_loadu_ps(row[c1 * CHUNK..][..CHUNK].as_ptr());
                 for (a, q) in a.iter_mut().zip(q) {
-                    *a = _mm512_fmadd_ps(_mm512_set1_ps(*q.get_unchecked(d)), k, *a);
+                    let x = _mm512_set1_ps(*q.get_unchecked(d));
+                    a[0] = _mm512_fmadd_ps(x, k0, a[0]);
+                    a[1] = _mm512_fmadd_ps(x, k1, a[1]);
                 }
             }
-            let len = (t - c * CHUNK).min(CHUNK);
-            let keep = ((1u32 << len) - 1) as u16;
-            for i in 0..R {
-                let mk = _mm512_mask_loadu_ps(ninf, keep, masks[i][c * CHUNK..].as_ptr());
-                let v = _mm512_add_ps(a[i], mk);
-                max[i] = _mm512_max_ps(max[i], v);
-                _mm512_storeu_ps(s[i * tp + c * CHUNK..][..CHUNK].as_mut_ptr(), v);
+            for (n, &c) in pair.iter().enumerate() {
+                let len = (t - c * CHUNK).min(CHUNK);
+                let keep = ((1u32 << len) - 1) as u16;
+                for i in 0..R {
+                    let mk = _mm512_mask_loadu_ps(ninf, keep, masks[i][c * CHUNK..].as_ptr());
+                    let v = _mm512_add_ps(a[i][n], mk);
+                    max[i] = _mm512_max_ps(max[i], v);
+                    _mm512_storeu_ps(s[i * tp + c * CHUNK..][..CHUNK].as_mut_ptr(), v);
+                }
             }
         }
         let mut inv = [_mm512_setzero_ps(); R];
@@ -281,7 +293,7 @@ mod simd {
                 let v = &h.row(h.v_cache, h.v_new, g, j)[..64];
                 let vs = [0, 16, 32, 48].map(|o| _mm512_loadu_ps(v[o..].as_ptr()));
                 for (i, oi) in o.iter_mut().enumerate() {
-                    let p = _mm512_mul_ps(_mm512_set1_ps(*s.get_unchecked(i * tp + j)), inv[i]);
+                    let p = _mm512_set1_ps(*s.get_unchecked(i * tp + j));
                     for (ol, v) in oi.iter_mut().zip(&vs) {
                         *ol = _mm512_fmadd_ps(p, *v, *ol);
                     }
@@ -290,7 +302,8 @@ mod simd {
         }
         for (i, oi) in o.iter().enumerate() {
             for (l, ol) in oi.iter().enumerate() {
-                _mm512_storeu_ps(acc[i * 64 + l * 16..][..16].as_mut_ptr(), *ol);
+                let y = _mm512_mul_ps(*ol, inv[i]);
+                _mm512_storeu_ps(acc[i * 64 + l * 16..][..16].as_mut_ptr(), y);
             }
         }
     }
