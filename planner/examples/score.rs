@@ -220,6 +220,19 @@ fn compare_kernels(
         if re == ra { "the same" } else { "DIFFERENT" },
         if re.first() == ra.first() { "the same" } else { "DIFFERENT" }
     );
+    // Where the orders part: the two candidates and their log-probs by both kernels.
+    if let Some(at) = (0..re.len()).find(|&i| re[i] != ra[i]) {
+        let (a, b) = (re[at], ra[at]);
+        println!(
+            "  first difference at rank {}: f32 {:.5} vs {:.5}, {} {:.5} vs {:.5}",
+            at + 1,
+            exact[a].logprob,
+            exact[b].logprob,
+            fast.name(),
+            approx[a].logprob,
+            approx[b].logprob
+        );
+    }
     Ok(())
 }
 

@@ -168,8 +168,8 @@ unsafe fn tile(
 /// [`tile`]'s work in plain Rust, the vector code's operations in its order: each live
 /// chunk's scores (a fused multiply-add per dimension), plus the mask (−∞ past `t`);
 /// the largest; `e^(s − max)` summed in 16 lanes over the live chunks, the lanes summed
-/// as [`lanes_sum`]; those exponentials times the values over the live chunks' keys,
-/// divided by their sum at the end.
+/// as [`lanes_sum`]; the weights (each exponential over the sum) times the values over
+/// the live chunks' keys.
 fn plain_tile(
     h: &Heads,
     (g, r0): (usize, usize),
@@ -209,13 +209,11 @@ fn plain_tile(
         for &c in live {
             let keys = c * CHUNK..((c + 1) * CHUNK).min(t);
             for (j, &w) in keys.clone().zip(&row[keys]) {
+                let p = w * inv;
                 for (a, &x) in out.iter_mut().zip(h.row(h.v_cache, h.v_new, g, j)) {
-                    *a = w.mul_add(x, *a);
+                    *a = p.mul_add(x, *a);
                 }
             }
-        }
-        for a in out.iter_mut() {
-            *a *= inv;
         }
     }
 }
@@ -293,7 +291,7 @@ mod simd {
                 let v = &h.row(h.v_cache, h.v_new, g, j)[..64];
                 let vs = [0, 16, 32, 48].map(|o| _mm512_loadu_ps(v[o..].as_ptr()));
                 for (i, oi) in o.iter_mut().enumerate() {
-                    let p = _mm512_set1_ps(*s.get_unchecked(i * tp + j));
+                    let p = _mm512_mul_ps(_mm512_set1_ps(*s.get_unchecked(i * tp + j)), inv[i]);
                     for (ol, v) in oi.iter_mut().zip(&vs) {
                         *ol = _mm512_fmadd_ps(p, *v, *ol);
                     }
@@ -302,8 +300,7 @@ mod simd {
         }
         for (i, oi) in o.iter().enumerate() {
             for (l, ol) in oi.iter().enumerate() {
-                let y = _mm512_mul_ps(*ol, inv[i]);
-                _mm512_storeu_ps(acc[i * 64 + l * 16..][..16].as_mut_ptr(), y);
+                _mm512_storeu_ps(acc[i * 64 + l * 16..][..16].as_mut_ptr(), *ol);
             }
         }
     }
