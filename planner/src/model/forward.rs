@@ -1,7 +1,8 @@
 //! The forward: embeddings, the layers (attention with a tree mask over the cache, the
 //! gated feed-forward), the final norm. Two copies of the layer: candle's tensors with
-//! the f32 products, and plain vectors with the integer kernels' products and their own
-//! elementwise code ([`kernels::ops`]), which skips candle's per-op overhead.
+//! the f32 products, and plain vectors with the integer kernels' products, their own
+//! attention ([`kernels::attention`]) and elementwise code ([`kernels::ops`]), which skip
+//! candle's per-op overhead and copies.
 
 use candle_core::{Device, Tensor};
 
@@ -139,8 +140,8 @@ impl Weights {
 
     /// [`Weights::attention`] for the integer path, from and to plain vectors: the heads
     /// split out of `qkv` with their rotary embedding in one pass (no transposed copies),
-    /// candle's products against the cache, its softmax on a plain vector; `(m, n_head ·
-    /// head_dim)` row-major.
+    /// then [`kernels::attention::attend`] against the cache read where it lies; `(m,
+    /// n_head · head_dim)` row-major.
     fn attention_int(
         &self,
         qkv: &[f32],
@@ -231,7 +232,7 @@ impl Weights {
     }
 
     /// Layer `i` on plain vectors with the integer kernels' products `q` (and an
-    /// adapter's updates beside them); attention through candle.
+    /// adapter's updates beside them) and its own attention ([`kernels::attention`]).
     fn layer_int(
         &self,
         mut x: Vec<f32>,
