@@ -46,7 +46,12 @@ fn main() {
     println!("candle threads: {threads}");
     println!("| what | p50 ms | p99 ms |");
     println!("|---|---|---|");
-    for variant in [Variant::Film, Variant::Xattn, Variant::Onehot] {
+    for variant in [
+        Variant::Film,
+        Variant::Xattn,
+        Variant::Tokens,
+        Variant::Onehot,
+    ] {
         let (net, _) = fresh(&PolicyConfig::new(variant), 0).expect("net");
         let policy = SkillPolicy::new(net);
         let task = sayzen_sim::experts::Task::Pick("blue block".into());

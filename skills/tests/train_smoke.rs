@@ -70,7 +70,12 @@ fn a_few_steps_lower_the_loss_and_are_reproducible() {
 #[test]
 fn every_variant_builds_and_runs() {
     let data = dataset(2);
-    for v in [Variant::Film, Variant::Xattn, Variant::Onehot] {
+    for v in [
+        Variant::Film,
+        Variant::Xattn,
+        Variant::Tokens,
+        Variant::Onehot,
+    ] {
         let cfg = PolicyConfig::new(v);
         let (policy, params) = fresh(&cfg, 1).unwrap();
         assert!(params.count() > 10_000);

@@ -18,7 +18,7 @@ pub struct TrainArgs {
     /// pick, place or all.
     #[arg(long, default_value = "all")]
     skill: String,
-    /// film, xattn or onehot.
+    /// film, xattn, tokens or onehot.
     #[arg(long, default_value = "film")]
     variant: String,
     /// Seed of scenes, weights and batches.
@@ -186,7 +186,7 @@ impl TrainArgs {
         let skills = self.skills()?;
         let variant = Variant::parse(&self.variant).ok_or_else(|| {
             usage(format!(
-                "unknown variant `{}` (film, xattn or onehot)",
+                "unknown variant `{}` (film, xattn, tokens or onehot)",
                 self.variant
             ))
         })?;

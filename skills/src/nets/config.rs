@@ -15,15 +15,19 @@ pub enum Variant {
     Xattn,
     /// FiLM on a one-hot skill id: no language.
     Onehot,
+    /// Token concatenation: image-patch tokens and instruction tokens through a small
+    /// transformer.
+    Tokens,
 }
 
 impl Variant {
-    /// Parses `film`, `xattn`, `onehot`.
+    /// Parses `film`, `xattn`, `onehot`, `tokens`.
     pub fn parse(s: &str) -> Option<Variant> {
         match s {
             "film" => Some(Variant::Film),
             "xattn" => Some(Variant::Xattn),
             "onehot" => Some(Variant::Onehot),
+            "tokens" => Some(Variant::Tokens),
             _ => None,
         }
     }
@@ -34,6 +38,7 @@ impl Variant {
             Variant::Film => "film",
             Variant::Xattn => "xattn",
             Variant::Onehot => "onehot",
+            Variant::Tokens => "tokens",
         }
     }
 }

@@ -1,5 +1,6 @@
 //! The networks, one per file: the policy trunk and head ([`policy`]), its FiLM
-//! ([`film`]) and cross-attention ([`xattn`]) conditioning, shared layers ([`layers`]),
+//! ([`film`]), cross-attention ([`xattn`]) and token-concatenation ([`tokens`])
+//! conditioning, shared layers ([`layers`]),
 //! what a network is ([`config`], serialised next to its weights) and how it learns
 //! ([`loss`]).
 
@@ -8,6 +9,7 @@ pub mod film;
 pub mod layers;
 pub mod loss;
 pub mod policy;
+pub mod tokens;
 pub mod xattn;
 
 pub use config::{Head, PolicyConfig, Variant, SKILL_IDS, SOFTMAX_START};

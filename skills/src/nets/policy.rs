@@ -13,7 +13,9 @@
 //! Variants behind [`Variant`]: `film` (conditioning `c` = the 384-d instruction
 //! embedding); `xattn` (no FiLM: the embedding is the query of a 4-head attention over
 //! the 32×32 visual tokens, whose attended features and expected positions join the
-//! head's input with a 64-wide projection of the embedding); `onehot` (FiLM on a one-hot skill id instead of language: the
+//! head's input with a 64-wide projection of the embedding); `tokens` (no FiLM: image-patch
+//! tokens and instruction tokens through a small transformer, RT-2 / Gato style;
+//! [`super::tokens`]); `onehot` (FiLM on a one-hot skill id instead of language: the
 //! no-language baseline).
 //!
 //! Actions are discretised (256 bins per dimension, cross-entropy against a Gaussian-
@@ -27,6 +29,7 @@ use candle_nn::Linear;
 use super::config::{PolicyConfig, Variant, SOFTMAX_START};
 use super::film::Film;
 use super::layers::{conv, linear, pixel_grid, spatial_softmax};
+use super::tokens::TokenMixer;
 use super::xattn::CrossAttention;
 use crate::conv::Conv;
 use crate::features::{BINS, CHANNELS, PROPRIO};
@@ -44,8 +47,8 @@ pub struct ObjectEstimate {
 }
 
 /// How the instruction enters the network: FiLM after every conv block and the first
-/// hidden layer (`film`, `onehot`), or a cross-attention over the visual tokens
-/// (`xattn`).
+/// hidden layer (`film`, `onehot`), a cross-attention over the visual tokens (`xattn`),
+/// or a transformer over image and instruction tokens (`tokens`).
 enum Conditioning {
     /// One FiLM per conv block, and one on the first hidden layer.
     Film { convs: Vec<Film>, hidden: Film },
@@ -53,6 +56,8 @@ enum Conditioning {
     /// joins the head's input (without it the head cannot tell a pick from a place, or
     /// one zone from another: a zone has nothing in the image to attend to).
     CrossAttention(CrossAttention, Linear),
+    /// Image-patch and instruction tokens through a small transformer.
+    Tokens(TokenMixer),
 }
 
 /// A policy network.
@@ -92,7 +97,7 @@ impl Policy {
             conv(p, "conv2", c1, c2, cfg.kernels[1], 1)?,
             conv(p, "conv3", c2, c3, cfg.kernels[2], 1)?,
         ];
-        let filmed = cfg.variant != Variant::Xattn;
+        let filmed = matches!(cfg.variant, Variant::Film | Variant::Onehot);
         let mut films = Vec::new();
         if filmed {
             for (i, c) in cfg.channels.iter().enumerate() {
@@ -101,7 +106,14 @@ impl Policy {
         }
         let side = cfg.side / 2;
         let mut features = 2 * c3 + PROPRIO;
-        let xattn = if filmed {
+        let mixer = match cfg.variant {
+            Variant::Tokens => {
+                features += TokenMixer::features();
+                Some(TokenMixer::new(p, c3, side, cfg.cond_dim)?)
+            }
+            _ => None,
+        };
+        let xattn = if cfg.variant != Variant::Xattn {
             None
         } else {
             let (heads, dim) = (4, 16);
@@ -122,9 +134,10 @@ impl Policy {
             .exp()?
             * SOFTMAX_START)?;
         let fc1 = linear(p, "fc1", features, cfg.hidden)?;
-        let conditioning = match xattn {
-            Some((xa, language)) => Conditioning::CrossAttention(xa, language),
-            None => Conditioning::Film {
+        let conditioning = match (xattn, mixer) {
+            (Some((xa, language)), _) => Conditioning::CrossAttention(xa, language),
+            (None, Some(m)) => Conditioning::Tokens(m),
+            (None, None) => Conditioning::Film {
                 convs: films,
                 hidden: Film::new(p, "film_fc", cfg.cond_dim, cfg.hidden)?,
             },
@@ -220,6 +233,12 @@ impl Policy {
             log_map = head0;
             feats.push(attended);
             feats.push(language.forward(cond)?);
+        }
+        if let Conditioning::Tokens(mixer) = &self.conditioning {
+            let (mixed, position, map) = mixer.forward(&x, cond)?;
+            keypoint = position;
+            log_map = map;
+            feats.push(mixed);
         }
         let mut h = self.fc1.forward(&Tensor::cat(&feats, 1)?)?;
         if let Conditioning::Film { hidden, .. } = &self.conditioning {
