@@ -1,41 +1,67 @@
-//! Closed-loop success of a trained policy under each action decoding:
-//! `cargo run --release -p sayzen-skills --example evalpolicy -- WEIGHTS [N] [training|held-out|distractor]`.
+//! Closed-loop success of a trained policy under each action decoding, split by whether
+//! the instruction was the skill's own text or one of the frozen paraphrases (the
+//! rollouts draw one half the time):
+//! `cargo run --release -p sayzen-skills --example evalpolicy -- WEIGHTS [N] [training|held-out|distractor] [pick|place] [mean]`.
+//! The skill defaults to the one the weights' name says (a shared network's `all-…`:
+//! pick); `mean` runs the expected-value decoding only.
 use sayzen_skills::data::{Colours, Skill};
 use sayzen_skills::encoder::Encoder;
 use sayzen_skills::runner::{rollout, Decode, SkillPolicy};
 fn main() -> candle_core::Result<()> {
-    let path = std::env::args().nth(1).expect("weights");
-    let n: u64 = std::env::args()
-        .nth(2)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(50);
-    let colours = match std::env::args().nth(3).as_deref() {
+    let arg = |i: usize| std::env::args().nth(i);
+    let Some(path) = arg(1) else {
+        eprintln!(
+            "usage: evalpolicy WEIGHTS [N] [training|held-out|distractor] [pick|place] [mean]"
+        );
+        std::process::exit(2);
+    };
+    let n: u64 = arg(2).and_then(|s| s.parse().ok()).unwrap_or(50);
+    let colours = match arg(3).as_deref() {
         None | Some("training") => Colours::Training,
         Some("held-out") => Colours::HeldOut,
         Some("distractor") => Colours::Distractor,
-        Some(other) => panic!("unknown scenes `{other}` (training, held-out, distractor)"),
+        Some(other) => {
+            eprintln!("unknown scenes `{other}` (training, held-out, distractor)");
+            std::process::exit(2);
+        }
     };
-    let skill = if path.contains("place") {
-        Skill::Place
-    } else {
-        Skill::Pick
+    let skill = match arg(4).as_deref() {
+        Some("pick") => Skill::Pick,
+        Some("place") => Skill::Place,
+        _ if path.contains("place") => Skill::Place,
+        _ => Skill::Pick,
+    };
+    let decodes: &[Decode] = match arg(5).as_deref() {
+        Some("mean") => &[Decode::Mean],
+        _ => &[Decode::Argmax, Decode::Mean],
     };
     let enc = Encoder::from_cache().map_err(|e| candle_core::Error::Msg(e.to_string()))?;
     let mut embed = |t: &str| {
         enc.embed(t)
             .map_err(|e| candle_core::Error::Msg(e.to_string()))
     };
-    for decode in [Decode::Argmax, Decode::Mean] {
+    for &decode in decodes {
         let mut pol = SkillPolicy::load(std::path::Path::new(&path))?;
         pol.decode = decode;
-        let (mut ok, mut all) = (0, 0);
+        // (successes, episodes): the skill's own text, a paraphrase.
+        let mut by = [(0u32, 0u32); 2];
         for seed in 0..n {
             if let Some(r) = rollout(&pol, &mut embed, (1 << 40) + seed, skill, colours, 60)? {
-                all += 1;
-                ok += r.success as u32;
+                let b = &mut by[r.paraphrased as usize];
+                b.1 += 1;
+                b.0 += r.success as u32;
             }
         }
-        println!("{decode:?}: {ok}/{all}");
+        let [own, para] = by;
+        println!(
+            "{decode:?}: {}/{} (its own text {}/{}, a paraphrase {}/{})",
+            own.0 + para.0,
+            own.1 + para.1,
+            own.0,
+            own.1,
+            para.0,
+            para.1
+        );
     }
     Ok(())
 }

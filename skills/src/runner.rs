@@ -269,6 +269,8 @@ pub struct Rollout {
     pub seed: u64,
     /// The instruction given.
     pub text: String,
+    /// Whether it was one of the frozen paraphrases rather than the skill's own text.
+    pub paraphrased: bool,
     /// The goal predicate held at the end.
     pub success: bool,
     /// The policy said it was done (rather than running out of ticks).
@@ -355,6 +357,7 @@ pub fn rollout(
     let success = task.goal(&x).holds(&world.state(Header::new("eval")));
     Ok(Some(Rollout {
         seed,
+        paraphrased: text != task.text(),
         text,
         success,
         terminated,
