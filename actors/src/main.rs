@@ -12,6 +12,11 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // The planner's forward and the skills' networks allocate large buffers on every
+    // call (a step's logits alone are 12 MB); glibc handed freed ones back to the kernel
+    // and every call faulted fresh zeroed pages in again: the kernel's page clearing was
+    // 23% of a dev-suite eval's samples. Keep freed memory for reuse, as training does.
+    sayzen_skills::train::keep_freed_memory();
     // Logs on stderr, coloured only when stderr is a terminal.
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
