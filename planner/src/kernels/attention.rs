@@ -31,6 +31,8 @@ pub struct Heads<'a> {
     pub v_new: &'a [f32],
     /// `(m, t0 + m)`: 0 where a row may look, −∞ where not.
     pub mask: &'a [f32],
+    /// [`live_chunks`] of `mask` (the same for every layer of a forward).
+    pub live: &'a [bool],
     pub m: usize,
     pub t0: usize,
     pub n_kv: usize,
@@ -53,6 +55,17 @@ impl Heads<'_> {
     }
 }
 
+/// Which chunks of [`CHUNK`] keys each row of `mask` (`t` wide) may look into: row by
+/// row, `t.div_ceil(CHUNK)` each.
+pub fn live_chunks(mask: &[f32], t: usize) -> Vec<bool> {
+    mask.chunks_exact(t.max(1))
+        .flat_map(|row| {
+            row.chunks(CHUNK)
+                .map(|c| c.iter().any(|&v| v != f32::NEG_INFINITY))
+        })
+        .collect()
+}
+
 /// The attention's output `(m, n_kv · rep · hd)`: row `r`, query head `h` at `h · hd`.
 /// `simd`: the vector code where the CPU has AVX-512F and `hd` is 64.
 pub fn attend(h: &Heads, simd: bool) -> Vec<f32> {
@@ -70,15 +83,6 @@ pub fn attend(h: &Heads, simd: bool) -> Vec<f32> {
             }
         }
     }
-    // Which chunks each mask row may look into.
-    let live: Vec<bool> = h
-        .mask
-        .chunks_exact(t)
-        .flat_map(|row| {
-            row.chunks(CHUNK)
-                .map(|c| c.iter().any(|&v| v != f32::NEG_INFINITY))
-        })
-        .collect();
     let rows = h.rep * h.m;
     let tiles: Vec<(usize, usize)> = (0..h.n_kv)
         .flat_map(|g| (0..rows).step_by(ROWS).map(move |r| (g, r)))
@@ -86,10 +90,10 @@ pub fn attend(h: &Heads, simd: bool) -> Vec<f32> {
     let mut out = vec![0f32; h.m * h.n_kv * h.rep * hd];
     let at = Out(out.as_mut_ptr());
     let run = |part: usize, of: usize| {
-        let mut s = vec![0f32; ROWS * t.div_ceil(CHUNK) * CHUNK];
+        let mut s = vec![0f32; ROWS * tp];
         for &(g, r0) in tiles.iter().skip(part).step_by(of) {
             // SAFETY: each tile writes only its own rows' heads (see `tile`).
-            unsafe { tile(h, (g, r0), &kt, &live, &mut s, at, simd) };
+            unsafe { tile(h, (g, r0), &kt, &mut s, at, simd) };
         }
     };
     let work = rows * h.n_kv * t * hd;
@@ -119,7 +123,6 @@ unsafe fn tile(
     h: &Heads,
     (g, r0): (usize, usize),
     kt: &[f32],
-    live: &[bool],
     s: &mut [f32],
     out: Out,
     simd: bool,
@@ -129,7 +132,7 @@ unsafe fn tile(
     let chunks = t.div_ceil(CHUNK);
     let tp = chunks * CHUNK;
     let tile_live: Vec<usize> = (0..chunks)
-        .filter(|&c| (r0..r0 + n).any(|r| live[(r % m) * chunks + c]))
+        .filter(|&c| (r0..r0 + n).any(|r| h.live[(r % m) * chunks + c]))
         .collect();
     let q: Vec<&[f32]> = (0..n)
         .map(|i| &h.q[(g * h.rep * m + r0 + i) * hd..][..hd])

@@ -1,10 +1,10 @@
-//! Log-softmax of the output head's rows, and the attention's masked softmax, without
-//! candle: the largest value, a sum of exponentials by a polynomial (AVX-512 where the
-//! CPU has it: libm's `expf` one value at a time was 7% of a step), and each row written
-//! once. The
-//! vector and plain code run the same operations in the same order (16 lanes, then the
-//! lanes summed in a fixed order), so an integer kernel's scores do not depend on which
-//! of the two ran.
+//! Log-softmax of the output head's rows without candle: the largest value, a sum of
+//! exponentials by a polynomial (AVX-512 where the CPU has it: libm's `expf` one value
+//! at a time was 7% of a step), and each row written once; the polynomial and the
+//! fixed-order lane sum are shared with the attention's softmax ([`super::attention`]).
+//! The vector and plain code run the same operations in the same order (16 lanes, then
+//! the lanes summed in a fixed order), so an integer kernel's scores do not depend on
+//! which of the two ran.
 
 pub(super) const LANES: usize = 16;
 
@@ -65,53 +65,6 @@ pub(super) fn lse(row: &[f32]) -> f32 {
         s += exp(v - max);
     }
     max + s.ln()
-}
-
-/// The attention's softmax in place: each `t`-long row of `x` plus its row of `mask`
-/// (row `r` takes `mask` row `r % (mask.len() / t)`: the query heads stacked over one
-/// mask), vector code where `simd` and the CPU has AVX-512F.
-pub fn masked_softmax(x: &mut [f32], mask: &[f32], t: usize, simd: bool) {
-    let simd = simd && super::has_avx512f();
-    let rows = mask.len() / t.max(1);
-    for (r, row) in x.chunks_exact_mut(t.max(1)).enumerate() {
-        softmax_row(row, &mask[(r % rows.max(1)) * t..][..t], simd);
-    }
-}
-
-/// One row of [`masked_softmax`]; `simd` only where the CPU has AVX-512F.
-pub(super) fn softmax_row(row: &mut [f32], mask: &[f32], simd: bool) {
-    for (v, k) in row.iter_mut().zip(mask) {
-        *v += k;
-    }
-    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    // SAFETY: the caller checked that the CPU has AVX-512F.
-    let sum = if simd {
-        unsafe { simd::exp_sum_avx512(row, max) }
-    } else {
-        exp_sum(row, max)
-    };
-    let inv = 1.0 / sum;
-    for v in row.iter_mut() {
-        *v *= inv;
-    }
-}
-
-/// `row = e^(row − max)` in place; returns the sum (16 lanes, then the tail).
-pub(super) fn exp_sum(row: &mut [f32], max: f32) -> f32 {
-    let mut acc = [0f32; LANES];
-    let mut chunks = row.chunks_exact_mut(LANES);
-    for c in &mut chunks {
-        for (a, v) in acc.iter_mut().zip(c.iter_mut()) {
-            *v = exp(*v - max);
-            *a += *v;
-        }
-    }
-    let mut s = lanes_sum(acc);
-    for v in chunks.into_remainder() {
-        *v = exp(*v - max);
-        s += *v;
-    }
-    s
 }
 
 /// The log-softmax of each `vocab`-long row of `logits`, vector code where `simd` and the
@@ -187,30 +140,6 @@ pub(super) mod simd {
         }
         max + s.ln()
     }
-
-    /// [`exp_sum`] with AVX-512.
-    ///
-    /// # Safety
-    /// The CPU must have AVX-512F.
-    #[target_feature(enable = "avx512f")]
-    pub(in crate::kernels) unsafe fn exp_sum_avx512(row: &mut [f32], max: f32) -> f32 {
-        let vmax = _mm512_set1_ps(max);
-        let mut acc = _mm512_setzero_ps();
-        let mut chunks = row.chunks_exact_mut(LANES);
-        for c in &mut chunks {
-            let e = exp16(_mm512_sub_ps(_mm512_loadu_ps(c.as_ptr()), vmax));
-            _mm512_storeu_ps(c.as_mut_ptr(), e);
-            acc = _mm512_add_ps(acc, e);
-        }
-        let mut l = [0f32; LANES];
-        _mm512_storeu_ps(l.as_mut_ptr(), acc);
-        let mut s = lanes_sum(l);
-        for v in chunks.into_remainder() {
-            *v = exp(*v - max);
-            s += *v;
-        }
-        s
-    }
 }
 
 /// Other targets: the plain code (never reached: [`super::has_avx512f`] is false there).
@@ -219,10 +148,6 @@ pub(super) mod simd {
     /// [`super::lse`].
     pub(in crate::kernels) unsafe fn lse_avx512(row: &[f32]) -> f32 {
         super::lse(row)
-    }
-    /// [`super::exp_sum`].
-    pub(in crate::kernels) unsafe fn exp_sum_avx512(row: &mut [f32], max: f32) -> f32 {
-        super::exp_sum(row, max)
     }
 }
 
@@ -241,31 +166,6 @@ mod tests {
         assert_eq!(exp(f32::NEG_INFINITY), 0.0);
         assert_eq!(exp(-87.5), 0.0);
         assert!(exp(-87.0) > 0.0);
-    }
-
-    #[test]
-    fn the_masked_softmax_gives_masked_places_nothing_and_the_vector_code_matches() {
-        let t = 37;
-        let mask: Vec<f32> = (0..2 * t)
-            .map(|i| if i % 5 == 0 { f32::NEG_INFINITY } else { 0.0 })
-            .collect();
-        let x: Vec<f32> = (0..6 * t)
-            .map(|i| ((i * 29 % 41) as f32 - 20.0) * 0.7)
-            .collect();
-        let mut plain = x.clone();
-        masked_softmax(&mut plain, &mask, t, false);
-        for (r, row) in plain.chunks_exact(t).enumerate() {
-            let total: f32 = row.iter().sum();
-            assert!((total - 1.0).abs() < 1e-5, "{total}");
-            for (i, v) in row.iter().enumerate() {
-                assert_eq!(*v == 0.0, mask[(r % 2) * t + i] == f32::NEG_INFINITY);
-            }
-        }
-        if crate::kernels::has_avx512f() {
-            let mut fast = x;
-            masked_softmax(&mut fast, &mask, t, true);
-            assert_eq!(plain, fast);
-        }
     }
 
     #[test]

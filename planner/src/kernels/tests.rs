@@ -268,6 +268,7 @@ fn the_attention_skips_masked_chunks_and_the_vector_code_matches_the_plain_bit_f
         let q = values(n_kv * rep * m * hd, 1);
         let (kc, vc) = (values(n_kv * t0 * hd, 2), values(n_kv * t0 * hd, 3));
         let (kn, vn) = (values(n_kv * m * hd, 4), values(n_kv * m * hd, 5));
+        let live = attention::live_chunks(&mask, t);
         let h = attention::Heads {
             q: &q,
             k_cache: &kc,
@@ -275,6 +276,7 @@ fn the_attention_skips_masked_chunks_and_the_vector_code_matches_the_plain_bit_f
             k_new: &kn,
             v_new: &vn,
             mask: &mask,
+            live: &live,
             m,
             t0,
             n_kv,

@@ -48,31 +48,37 @@ impl Weights {
         let pos = Tensor::new(positions, &dev)?;
         let x = self.embed.index_select(&ids, 0)?;
         let rep = self.n_head / self.n_kv;
-        // Grouped-query attention without copying keys and values per query head: the
-        // `rep` query heads of one key/value head are stacked as `rep·m` rows of one
-        // product, so the mask is stacked `rep` times too (once per forward).
+        let (cos, sin) = (
+            self.cos.index_select(&pos, 0)?,
+            self.sin.index_select(&pos, 0)?,
+        );
+        let int = self.kernel.is_int8();
         let at = At {
             cache,
-            cos: self.cos.index_select(&pos, 0)?,
-            sin: self.sin.index_select(&pos, 0)?,
-            mask: match rep {
-                1 => mask.clone(),
-                _ => Tensor::cat(&vec![mask; rep], 0)?,
+            // Grouped-query attention without copying keys and values per query head:
+            // the `rep` query heads of one key/value head are stacked as `rep·m` rows of
+            // one product, so the mask is stacked `rep` times too (once per forward).
+            mask: match (int, rep) {
+                (true, _) => None,
+                (false, 1) => Some(mask.clone()),
+                (false, _) => Some(Tensor::cat(&vec![mask; rep], 0)?),
             },
-            flat_mask: match self.kernel.is_int8() {
-                true => Some(mask.flatten_all()?.to_vec1::<f32>()?),
+            plain: match int {
+                true => {
+                    let flat = mask.flatten_all()?.to_vec1::<f32>()?;
+                    Some(Plain {
+                        live: kernels::attention::live_chunks(&flat, cache.len + m),
+                        mask: flat,
+                        cos: cos.flatten_all()?.to_vec1::<f32>()?,
+                        sin: sin.flatten_all()?.to_vec1::<f32>()?,
+                    })
+                }
                 false => None,
             },
-            rope: None,
+            cos,
+            sin,
             m,
         };
-        let mut at = at;
-        if self.kernel.is_int8() {
-            at.rope = Some((
-                at.cos.flatten_all()?.to_vec1::<f32>()?,
-                at.sin.flatten_all()?.to_vec1::<f32>()?,
-            ));
-        }
         let (mut ks, mut vs) = (Vec::new(), Vec::new());
         let x = if self.kernel.is_int8() {
             let mut x = x.flatten_all()?.to_vec1::<f32>()?;
@@ -130,7 +136,11 @@ impl Weights {
         };
         ks.push(k);
         vs.push(v);
-        let att = q.matmul(&k_all.t()?)?.broadcast_add(&at.mask)?;
+        let mask = at
+            .mask
+            .as_ref()
+            .ok_or_else(|| candle_core::Error::Msg("no stacked mask".into()))?;
+        let att = q.matmul(&k_all.t()?)?.broadcast_add(mask)?;
         let att = candle_nn::ops::softmax_last_dim(&att)?;
         att.matmul(&v_all)?
             .reshape((1, self.n_head, m, hd))?
@@ -151,10 +161,11 @@ impl Weights {
     ) -> candle_core::Result<Vec<f32>> {
         let (m, hd, rep) = (at.m, self.head_dim, self.n_head / self.n_kv);
         let (nq, nkv, half) = (self.n_head * hd, self.n_kv * hd, hd / 2);
-        let (cos, sin) = at
-            .rope
+        let plain = at
+            .plain
             .as_ref()
-            .ok_or_else(|| candle_core::Error::Msg("no rotary tables".into()))?;
+            .ok_or_else(|| candle_core::Error::Msg("no plain rotary tables or mask".into()))?;
+        let (cos, sin) = (&plain.cos, &plain.sin);
         let width = nq + 2 * nkv;
         let (mut q, mut k) = (vec![0f32; nq * m], vec![0f32; nkv * m]);
         let mut v = vec![0f32; nkv * m];
@@ -180,7 +191,6 @@ impl Weights {
                 v[at_g..at_g + hd].copy_from_slice(&row[nq + nkv + g * hd..][..hd]);
             }
         }
-        let mask = at.flat_mask.as_deref().unwrap_or_default();
         let empty = Tensor::zeros((1, self.n_kv, 0, hd), candle_core::DType::F32, &Device::Cpu)?;
         let (kc, vc) = match (at.cache.k.get(i), at.cache.v.get(i)) {
             (Some(kc), Some(vc)) => (kc, vc),
@@ -195,7 +205,8 @@ impl Weights {
                         v_cache,
                         k_new: &k,
                         v_new: &v,
-                        mask,
+                        mask: &plain.mask,
+                        live: &plain.live,
                         m,
                         t0: at.cache.len,
                         n_kv: self.n_kv,
@@ -308,11 +319,21 @@ pub(super) struct At<'a> {
     cache: &'a Cache,
     cos: Tensor,
     sin: Tensor,
-    mask: Tensor,
-    /// The unstacked mask as a plain vector, for the integer path's own softmax.
-    flat_mask: Option<Vec<f32>>,
-    /// The rotary tables' rows of this forward's positions as plain vectors `(m, hd/2)`,
-    /// for the integer path.
-    rope: Option<(Vec<f32>, Vec<f32>)>,
+    /// The mask stacked once per query head of a key/value head (the f32 path).
+    mask: Option<Tensor>,
+    /// The integer path's plain vectors.
+    plain: Option<Plain>,
     m: usize,
+}
+
+/// The integer path's share of [`At`], made once per forward.
+struct Plain {
+    /// The unstacked mask `(m, t)`.
+    mask: Vec<f32>,
+    /// Which chunks of keys each mask row may look into
+    /// ([`kernels::attention::live_chunks`]).
+    live: Vec<bool>,
+    /// The rotary tables' rows of this forward's positions `(m, hd/2)`.
+    cos: Vec<f32>,
+    sin: Vec<f32>,
 }
