@@ -17,6 +17,8 @@ const TRAVEL_Z: f64 = 0.15;
 /// How close above its target (in x, y) the tool must be before an expert descends; the
 /// descent itself keeps steering to the exact spot.
 const APPROACH_TOLERANCE: f64 = 0.012;
+/// How far from a block's centre (x, y) the suction cup still holds it.
+const CUP_HOLD: f64 = 0.017;
 /// Tick budget of one expert run.
 pub const TICK_BUDGET: u32 = 150;
 
@@ -177,6 +179,35 @@ impl Expert {
             Phase::Release(_) => "release",
             Phase::Retreat => "retreat",
         }
+    }
+
+    /// The next step as a decision on `state` alone, for labelling states a learned
+    /// policy reached (DAgger). A pick's phases are read off the state instead of this
+    /// expert's history: its descent is committed once begun, so a policy state beside
+    /// the block at half height was labelled "descend" in one history and "rise and
+    /// centre" in another, and a network taught both hovered (docs/SKILLS.md, fifteenth
+    /// session). Here: holding the block, lift; within the cup's hold of the block's
+    /// centre (17 mm) above its top face, descend; low and off to the side, rise;
+    /// otherwise approach. A place keeps its phases (its descent only corrects sideways).
+    pub fn act_on_state(&mut self, state: &WorldState) -> Step {
+        if let Task::Pick(x) = &self.task {
+            if let Some(p) = position(state, x) {
+                let tip = Vector3::from(msg_to_pose(&state.ee_pose).translation.vector);
+                let top = p.z + BLOCK_HALF;
+                let off = (tip.xy() - p.xy()).norm();
+                self.retries = 0;
+                self.phase = if state.held.as_deref() == Some(x.as_str()) {
+                    Phase::Lift
+                } else if off < CUP_HOLD && tip.z >= top - 0.005 && tip.z < top + 0.11 {
+                    Phase::Descend
+                } else if off >= 0.01 && tip.z < top + 0.06 {
+                    Phase::Rise
+                } else {
+                    Phase::Approach
+                };
+            }
+        }
+        self.act(state)
     }
 
     /// The next step given the current world state.
@@ -549,6 +580,58 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// DAgger's labeller must itself succeed, also from where a policy strays: 40
+    /// picks, half of them started low beside the block, each step decided on the state
+    /// alone.
+    #[test]
+    fn an_expert_deciding_on_the_state_alone_picks_from_anywhere() {
+        let mut ok = 0;
+        for e in 0..40u64 {
+            let scene = random_scene(e);
+            let x = crate::scene::blocks(&scene)[0].clone();
+            let mut world = World::new(SimConfig::without_camera(), &scene).unwrap();
+            if e % 2 == 1 {
+                // Down to the block's top height, 3–5 cm beside it.
+                let st = world.state(Header::new("t"));
+                let p = st
+                    .objects
+                    .iter()
+                    .find(|o| o.name == x)
+                    .unwrap()
+                    .pose
+                    .position;
+                let tip = world.state(Header::new("t")).ee_pose.position;
+                let goal = [p[0] + 0.03 + 0.002 * (e % 10) as f64, p[1], 0.045];
+                for _ in 0..12 {
+                    let tip_now = world.state(Header::new("t")).ee_pose.position;
+                    let d = [0, 1, 2].map(|k| (goal[k] - tip_now[k]).clamp(-0.05, 0.05));
+                    world.step(&Action {
+                        dx: d[0],
+                        dy: d[1],
+                        dz: d[2],
+                        ..Default::default()
+                    });
+                }
+                assert!(tip[2] > 0.1);
+            }
+            let task = Task::Pick(x.clone());
+            let mut expert = Expert::new(task.clone());
+            let mut done = false;
+            for _ in 0..80 {
+                match expert.act_on_state(&world.state(Header::new("t"))) {
+                    Step::Act(a) => world.step(&a),
+                    Step::Done => {
+                        done = true;
+                        break;
+                    }
+                    Step::Failed(_) => break,
+                }
+            }
+            ok += (done && task.goal(&x).holds(&world.state(Header::new("t")))) as u32;
+        }
+        assert!(ok >= 38, "{ok}/40 picks");
+    }
 
     #[test]
     fn skill_texts_parse_back() {

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use candle_core::{Device, Result, Tensor};
-use sayzen_schemas::{Action, Header, Observation, Outcome};
+use sayzen_schemas::{Action, Header, Observation, Outcome, WorldState};
 use sayzen_sim::experts::{Expert, Task};
 use sayzen_sim::{SimConfig, World};
 use serde::{Deserialize, Serialize};
@@ -347,6 +347,19 @@ pub fn rollout(
     colours: Colours,
     max_ticks: u32,
 ) -> Result<Option<Rollout>> {
+    Ok(rollout_to_end(policy, embed, seed, skill, colours, max_ticks)?.map(|(r, ..)| r))
+}
+
+/// [`rollout`], with the world's state at the end and the name of the block the goal
+/// is about (for looking into failures: `--example failures`).
+pub fn rollout_to_end(
+    policy: &SkillPolicy,
+    embed: &mut dyn FnMut(&str) -> Result<Vec<f32>>,
+    seed: u64,
+    skill: Skill,
+    colours: Colours,
+    max_ticks: u32,
+) -> Result<Option<(Rollout, WorldState, Task, String)>> {
     let Some((mut world, x, task, text)) =
         episode_start(seed, skill, colours, 0x9e37_79b9_7f4a_7c15)
     else {
@@ -354,18 +367,21 @@ pub fn rollout(
     };
     let cond = policy.condition(&task, &embed(&text)?);
     let (terminated, ticks) = drive(policy, &mut world, &cond, max_ticks, &mut |_| {})?;
-    let success = task.goal(&x).holds(&world.state(Header::new("eval")));
-    Ok(Some(Rollout {
+    let end = world.state(Header::new("eval"));
+    let success = task.goal(&x).holds(&end);
+    let r = Rollout {
         seed,
         paraphrased: text != task.text(),
         text,
         success,
         terminated,
         ticks,
-    }))
+    };
+    Ok(Some((r, end, task, x)))
 }
 
-/// DAgger (Ross et al. 2011): the policy drives episode `seed` of `skill` while the
+/// DAgger (Ross et al. 2011): the policy drives episode `seed` of `skill` (in scenes of
+/// `colours`) while the
 /// expert, run alongside on the true state, labels every observation the policy
 /// reaches. Returns those samples as an episode (what the expert would have done there),
 /// or `None` when the scene or the place's opening pick fails.
@@ -374,10 +390,11 @@ pub fn relabelled(
     embed: &dyn Fn(&str) -> Result<Vec<f32>>,
     seed: u64,
     skill: Skill,
+    colours: Colours,
     max_ticks: u32,
 ) -> Result<Option<data::Episode>> {
     let Some((mut world, _, task, text)) =
-        episode_start(seed, skill, Colours::Training, 0x2545_f491_4f6c_dd1d)
+        episode_start(seed, skill, colours, 0x2545_f491_4f6c_dd1d)
     else {
         return Ok(None);
     };
@@ -388,7 +405,7 @@ pub fn relabelled(
     for _ in 0..max_ticks {
         let obs = world.observe(Header::new("dagger"));
         let target = data::target_in_image(&world, &task);
-        let label = expert.act(&world.state(Header::new("dagger")));
+        let label = expert.act_on_state(&world.state(Header::new("dagger")));
         let (a, done) = policy.act(&obs, &cond)?;
         match label {
             sayzen_sim::experts::Step::Act(l) => {

@@ -229,6 +229,49 @@ pub fn train(
     vars: Vec<candle_core::Var>,
     data: &Dataset,
     cfg: &TrainConfig,
+    progress: impl FnMut(&LossPoint),
+) -> Result<Vec<LossPoint>> {
+    let all = Mix {
+        from: data.len(),
+        share: 0.0,
+    };
+    train_mixed(policy, vars, data, cfg, all, progress)
+}
+
+/// How a batch is drawn: a share `share` of it from the samples at `from` and after
+/// (a DAgger round's), the rest from those before.
+#[derive(Clone, Copy, Debug)]
+pub struct Mix {
+    /// Where the samples drawn apart start.
+    pub from: usize,
+    /// Their share of each batch, in [0, 1].
+    pub share: f64,
+}
+
+impl Mix {
+    /// The sample indices `idx` (drawn alike over all `len`) mapped into the mix: the
+    /// first `share × batch` of them onto the later samples, the rest onto the earlier.
+    /// Deterministic, so a seed still gives the same batches.
+    fn map(&self, idx: &[usize], len: usize) -> Vec<usize> {
+        let (old, new) = (self.from.min(len), len - self.from.min(len));
+        if new == 0 || old == 0 || self.share <= 0.0 {
+            return idx.to_vec();
+        }
+        let k_new = (self.share.min(1.0) * idx.len() as f64).round() as usize;
+        idx.iter()
+            .enumerate()
+            .map(|(k, &i)| if k < k_new { old + i % new } else { i % old })
+            .collect()
+    }
+}
+
+/// [`train`], with batches drawn as `mix` says.
+pub fn train_mixed(
+    policy: &Policy,
+    vars: Vec<candle_core::Var>,
+    data: &Dataset,
+    cfg: &TrainConfig,
+    mix: Mix,
     mut progress: impl FnMut(&LossPoint),
 ) -> Result<Vec<LossPoint>> {
     if data.is_empty() {
@@ -237,7 +280,8 @@ pub fn train(
     let dev = Device::Cpu;
     let mut curve = Vec::with_capacity(cfg.steps);
     fit(vars, cfg, data.len(), 0x0ba7_c4e5, |step, idx| {
-        let b = data.batch(idx, policy.config().variant, &dev)?;
+        let idx = mix.map(idx, data.len());
+        let b = data.batch(&idx, policy.config().variant, &dev)?;
         let (logits, keypoints) = policy.forward_with_keypoints(&b.image, &b.proprio, &b.cond)?;
         let Loss {
             total,
@@ -302,4 +346,39 @@ pub fn fresh(cfg: &PolicyConfig, seed: u64) -> Result<(Policy, crate::params::Pa
     let mut p = crate::params::Params::seeded(seed);
     let policy = Policy::new(cfg, &mut p)?;
     Ok((policy, p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Mix;
+
+    #[test]
+    fn a_mix_draws_its_share_from_the_later_samples_and_the_rest_from_the_earlier() {
+        let idx: Vec<usize> = (0..64).map(|k| k * 37 % 110).collect();
+        let mix = Mix {
+            from: 100,
+            share: 0.25,
+        };
+        let m = mix.map(&idx, 110);
+        assert_eq!(m.len(), 64);
+        assert!(m[..16].iter().all(|&i| (100..110).contains(&i)), "{m:?}");
+        assert!(m[16..].iter().all(|&i| i < 100), "{m:?}");
+        // No later samples, or no share: the draw as it was.
+        assert_eq!(
+            Mix {
+                from: 110,
+                share: 0.5
+            }
+            .map(&idx, 110),
+            idx
+        );
+        assert_eq!(
+            Mix {
+                from: 100,
+                share: 0.0
+            }
+            .map(&idx, 110),
+            idx
+        );
+    }
 }

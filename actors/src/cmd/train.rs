@@ -41,6 +41,26 @@ pub struct TrainArgs {
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
     value: Option<u64>,
+    /// DAgger rounds after the training (default: the recipe's): the policy drives,
+    /// the scripted expert labels the states it reaches, training goes on.
+    #[arg(long, value_name = "ROUNDS")]
+    dagger: Option<usize>,
+    /// Episodes per skill the policy drives in each DAgger round.
+    #[arg(long, value_name = "EPISODES")]
+    dagger_episodes: Option<u64>,
+    /// Optimiser steps after each DAgger round.
+    #[arg(long, value_name = "STEPS")]
+    dagger_steps: Option<usize>,
+    /// Share of each batch after a DAgger round drawn from that round's samples.
+    #[arg(long, value_name = "SHARE")]
+    dagger_share: Option<f64>,
+    /// Learning rate after each DAgger round (it decays to a tenth).
+    #[arg(long, value_name = "RATE")]
+    dagger_lr: Option<f64>,
+    /// Start from these policy weights (e.g. models/pick-film.safetensors) instead of
+    /// fresh ones; with --steps 0 only the DAgger rounds train.
+    #[arg(long, value_name = "WEIGHTS")]
+    init: Option<String>,
     /// Folder to write into.
     #[arg(long, default_value = "models")]
     out: String,
@@ -151,6 +171,22 @@ impl TrainArgs {
         if let Some(d) = self.distractors {
             spec.distractor_share = d;
         }
+        if let Some(r) = self.dagger {
+            spec.dagger_rounds = r;
+        }
+        if let Some(e) = self.dagger_episodes {
+            spec.dagger_episodes = e;
+        }
+        if let Some(s) = self.dagger_steps {
+            spec.dagger_steps = s;
+        }
+        if let Some(s) = self.dagger_share {
+            spec.dagger_share = s;
+        }
+        if let Some(r) = self.dagger_lr {
+            spec.dagger_lr = r;
+        }
+        spec.init = self.init.as_ref().map(std::path::PathBuf::from);
         if let Some(e) = self.eval {
             spec.eval_training = e;
             spec.eval_held_out = e.div_ceil(2);
@@ -190,11 +226,24 @@ impl TrainArgs {
                 self.variant
             ))
         })?;
-        if self.episodes == Some(0) || self.steps == Some(0) {
-            return Err(usage("--episodes and --steps must be at least 1"));
+        if self.episodes == Some(0) || (self.steps == Some(0) && self.init.is_none()) {
+            return Err(usage(
+                "--episodes and --steps must be at least 1 (--steps 0 only with --init)",
+            ));
         }
-        if self.distractors.is_some_and(|d| !(0.0..=1.0).contains(&d)) {
-            return Err(usage("--distractors must be a share in [0, 1]"));
+        for (flag, share) in [
+            ("--distractors", self.distractors),
+            ("--dagger-share", self.dagger_share),
+        ] {
+            if share.is_some_and(|d| !(0.0..=1.0).contains(&d)) {
+                return Err(usage(format!("{flag} must be a share in [0, 1]")));
+            }
+        }
+        if self.dagger_lr.is_some_and(|r| !(r.is_finite() && r > 0.0)) {
+            return Err(usage("--dagger-lr must be a positive rate"));
+        }
+        if let Some(init) = self.init.as_deref().filter(|p| !Path::new(p).is_file()) {
+            return Err(usage(format!("--init {init}: no such weights file")));
         }
         let spec = self.spec(skills[0], variant);
         if self.value_only && spec.value_situations == 0 {

@@ -22,7 +22,7 @@ use crate::encoder::Encoder;
 use crate::params::Params;
 use crate::policy::{PolicyConfig, Variant};
 use crate::runner::{Rollout, SkillPolicy};
-use crate::train::{fresh, train, Dataset, LossPoint, TrainConfig};
+use crate::train::{fresh, train, train_mixed, Dataset, LossPoint, Mix, TrainConfig};
 use crate::value::ValueQuality;
 
 /// What to train.
@@ -61,6 +61,15 @@ pub struct TrainSpec {
     pub dagger_episodes: u64,
     /// Optimiser steps after each DAgger round.
     pub dagger_steps: usize,
+    /// Share of each batch after a DAgger round drawn from that round's relabelled
+    /// samples (the rest from everything before); 0 draws from all samples alike, as
+    /// run 9 did, whose relabelled states then outnumbered the demonstrations.
+    pub dagger_share: f64,
+    /// Learning rate of the training after each DAgger round (its own cosine decay).
+    pub dagger_lr: f64,
+    /// Policy weights to start from instead of fresh ones (the same variant); with
+    /// `train.steps` 0 only the DAgger rounds train.
+    pub init: Option<std::path::PathBuf>,
     /// Value-network (affordance) situations to learn from; 0 trains none.
     pub value_situations: u64,
     /// Value-network situations to measure on, per colour set.
@@ -98,6 +107,9 @@ impl TrainSpec {
             dagger_rounds: 0,
             dagger_episodes: 600,
             dagger_steps: 600,
+            dagger_share: 0.5,
+            dagger_lr: 5e-4,
+            init: None,
             value_situations: 1200,
             value_eval: 300,
             value_absent: false,
@@ -287,15 +299,17 @@ fn train_joint(
     let t_data = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
-    let cfg = PolicyConfig::new(spec.variant);
-    let (policy, params) = fresh(&cfg, spec.seed)?;
+    let (policy, params, cfg) = start(spec)?;
     let steps = spec.train.steps as u64;
-    let mut curve = train(&policy, params.vars(), &data, &spec.train, |p| {
-        if p.step % 10 == 0 {
-            progress("training", p.step as u64, steps);
-        }
-    })?;
-    progress("training", steps, steps);
+    let mut curve = Vec::new();
+    if steps > 0 {
+        curve = train(&policy, params.vars(), &data, &spec.train, |p| {
+            if p.step % 10 == 0 {
+                progress("training", p.step as u64, steps);
+            }
+        })?;
+        progress("training", steps, steps);
+    }
     // The optimiser updates the network's variables in place: the policy that drives
     // each DAgger round is the one trained so far.
     let policy = SkillPolicy::new(policy);
@@ -327,6 +341,25 @@ fn train_joint(
     })
 }
 
+/// The network training starts from: fresh weights of the spec's variant, or the
+/// weights `spec.init` names (which must be of that variant).
+fn start(spec: &TrainSpec) -> Result<(crate::policy::Policy, Params, PolicyConfig)> {
+    let Some(path) = &spec.init else {
+        let cfg = PolicyConfig::new(spec.variant);
+        let (policy, params) = fresh(&cfg, spec.seed)?;
+        return Ok((policy, params, cfg));
+    };
+    let (policy, params) = SkillPolicy::load_with_params(path)?;
+    let cfg = policy.config().clone();
+    if cfg.variant != spec.variant {
+        return Err(TrainError::NotPolicy {
+            path: path.clone(),
+            variant: spec.variant.name().to_string(),
+        });
+    }
+    Ok((policy, params, cfg))
+}
+
 /// What a joint training is asked to do.
 struct Job<'a> {
     spec: &'a TrainSpec,
@@ -347,22 +380,16 @@ fn dagger_round(
         skills,
         encoder,
     } = *job;
+    let before = data.len();
     for (part, &skill) in skills.iter().enumerate() {
         let base =
             DAGGER_SEED + round as u64 * 1_000_000 + spec.seed * 10_000_000 + ((part as u64) << 32);
         let stage = format!("dagger {} rollouts", round + 1);
         let seeds = base..base + spec.dagger_episodes;
-        let episodes = stages::relabel(
-            policy,
-            encoder,
-            skill,
-            seeds,
-            spec.max_ticks,
-            &stage,
-            progress,
-        )?;
+        let episodes = stages::relabel(policy, encoder, spec, skill, seeds, &stage, progress)?;
         data.append(&episodes, 64);
     }
+    let fresh_from = before;
     let known = data.embeddings.len();
     let new: Vec<Vec<f32>> = data.texts[known..]
         .iter()
@@ -371,16 +398,27 @@ fn dagger_round(
     data.embeddings.extend(new);
     let cfg = TrainConfig {
         steps: spec.dagger_steps,
-        lr: spec.train.lr / 2.0,
+        lr: spec.dagger_lr,
         seed: spec.train.seed ^ (round as u64 + 1),
         ..spec.train.clone()
     };
     let stage = format!("dagger {} training", round + 1);
-    Ok(train(policy.network(), params.vars(), data, &cfg, |p| {
-        if p.step % 10 == 0 {
-            progress(&stage, p.step as u64, cfg.steps as u64);
-        }
-    })?)
+    let mix = Mix {
+        from: fresh_from,
+        share: spec.dagger_share,
+    };
+    Ok(train_mixed(
+        policy.network(),
+        params.vars(),
+        data,
+        &cfg,
+        mix,
+        |p| {
+            if p.step % 10 == 0 {
+                progress(&stage, p.step as u64, cfg.steps as u64);
+            }
+        },
+    )?)
 }
 
 /// One skill of a joint training: its files, closed-loop evaluation and value network.

@@ -81,13 +81,9 @@ pub fn demonstrations(
         // Which episodes are perturbed: a fixed share by seed.
         (seed.wrapping_mul(0x9e37_79b9) % 1000) as f64 / 1000.0 < spec.noisy_share
     };
-    // Which episodes stand a same-coloured object beside the task's: a share by seed,
-    // drawn apart from the noisy ones.
-    let distracted =
-        |seed: u64| (seed.wrapping_mul(0x2545_f491) % 1000) as f64 / 1000.0 < spec.distractor_share;
     let episodes = on_two_threads(&seeds, "demonstrations", progress, |seed| {
         let noise = if noisy(seed) { spec.noise } else { 0.0 };
-        let colours = match distracted(seed) {
+        let colours = match distracted(spec, seed) {
             true => Colours::Distractor,
             false => Colours::Training,
         };
@@ -105,6 +101,12 @@ pub fn demonstrations(
     });
     // Demonstrating cannot fail (a failed episode is left out), so neither can this.
     episodes.unwrap_or_default()
+}
+
+/// Whether episode `seed` stands a same-coloured object beside the task's: a share
+/// `spec.distractor_share` by seed, drawn apart from the noisy ones.
+fn distracted(spec: &TrainSpec, seed: u64) -> bool {
+    (seed.wrapping_mul(0x2545_f491) % 1000) as f64 / 1000.0 < spec.distractor_share
 }
 
 /// Success of `policy` over closed-loop runs of the episodes `seeds`.
@@ -160,20 +162,26 @@ pub fn evaluate(
 pub const DAGGER_SEED: u64 = 1 << 36;
 
 /// DAgger episodes `seeds` of `skill` driven by `policy`, labelled by the expert, on two
-/// threads (joined in seed order).
+/// threads (joined in seed order); the same share of them in same-colour distractor
+/// scenes as the demonstrations.
 pub(super) fn relabel(
     policy: &SkillPolicy,
     encoder: &Encoder,
+    spec: &TrainSpec,
     skill: Skill,
     seeds: std::ops::Range<u64>,
-    max_ticks: u32,
     stage: &str,
     progress: Progress,
 ) -> Result<Vec<crate::data::Episode>> {
     let embed = |t: &str| Ok(encoder.embed(t)?);
     let seeds: Vec<u64> = seeds.collect();
     on_two_threads(&seeds, stage, progress, |seed| {
-        let episodes = crate::runner::relabelled(policy, &embed, seed, skill, max_ticks)?;
+        let colours = match distracted(spec, seed) {
+            true => Colours::Distractor,
+            false => Colours::Training,
+        };
+        let episodes =
+            crate::runner::relabelled(policy, &embed, seed, skill, colours, spec.max_ticks)?;
         Ok(episodes.into_iter().collect())
     })
 }
