@@ -436,3 +436,34 @@ fn list(json: bool) -> Result<u8> {
     }
     Ok(EXIT_OK)
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        train: super::TrainArgs,
+    }
+
+    /// The refusal `sayzen train ARGS` gives before it loads or writes anything.
+    fn refusal(args: &[&str]) -> String {
+        let cli = Cli::try_parse_from(std::iter::once("train").chain(args.iter().copied()))
+            .expect("the arguments parse");
+        match cli.train.run() {
+            Ok(code) => panic!("{args:?} ran (exit {code})"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn bad_dagger_and_init_arguments_are_refused_with_what_is_wrong() {
+        assert!(refusal(&["--steps", "0"]).contains("--steps 0 only with --init"));
+        assert!(refusal(&["--dagger-share", "1.5"]).contains("--dagger-share must be a share"));
+        assert!(refusal(&["--dagger-lr", "0"]).contains("--dagger-lr must be a positive rate"));
+        assert!(refusal(&["--dagger-lr", "NaN"]).contains("--dagger-lr"));
+        let missing = refusal(&["--init", "/nonexistent/pick-film.safetensors"]);
+        assert!(missing.contains("no such weights file"), "{missing}");
+    }
+}

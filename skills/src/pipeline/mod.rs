@@ -381,7 +381,15 @@ fn dagger_round(
         encoder,
     } = *job;
     let before = data.len();
+    // Only the pick is relabelled: its expert can decide on the state alone
+    // (`Expert::act_on_state`). The place's expert counts its release ticks and keeps
+    // pushing down once its block rests a few millimetres off the spot, so on a
+    // policy's states it labelled "hold still" where the policy had already released and
+    // risen; one round of those labels took the place from 95% to 74% (docs/SKILLS.md).
     for (part, &skill) in skills.iter().enumerate() {
+        if skill != Skill::Pick {
+            continue;
+        }
         let base =
             DAGGER_SEED + round as u64 * 1_000_000 + spec.seed * 10_000_000 + ((part as u64) << 32);
         let stage = format!("dagger {} rollouts", round + 1);
@@ -389,7 +397,6 @@ fn dagger_round(
         let episodes = stages::relabel(policy, encoder, spec, skill, seeds, &stage, progress)?;
         data.append(&episodes, 64);
     }
-    let fresh_from = before;
     let known = data.embeddings.len();
     let new: Vec<Vec<f32>> = data.texts[known..]
         .iter()
@@ -404,7 +411,7 @@ fn dagger_round(
     };
     let stage = format!("dagger {} training", round + 1);
     let mix = Mix {
-        from: fresh_from,
+        from: before,
         share: spec.dagger_share,
     };
     Ok(train_mixed(

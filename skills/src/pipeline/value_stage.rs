@@ -27,18 +27,33 @@ pub fn run_value(
 ) -> Result<ValueReport> {
     let t0 = Instant::now();
     let base = spec.seed.wrapping_mul(7_000_003) ^ 0x7a1e_0000;
-    let data = value_samples(
+    // The same share of same-colour distractor scenes as the demonstrations: the planner
+    // asks about picks beside a bowl of the block's colour too, and a value that never
+    // saw one rated them as it rated the policies that failed there.
+    let beside = (spec.value_situations as f64 * spec.distractor_share).round() as u64;
+    let plain = spec.value_situations - beside;
+    let mut data = value_samples(
         policy,
         encoder,
         spec,
         Colours::Training,
-        base..base + spec.value_situations,
+        base..base + plain,
         "value rollouts",
         progress,
-    )?
-    .into_iter()
-    .filter(|s| spec.value_absent || s.case != value::Case::Absent)
-    .collect::<Vec<_>>();
+    )?;
+    data.extend(value_samples(
+        policy,
+        encoder,
+        spec,
+        Colours::Distractor,
+        base + plain..base + plain + beside,
+        "value rollouts (same-colour distractors)",
+        progress,
+    )?);
+    let data = data
+        .into_iter()
+        .filter(|s| spec.value_absent || s.case != value::Case::Absent)
+        .collect::<Vec<_>>();
     let texts: Vec<Vec<f32>> = data
         .iter()
         .map(|s| encoder.embed(&s.text))
