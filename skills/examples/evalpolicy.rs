@@ -16,20 +16,15 @@ fn main() -> candle_core::Result<()> {
         std::process::exit(2);
     };
     let n: u64 = arg(2).and_then(|s| s.parse().ok()).unwrap_or(50);
-    let colours = match arg(3).as_deref() {
-        None | Some("training") => Colours::Training,
-        Some("held-out") => Colours::HeldOut,
-        Some("distractor") => Colours::Distractor,
-        Some(other) => {
-            eprintln!("unknown scenes `{other}` (training, held-out, distractor)");
-            std::process::exit(2);
-        }
+    let scenes = arg(3).unwrap_or_else(|| "training".into());
+    let Some(colours) = Colours::parse(&scenes) else {
+        eprintln!("unknown scenes `{scenes}` (training, held-out, distractor)");
+        std::process::exit(2);
     };
-    let skill = match arg(4).as_deref() {
-        Some("pick") => Skill::Pick,
-        Some("place") => Skill::Place,
-        _ if path.contains("place") => Skill::Place,
-        _ => Skill::Pick,
+    let skill = match arg(4).and_then(|s| Skill::from_name(&s)) {
+        Some(skill) => skill,
+        None if path.contains("place") => Skill::Place,
+        None => Skill::Pick,
     };
     let decodes: &[Decode] = match arg(5).as_deref() {
         Some("mean") => &[Decode::Mean],

@@ -31,6 +31,18 @@ pub enum Colours {
     Distractor,
 }
 
+impl Colours {
+    /// The scenes named `training`, `held-out` or `distractor` (the examples' arguments).
+    pub fn parse(name: &str) -> Option<Colours> {
+        match name {
+            "training" => Some(Colours::Training),
+            "held-out" => Some(Colours::HeldOut),
+            "distractor" => Some(Colours::Distractor),
+            _ => None,
+        }
+    }
+}
+
 /// Whether `name` is an object in its held-out role (a purple block, an orange bowl): no
 /// training text may name one, not even as an object that is absent, or the held-out
 /// measurements would test a word the networks were taught to reject.
