@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 
 use anyhow::{anyhow, bail, Result};
-use sayzen_schemas::vocab::SKILLS;
+use sayzen_schemas::vocab::{CameraSettings, SKILLS};
 use sayzen_schemas::{Keys, RecorderStatus};
 use tokio::sync::{oneshot, watch};
 use tokio::task::JoinHandle;
@@ -30,8 +30,13 @@ pub enum SkillSource {
 }
 
 impl SkillSource {
-    /// The driver of each skill in `skills`, loading the encoder once.
-    pub fn drivers(&self, skills: &[&'static str]) -> Result<Vec<SkillDriver>> {
+    /// The driver of each skill in `skills`, loading the encoder once; a learned
+    /// network trained on another camera than `camera` (the sim's) is refused.
+    pub fn drivers(
+        &self,
+        skills: &[&'static str],
+        camera: Option<&CameraSettings>,
+    ) -> Result<Vec<SkillDriver>> {
         match self {
             SkillSource::Experts => Ok(skills.iter().map(|_| SkillDriver::Expert).collect()),
             SkillSource::Learned { dir, variant } => {
@@ -48,15 +53,20 @@ impl SkillSource {
                         let policy = sayzen_skills::runner::SkillPolicy::load(&path).map_err(|e| {
                             anyhow!("cannot load the {skill} policy: {e} (train it with `sayzen train --skill {skill} --variant {variant}`, or pass --experts)")
                         })?;
+                        policy.check_camera(camera).map_err(|e| {
+                            anyhow!("cannot use the {skill} policy {}: {e} (train it again with `sayzen train --skill all`, or pass --experts)", path.display())
+                        })?;
                         // The value network (affordance) is optional: without one, the
                         // skill answers `affordance` with the scripted feasibility check.
                         let vpath = dir.join(format!("{skill}-{variant}-value.safetensors"));
                         let value = if vpath.exists() {
-                            Some(std::sync::Arc::new(
-                                sayzen_skills::value::ValueNet::load(&vpath).map_err(|e| {
-                                    anyhow!("cannot load the {skill} value network: {e}")
-                                })?,
-                            ))
+                            let v = sayzen_skills::value::ValueNet::load(&vpath).map_err(|e| {
+                                anyhow!("cannot load the {skill} value network: {e}")
+                            })?;
+                            v.check_camera(camera).map_err(|e| {
+                                anyhow!("cannot use the {skill} value network {}: {e} (train it again with `sayzen train --skill all`)", vpath.display())
+                            })?;
+                            Some(std::sync::Arc::new(v))
                         } else {
                             None
                         };
@@ -127,6 +137,14 @@ impl Stack {
     /// Starts the actors on `session`; returns once the recorder (if any) is subscribed, so
     /// that nothing published afterwards is missed.
     pub async fn start(session: &Session, keys: &Keys, cfg: StackConfig) -> Result<Stack> {
+        // The skills' networks first: a refusal (a missing file, another camera) leaves
+        // no recording behind. The sim's camera, or where this process hosts none, the
+        // one this build's sim renders.
+        let camera = match &cfg.sim {
+            Some(sc) => sc.sim.camera.clone(),
+            None => sayzen_sim::SimConfig::default().camera,
+        };
+        let drivers = cfg.source.drivers(&cfg.skills, camera.as_ref())?;
         let (shutdown, rx) = watch::channel(false);
         let mut recorder = None;
         if let Some(rc) = cfg.recorder {
@@ -144,7 +162,6 @@ impl Stack {
         }
         let mut actors = Vec::new();
         let mut readies = Vec::new();
-        let drivers = cfg.source.drivers(&cfg.skills)?;
         for (skill, driver) in cfg.skills.into_iter().zip(drivers) {
             let (tx, ready) = oneshot::channel();
             readies.push(ready);

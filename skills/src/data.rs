@@ -9,7 +9,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sayzen_schemas::{Action, Header, Observation, SceneSpec};
-use sayzen_sim::experts::{Expert, Step, Task};
+use sayzen_sim::experts::{free_spot, Expert, Step, Task};
 use sayzen_sim::predicates::ZONES;
 use sayzen_sim::scene::COLORS;
 use sayzen_sim::{SimConfig, World};
@@ -267,16 +267,27 @@ pub struct Sample {
     pub target: Option<[f32; 2]>,
 }
 
-/// Where in the image the object `task` is about appears (a pick's block, a place's
-/// bowl or block; none for a zone).
+/// Where in the image the place `task` is about appears: a pick's block, a place's
+/// bowl or block, and for a zone the free spot of it the expert puts the block on
+/// ([`free_spot`], which the expert fixes on its first tick; nothing moves but the held
+/// block, so it is the same spot every tick while it is held). The keypoint is then "where the goal is"
+/// for every task, and a zone place learns it as a place does a bowl.
 pub fn target_in_image(world: &World, task: &Task) -> Option<[f32; 2]> {
-    let name = match task {
-        Task::Pick(x) | Task::PlaceIn(x) | Task::PlaceOn(x) => x,
-        Task::PlaceAt(_) => return None,
+    let [x, y] = match task {
+        Task::Pick(name) | Task::PlaceIn(name) | Task::PlaceOn(name) => {
+            let (_, pose) = world.objects().into_iter().find(|(o, _)| &o.name == name)?;
+            let p = pose.translation.vector;
+            world.camera()?.project([p.x, p.y, p.z + 0.02])?
+        }
+        Task::PlaceAt(zone) => {
+            // Once the block is let go it would stand on the spot, and the next free one
+            // differ: no target then (the retreat does not need one).
+            let held = world.held()?.to_string();
+            let state = world.state(Header::new("target"));
+            let [x, y] = free_spot(&state, *zone, &held)?;
+            world.camera()?.project([x, y, 0.02])?
+        }
     };
-    let (_, pose) = world.objects().into_iter().find(|(o, _)| &o.name == name)?;
-    let p = pose.translation.vector;
-    let [x, y] = world.camera()?.project([p.x, p.y, p.z + 0.02])?;
     Some([x as f32, y as f32])
 }
 
@@ -431,6 +442,7 @@ pub fn demonstrate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sayzen_sim::predicates::Zone;
 
     #[test]
     fn distractor_scenes_put_a_bowl_of_the_blocks_colour_beside_it() {
@@ -469,5 +481,51 @@ mod tests {
         assert!(both[0] > 0 && both[1] > 0, "{both:?}");
         // Other scenes have no pair.
         assert!((0..60).all(|s| beside_pair(&scene(s, Colours::Training)).is_none()));
+    }
+
+    #[test]
+    fn a_zone_place_has_a_keypoint_target_on_its_side_while_the_block_is_held() {
+        let cfg = SimConfig::default();
+        let phrases = Paraphraser::new();
+        let (mut zones, mut sides) = (0, 0);
+        for seed in 0..160 {
+            let Some(ep) = demonstrate(
+                &cfg,
+                seed,
+                Skill::Place,
+                Colours::Training,
+                &phrases,
+                60,
+                0.0,
+            ) else {
+                continue;
+            };
+            let (Task::PlaceAt(zone), true) = (ep.task, ep.success) else {
+                continue;
+            };
+            zones += 1;
+            let held: Vec<bool> = ep
+                .samples
+                .iter()
+                .map(|s| s.obs.gripper.holding.is_some())
+                .collect();
+            assert!(held[0], "a place starts holding");
+            for (s, h) in ep.samples.iter().zip(&held) {
+                assert_eq!(s.target.is_some(), *h, "a target while held, none after");
+            }
+            // The camera looks along −y from +y: world +x is image left, +y image down.
+            let t = ep.samples[0].target.unwrap();
+            let ok = match zone {
+                Zone::Left => t[0] > 0.1,
+                Zone::Right => t[0] < -0.1,
+                Zone::Top => t[1] > 0.1,
+                Zone::Bottom => t[1] < -0.1,
+                Zone::Middle => t[0].abs() < 0.3,
+            };
+            sides += ok as u32;
+            assert!(ok, "seed {seed}: {zone:?} target at {t:?}");
+        }
+        assert!(zones >= 8, "{zones} zone places in 160 seeds");
+        assert_eq!(sides, zones);
     }
 }

@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use candle_core::{Device, Result, Tensor};
+use sayzen_schemas::vocab::CameraSettings;
 use sayzen_schemas::{Action, Header, Observation, Outcome, WorldState};
 use sayzen_sim::experts::{Expert, Task};
 use sayzen_sim::{SimConfig, World};
@@ -29,6 +30,8 @@ pub fn condition(variant: Variant, task: &Task, embedding: &[f32]) -> Vec<f32> {
 /// A policy ready to act.
 pub struct SkillPolicy {
     policy: Policy,
+    /// The camera its training images came from.
+    camera: CameraSettings,
     /// Probability above which the terminate head ends the skill.
     pub terminate_threshold: f32,
     /// How an action is read off the bins.
@@ -52,13 +55,61 @@ pub struct PolicyFile {
     pub skill: String,
     /// Network shape.
     pub config: PolicyConfig,
+    /// The camera the training images came from; a file without one was trained before
+    /// the field existed, with [`camera_before_zoom`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraSettings>,
+}
+
+/// The sim's camera until the sixteenth session (55°, the work area in about half the
+/// image): what every policy file without a `camera` was trained with.
+pub fn camera_before_zoom() -> CameraSettings {
+    CameraSettings {
+        fov_y_deg: 55.0,
+        target: [0.0, -0.04, 0.0],
+        ..CameraSettings::default()
+    }
+}
+
+/// Refuses a sim whose camera is not `trained`, the one a network learned from: the
+/// same image size with another field of view or pose would be read without error and
+/// steer the arm wrong.
+pub fn check_camera(
+    trained: &CameraSettings,
+    sim: Option<&CameraSettings>,
+) -> std::result::Result<(), String> {
+    let Some(sim) = sim else {
+        return Err("the sim has no camera, and the network sees through one".into());
+    };
+    if sim == trained {
+        return Ok(());
+    }
+    let say = |c: &CameraSettings| {
+        format!(
+            "{}×{} px, {}° field of view, eye {:?} looking at {:?}",
+            c.width, c.height, c.fov_y_deg, c.eye, c.target
+        )
+    };
+    Err(format!(
+        "it was trained on a camera of {}, and the sim renders {}",
+        say(trained),
+        say(sim)
+    ))
+}
+
+/// The camera the demonstrations and evaluations render with.
+pub fn training_camera() -> CameraSettings {
+    SimConfig::default()
+        .camera
+        .unwrap_or_else(CameraSettings::default)
 }
 
 impl SkillPolicy {
-    /// A policy from a network.
+    /// A policy from a network trained on [`training_camera`]'s images.
     pub fn new(policy: Policy) -> SkillPolicy {
         SkillPolicy {
             policy,
+            camera: training_camera(),
             terminate_threshold: 0.5,
             // Measured: with the true object position, 46/50 picks against 27/50 by
             // argmax (docs/SKILLS.md).
@@ -68,14 +119,26 @@ impl SkillPolicy {
 
     /// Loads `<stem>.safetensors` with its `<stem>.json`.
     pub fn load(weights: &Path) -> Result<SkillPolicy> {
-        let net = SkillPolicy::load_network(weights)?;
+        let (net, _, file) = SkillPolicy::load_file(weights)?;
         if net.config().head != crate::policy::Head::Action {
             candle_core::bail!(
                 "{} is not a policy (it has a value head)",
                 weights.display()
             );
         }
-        Ok(SkillPolicy::new(net))
+        let mut policy = SkillPolicy::new(net);
+        policy.camera = file.camera.unwrap_or_else(camera_before_zoom);
+        Ok(policy)
+    }
+
+    /// The camera this policy's training images came from.
+    pub fn camera(&self) -> &CameraSettings {
+        &self.camera
+    }
+
+    /// [`check_camera`] for this policy.
+    pub fn check_camera(&self, sim: Option<&CameraSettings>) -> std::result::Result<(), String> {
+        check_camera(&self.camera, sim)
     }
 
     /// The network of `<stem>.safetensors` and its `<stem>.json`, whatever its head.
@@ -86,6 +149,12 @@ impl SkillPolicy {
     /// [`SkillPolicy::load_network`], with the parameters it was built from (what a value
     /// network starts from).
     pub fn load_with_params(weights: &Path) -> Result<(Policy, Params)> {
+        let (net, params, _) = SkillPolicy::load_file(weights)?;
+        Ok((net, params))
+    }
+
+    /// The network, its parameters and the JSON file beside them.
+    pub(crate) fn load_file(weights: &Path) -> Result<(Policy, Params, PolicyFile)> {
         let cfg_path = weights.with_extension("json");
         let text = std::fs::read_to_string(&cfg_path)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
@@ -94,7 +163,7 @@ impl SkillPolicy {
         let mut p = Params::load(weights)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", weights.display())))?;
         let net = Policy::new(&file.config, &mut p)?;
-        Ok((net, p))
+        Ok((net, p, file))
     }
 
     /// The network itself.

@@ -26,6 +26,7 @@ use candle_core::{Device, Result, Tensor};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sayzen_schemas::vocab::CameraSettings;
 use sayzen_schemas::{Action, Header, Observation};
 use sayzen_sim::experts::{Expert, Task};
 use sayzen_sim::scene::COLORS;
@@ -35,7 +36,7 @@ use serde::Serialize;
 use crate::data::{self, Colours, Paraphraser, Skill};
 use crate::features::{self, Frame, CHANNELS, PROPRIO};
 use crate::policy::{self, Policy, PolicyConfig};
-use crate::runner::{drive, SkillPolicy};
+use crate::runner::{camera_before_zoom, check_camera, drive, training_camera, SkillPolicy};
 use crate::train::TrainConfig;
 
 /// What kind of situation a value sample comes from.
@@ -256,21 +257,34 @@ pub fn samples(
 /// A value network ready to score candidates.
 pub struct ValueNet {
     net: Policy,
+    camera: CameraSettings,
 }
 
 impl ValueNet {
-    /// A value network from a network with a value head.
+    /// A value network from a network with a value head, trained on
+    /// [`training_camera`]'s images.
     pub fn new(net: Policy) -> ValueNet {
-        ValueNet { net }
+        ValueNet {
+            net,
+            camera: training_camera(),
+        }
     }
 
     /// Loads `<stem>.safetensors` with its `<stem>.json`.
     pub fn load(weights: &std::path::Path) -> Result<ValueNet> {
-        let p = SkillPolicy::load_network(weights)?;
+        let (p, _, file) = SkillPolicy::load_file(weights)?;
         if p.config().head != policy::Head::Value {
             candle_core::bail!("{} is not a value network", weights.display());
         }
-        Ok(ValueNet { net: p })
+        Ok(ValueNet {
+            net: p,
+            camera: file.camera.unwrap_or_else(camera_before_zoom),
+        })
+    }
+
+    /// [`check_camera`] for this network.
+    pub fn check_camera(&self, sim: Option<&CameraSettings>) -> std::result::Result<(), String> {
+        check_camera(&self.camera, sim)
     }
 
     /// Its configuration.

@@ -151,3 +151,41 @@ async fn affordances(
     .await?;
     Ok(reply.values)
 }
+
+/// A sim whose camera is not the one the shipped policy learned from is refused before
+/// any actor starts, naming both cameras.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_sim_with_another_camera_is_refused() -> anyhow::Result<()> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let host = ZenohArgs::loopback(&[&endpoint], &[]);
+    let keys = host.keys()?;
+    let session = host.open(Role::Host).await?;
+    let mut sim = SimActorConfig::default();
+    if let Some(camera) = sim.sim.camera.as_mut() {
+        camera.fov_y_deg = 60.0;
+    }
+    let started = Stack::start(
+        &session,
+        &keys,
+        StackConfig {
+            sim: Some(sim),
+            skills: vec!["pick"],
+            source: SkillSource::Learned {
+                dir: policy_dir(None),
+                variant: "film".into(),
+            },
+            ..Default::default()
+        },
+    )
+    .await;
+    let Err(e) = started else {
+        anyhow::bail!("a stack started with a camera the policy never saw");
+    };
+    let msg = e.to_string();
+    assert!(
+        msg.contains("the sim renders 64×64 px, 60° field of view"),
+        "{msg}"
+    );
+    assert!(msg.contains("cannot use the pick policy"), "{msg}");
+    Ok(())
+}

@@ -58,9 +58,9 @@ impl Default for CameraSettings {
         CameraSettings {
             width: 64,
             height: 64,
-            fov_y_deg: 55.0,
+            fov_y_deg: 42.0,
             eye: [0.0, 0.55, 0.62],
-            target: [0.0, -0.04, 0.0],
+            target: [0.0, 0.06, 0.0],
         }
     }
 }

@@ -48,6 +48,7 @@ pub fn write_network(
     let file = PolicyFile {
         skill: skill.name().to_string(),
         config: cfg.clone(),
+        camera: Some(crate::runner::training_camera()),
     };
     write_json(config, &file)
 }
