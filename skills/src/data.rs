@@ -270,8 +270,9 @@ pub struct Sample {
 /// Where in the image the place `task` is about appears: a pick's block, a place's
 /// bowl or block, and for a zone the free spot of it the expert puts the block on
 /// ([`free_spot`], which the expert fixes on its first tick; nothing moves but the held
-/// block, so it is the same spot every tick while it is held). The keypoint is then "where the goal is"
-/// for every task, and a zone place learns it as a place does a bowl.
+/// block, so it is the same spot every tick while it is held). The keypoint is then
+/// "where the goal is" for every task, and a zone place learns it as a place does a
+/// bowl.
 pub fn target_in_image(world: &World, task: &Task) -> Option<[f32; 2]> {
     let [x, y] = match task {
         Task::Pick(name) | Task::PlaceIn(name) | Task::PlaceOn(name) => {

@@ -50,20 +50,7 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
         scene: scene.clone(),
         ..Default::default()
     };
-    let stack = Stack::start(
-        &session,
-        &keys,
-        StackConfig {
-            sim: Some(sim),
-            skills: vec!["pick"],
-            source: SkillSource::Learned {
-                dir: policy_dir(None),
-                variant: "film".into(),
-            },
-            ..Default::default()
-        },
-    )
-    .await?;
+    let stack = Stack::start(&session, &keys, learned_pick(sim)).await?;
     // The skill runs in its own session, as it would in its own process.
     let client = ZenohArgs::loopback(&[], &[&endpoint])
         .open(Role::Client)
@@ -132,6 +119,19 @@ async fn the_learned_pick_skill_picks_over_zenoh() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The sim and the shipped learned pick.
+fn learned_pick(sim: SimActorConfig) -> StackConfig {
+    StackConfig {
+        sim: Some(sim),
+        skills: vec!["pick"],
+        source: SkillSource::Learned {
+            dir: policy_dir(None),
+            variant: "film".into(),
+        },
+        ..Default::default()
+    }
+}
+
 /// The pick skill's affordance of each of `texts`, asked over zenoh.
 async fn affordances(
     client: &zenoh::Session,
@@ -164,20 +164,7 @@ async fn a_sim_with_another_camera_is_refused() -> anyhow::Result<()> {
     if let Some(camera) = sim.sim.camera.as_mut() {
         camera.fov_y_deg = 60.0;
     }
-    let started = Stack::start(
-        &session,
-        &keys,
-        StackConfig {
-            sim: Some(sim),
-            skills: vec!["pick"],
-            source: SkillSource::Learned {
-                dir: policy_dir(None),
-                variant: "film".into(),
-            },
-            ..Default::default()
-        },
-    )
-    .await;
+    let started = Stack::start(&session, &keys, learned_pick(sim)).await;
     let Err(e) = started else {
         anyhow::bail!("a stack started with a camera the policy never saw");
     };
