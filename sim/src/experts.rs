@@ -119,6 +119,12 @@ fn position(state: &WorldState, name: &str) -> Option<Vector3<f64>> {
         .map(|o| Vector3::from(o.pose.position))
 }
 
+/// How far above its release height a place lets go (the held block's bottom then 8 to
+/// 16 mm above where it comes to rest). The expert's own descent lands on the release
+/// height (its clean runs release on the same ticks with 2 mm as with 8); what the band
+/// changes is the perturbed demonstrations, whose releases then spread over it.
+pub const RELEASE_BAND: f64 = 0.008;
+
 /// A free point of the zone: on a grid, nearest the zone's centre first, clear of blocks
 /// (other than `held`) and bowls.
 pub fn free_spot(state: &WorldState, zone: Zone, held: &str) -> Option<[f64; 2]> {
@@ -406,7 +412,11 @@ impl Expert {
                     if !held_now {
                         return Step::Failed(format!("the {held} was dropped"));
                     }
-                    if tip.z <= release_tip_z + 0.002 {
+                    // Let go within RELEASE_BAND of the release height: a learned place
+                    // that stops a few millimetres above it (measured: stacks ending
+                    // aligned at 0–3 mm above a 2 mm band, holding) has seen releases
+                    // there.
+                    if tip.z <= release_tip_z + RELEASE_BAND {
                         self.phase = Phase::Release(0);
                         continue;
                     }
