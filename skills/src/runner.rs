@@ -119,16 +119,17 @@ impl SkillPolicy {
 
     /// Loads `<stem>.safetensors` with its `<stem>.json`.
     pub fn load(weights: &Path) -> Result<SkillPolicy> {
-        let (net, _, file) = SkillPolicy::load_file(weights)?;
+        let (net, _, camera) = SkillPolicy::load_file(weights)?;
         if net.config().head != crate::policy::Head::Action {
             candle_core::bail!(
                 "{} is not a policy (it has a value head)",
                 weights.display()
             );
         }
-        let mut policy = SkillPolicy::new(net);
-        policy.camera = file.camera.unwrap_or_else(camera_before_zoom);
-        Ok(policy)
+        Ok(SkillPolicy {
+            camera,
+            ..SkillPolicy::new(net)
+        })
     }
 
     /// The camera this policy's training images came from.
@@ -153,8 +154,9 @@ impl SkillPolicy {
         Ok((net, params))
     }
 
-    /// The network, its parameters and the JSON file beside them.
-    pub(crate) fn load_file(weights: &Path) -> Result<(Policy, Params, PolicyFile)> {
+    /// The network, its parameters and the camera its training images came from (the
+    /// JSON file's, or [`camera_before_zoom`] for a file from before the field).
+    pub(crate) fn load_file(weights: &Path) -> Result<(Policy, Params, CameraSettings)> {
         let cfg_path = weights.with_extension("json");
         let text = std::fs::read_to_string(&cfg_path)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
@@ -163,7 +165,7 @@ impl SkillPolicy {
         let mut p = Params::load(weights)
             .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", weights.display())))?;
         let net = Policy::new(&file.config, &mut p)?;
-        Ok((net, p, file))
+        Ok((net, p, file.camera.unwrap_or_else(camera_before_zoom)))
     }
 
     /// The network itself.

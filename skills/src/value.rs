@@ -36,7 +36,7 @@ use serde::Serialize;
 use crate::data::{self, Colours, Paraphraser, Skill};
 use crate::features::{self, Frame, CHANNELS, PROPRIO};
 use crate::policy::{self, Policy, PolicyConfig};
-use crate::runner::{camera_before_zoom, check_camera, drive, training_camera, SkillPolicy};
+use crate::runner::{check_camera, drive, training_camera, SkillPolicy};
 use crate::train::TrainConfig;
 
 /// What kind of situation a value sample comes from.
@@ -272,14 +272,11 @@ impl ValueNet {
 
     /// Loads `<stem>.safetensors` with its `<stem>.json`.
     pub fn load(weights: &std::path::Path) -> Result<ValueNet> {
-        let (p, _, file) = SkillPolicy::load_file(weights)?;
+        let (p, _, camera) = SkillPolicy::load_file(weights)?;
         if p.config().head != policy::Head::Value {
             candle_core::bail!("{} is not a value network", weights.display());
         }
-        Ok(ValueNet {
-            net: p,
-            camera: file.camera.unwrap_or_else(camera_before_zoom),
-        })
+        Ok(ValueNet { net: p, camera })
     }
 
     /// [`check_camera`] for this network.
