@@ -279,8 +279,8 @@ impl GoalRun {
         let cond = match &self.driver {
             SkillDriver::Learned {
                 policy, encoder, ..
-            } => match encoder.embed(&self.goal.text) {
-                Ok(e) => Some(policy.condition(&self.task, &e)),
+            } => match policy.condition(&self.task, &self.goal.text, |t| Ok(encoder.embed(t)?)) {
+                Ok(c) => Some(c),
                 Err(e) => {
                     let why = format!("cannot embed the goal text: {e}");
                     return self.finish(Outcome::Failed, 0, why).await;

@@ -234,6 +234,27 @@ impl World {
         self.held.map(|h| self.objects[h.object].spec.name.as_str())
     }
 
+    /// Paints the object `name` in `rgb` for the camera from now on; its name, physics
+    /// and state stay as they are (training data repaints the objects a task does not
+    /// name: `sayzen_skills::data`). Returns whether there is such an object.
+    pub fn repaint(&mut self, name: &str, rgb: [f32; 3]) -> bool {
+        let Some(body) = self
+            .objects
+            .iter()
+            .find(|o| o.spec.name == name)
+            .map(|o| o.body)
+        else {
+            return false;
+        };
+        let handles: Vec<ColliderHandle> = self.phys.bodies[body].colliders().to_vec();
+        for h in handles {
+            if let Some(c) = self.phys.colliders.get_mut(h) {
+                c.user_data = pack_rgb(rgb);
+            }
+        }
+        true
+    }
+
     /// Objects with their world poses, in scene order.
     pub fn objects(&self) -> Vec<(ObjectSpec, Isometry3<f64>)> {
         self.objects

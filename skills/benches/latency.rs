@@ -55,7 +55,9 @@ fn main() {
         let (net, _) = fresh(&PolicyConfig::new(variant), 0).expect("net");
         let policy = SkillPolicy::new(net);
         let task = sayzen_sim::experts::Task::Pick("blue block".into());
-        let cond = policy.condition(&task, &emb);
+        let cond = policy
+            .condition(&task, text, |_: &str| Ok(emb.clone()))
+            .expect("condition");
         let frame = sayzen_skills::features::frame(&obs, (64, 64)).expect("frame");
         let mut image = Vec::new();
         frame.push_image(&mut image);

@@ -1,7 +1,8 @@
 //! Diagnostic: how far the policy's object keypoint is from the object's true image
 //! position, by how close the tool is to it, on the expert's states and in closed loop.
 //!
-//! `cargo run --release -p sayzen-skills --example kperror -- WEIGHTS [EPISODES] [PNG_DIR]`
+//! `cargo run --release -p sayzen-skills --example kperror -- WEIGHTS [EPISODES] [PNG_DIR|-] [training|held-out|distractor]`
+//! (held-out and distractor scenes pick the block [`data::task_of`] would).
 use candle_core::{Device, Tensor};
 use sayzen_schemas::Header;
 use sayzen_sim::experts::{Expert, Step, Task};
@@ -33,21 +34,33 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let pol = SkillPolicy::load(std::path::Path::new(&args[1])).unwrap();
     let n: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20);
-    let png = args.get(3).cloned();
+    let png = args.get(3).filter(|d| *d != "-").cloned();
+    let colours = args
+        .get(4)
+        .map(|c| Colours::parse(c).expect("training, held-out or distractor"))
+        .unwrap_or(Colours::Training);
     let enc = Encoder::from_cache().unwrap();
     let half = pol.config().side as f32 / 2.0;
     // buckets: tool-object xy distance >10 cm, 3–10 cm, < 3 cm; expert / policy driving
     let mut errs: [[Vec<f32>; 3]; 2] = Default::default();
     for seed in 0..n {
         for (mode, list) in errs.iter_mut().enumerate() {
-            let scene = data::scene((1 << 41) + seed, Colours::Training);
+            let scene = data::scene((1 << 41) + seed, colours);
             let blocks = sayzen_sim::scene::blocks(&scene);
-            let x = blocks[seed as usize % blocks.len()].clone();
+            let x = if colours == Colours::Training {
+                blocks[seed as usize % blocks.len()].clone()
+            } else {
+                let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+                data::task_of(&scene, data::Skill::Pick, &mut rng).0
+            };
             let task = Task::Pick(x.clone());
             let mut world = World::new(SimConfig::default(), &scene).unwrap();
             let text = Paraphraser::new().all(&task)[0].clone();
-            let cond = pol.condition(&task, &enc.embed(&text).unwrap());
+            let cond = pol
+                .condition(&task, &text, |t: &str| Ok(enc.embed(t)?))
+                .unwrap();
             let mut expert = Expert::new(task.clone());
+            let mut episode = Vec::new();
             for tick in 0..60 {
                 let obs = world.observe(Header::new("kp"));
                 let Some(t) = data::target_in_image(&world, &task) else {
@@ -72,6 +85,7 @@ fn main() {
                     2
                 };
                 list[b].push(e);
+                episode.push(e);
                 if let (Some(dir), true) = (&png, mode == 0 && e > 5.0 && tick % 3 == 0) {
                     let fr = world.render().unwrap();
                     let mut rgb = fr.rgb.clone();
@@ -105,6 +119,15 @@ fn main() {
                     a
                 };
                 world.step(&a);
+            }
+            // One line per expert-driven episode on stderr: its object and median error.
+            if mode == 0 && !episode.is_empty() {
+                episode.sort_by(|a, b| a.total_cmp(b));
+                let objects = scene.objects.join(", ");
+                eprintln!(
+                    "{seed} {x}: median {:.1} px [{objects}]",
+                    episode[episode.len() / 2]
+                );
             }
         }
     }

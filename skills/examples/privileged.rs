@@ -29,7 +29,18 @@ fn main() -> candle_core::Result<()> {
     let eps: Vec<_> = (0..2000u64)
         .filter_map(|s| {
             let noise = if s % 2 == 0 { 0.3 } else { 0.0 };
-            demonstrate(&cfg, s, Skill::Pick, Colours::Training, &phrases, 60, noise)
+            demonstrate(
+                &cfg,
+                s,
+                Skill::Pick,
+                Colours::Training,
+                &phrases,
+                60,
+                data::Variation {
+                    noise,
+                    repaint: false,
+                },
+            )
         })
         .collect();
     let mut data = Dataset::from_episodes(&eps, 64);
@@ -53,7 +64,7 @@ fn main() -> candle_core::Result<()> {
     for step in 0..steps {
         opt.set_learning_rate(learning_rate(&tc, step));
         let idx: Vec<usize> = (0..64).map(|_| rng.gen_range(0..data.len())).collect();
-        let b = data.batch(&idx, Variant::Film, &Device::Cpu)?;
+        let b = data.batch(&idx, &PolicyConfig::new(Variant::Film), &Device::Cpu)?;
         let (logits, _) =
             pol.forward_parts(&b.image, &b.proprio, &b.cond, Some(&b.targets.target))?;
         let l = policy::loss(&logits, &b.targets)?;

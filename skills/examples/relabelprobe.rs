@@ -23,7 +23,7 @@ fn main() -> candle_core::Result<()> {
         else {
             continue;
         };
-        let cond = pol.condition(&ep.task, &embed(&ep.samples[0].text)?);
+        let cond = pol.condition(&ep.task, &ep.samples[0].text, embed)?;
         println!(
             "seed {seed}: {} ({} samples)",
             ep.samples[0].text,

@@ -28,11 +28,12 @@ fn main() -> anyhow::Result<()> {
         for obj in scene.objects.iter().filter(|o| o.ends_with("block")) {
             let text = format!("pick up the {obj}");
             let task = Task::parse(&text).expect("task");
-            let cond = pol.condition(&task, &enc.embed(&text)?);
+            let cond = pol.condition(&task, &text, |t: &str| Ok(enc.embed(t)?))?;
             let mut world = World::new(SimConfig::default(), &scene)?;
             let obs = world.observe(Header::new("probe"));
-            let vcond =
-                sayzen_skills::runner::condition(val.config().variant, &task, &enc.embed(&text)?);
+            let vcond = sayzen_skills::runner::condition(val.config(), &task, &text, |t: &str| {
+                Ok(enc.embed(t)?)
+            })?;
             let value = val.values_for(&obs, &[vcond])?[0];
             let st0 = world.state(Header::new("probe"));
             let target = obj.clone();

@@ -38,7 +38,7 @@ fn main() -> anyhow::Result<()> {
         let mut world = World::new(SimConfig::default(), &scene)?;
         let text = format!("pick up the {block}");
         let task = Task::parse(&text).expect("task");
-        let cond = pick.condition(&task, &enc.embed(&text)?);
+        let cond = pick.condition(&task, &text, |t: &str| Ok(enc.embed(t)?))?;
         let b = block.clone();
         drive_with_retries(&pick, &mut world, &cond, 60, tries, &|w: &World| {
             w.held() == Some(b.as_str())
@@ -67,7 +67,7 @@ fn main() -> anyhow::Result<()> {
             .map(|(t, v)| format!("{} {v:.2}", t.trim_start_matches("place it ")))
             .collect();
         let task = Task::parse(&goal).expect("task");
-        let cond = condition(place.config().variant, &task, &enc.embed(&goal)?);
+        let cond = condition(place.config(), &task, &goal, |t: &str| Ok(enc.embed(t)?))?;
         let pred = task.goal(&block);
         drive_with_retries(&place, &mut world, &cond, 60, tries, &|w: &World| {
             pred.holds(&w.state(Header::new("probe")))

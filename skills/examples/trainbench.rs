@@ -8,7 +8,17 @@ fn main() -> candle_core::Result<()> {
     let phrases = Paraphraser::new();
     let cfg = SimConfig::default();
     let eps: Vec<_> = (0..200)
-        .filter_map(|s| demonstrate(&cfg, s, Skill::Pick, Colours::Training, &phrases, 60, 0.0))
+        .filter_map(|s| {
+            demonstrate(
+                &cfg,
+                s,
+                Skill::Pick,
+                Colours::Training,
+                &phrases,
+                60,
+                Default::default(),
+            )
+        })
         .collect();
     let mut data = Dataset::from_episodes(&eps, 64);
     let enc = Encoder::from_cache().map_err(|e| candle_core::Error::Msg(e.to_string()))?;

@@ -29,7 +29,7 @@ fn main() -> anyhow::Result<()> {
         (Zone::Left, "place it on the left side"),
     ] {
         let task = Task::PlaceAt(z);
-        let cond = place.condition(&task, &enc.embed(text)?);
+        let cond = place.condition(&task, text, |t: &str| Ok(enc.embed(t)?))?;
         for seed in 0..seeds {
             let s = scene(1_000 + seed, Colours::Training);
             let mut world = World::new(SimConfig::default(), &s)?;

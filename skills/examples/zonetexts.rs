@@ -32,7 +32,7 @@ fn main() -> anyhow::Result<()> {
         for z in ZONES.iter().filter(|z| **z != Zone::Middle) {
             let text = w.replace("{zone}", z.name()).replace("{side}", z.side());
             let task = Task::PlaceAt(*z);
-            let cond = place.condition(&task, &enc.embed(&text)?);
+            let cond = place.condition(&task, &text, |t: &str| Ok(enc.embed(t)?))?;
             let mut ok = 0;
             for seed in 0..n {
                 let s = scene(1_000 + seed, Colours::Training);

@@ -346,10 +346,60 @@ pub fn task_of(scene: &SceneSpec, skill: Skill, rng: &mut impl Rng) -> (String, 
     }
 }
 
+/// How a demonstration departs from the expert's own run in its own scene.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Variation {
+    /// With `noise` > 0, each executed step is perturbed by up to that fraction of the
+    /// largest step (the recorded label stays the expert's own action).
+    pub noise: f64,
+    /// Each object the task does not name (nor the block a place holds) is painted, one
+    /// in two, in a colour that is none of the named ones ([`unnamed_colour`]).
+    pub repaint: bool,
+}
+
+/// How far (RGB, Euclidean, each channel in [0, 1]) an [`unnamed_colour`] stays from
+/// every named colour and from the table's: about the distance of orange from yellow.
+pub const UNNAMED_DISTANCE: f32 = 0.3;
+
+/// A colour no word names: drawn in the RGB cube until it is [`UNNAMED_DISTANCE`] from
+/// every colour of [`COLORS`] (so never near orange or purple either, whose roles are
+/// held out) and from the table's.
+pub fn unnamed_colour(rng: &mut impl Rng) -> [f32; 3] {
+    const TABLE: [f32; 3] = [0.78, 0.64, 0.46];
+    loop {
+        let c: [f32; 3] = [rng.gen(), rng.gen(), rng.gen()];
+        let far = |n: &[f32; 3]| {
+            let d2: f32 = c.iter().zip(n).map(|(a, b)| (a - b) * (a - b)).sum();
+            d2 >= UNNAMED_DISTANCE * UNNAMED_DISTANCE
+        };
+        if far(&TABLE) && COLORS.iter().all(|(_, n)| far(n)) {
+            return c;
+        }
+    }
+}
+
+/// Paints, one in two, the objects of `world` that are neither named by `task` nor
+/// `held` in an [`unnamed_colour`] (its own random stream, from `seed`).
+fn repaint_unnamed(world: &mut World, task: &Task, held: &str, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5e9a_1a7e_c010_0125);
+    let named = match task {
+        Task::Pick(o) | Task::PlaceIn(o) | Task::PlaceOn(o) => Some(o.as_str()),
+        Task::PlaceAt(_) => None,
+    };
+    let names: Vec<String> = world.objects().into_iter().map(|(o, _)| o.name).collect();
+    for name in names {
+        if Some(name.as_str()) == named || name == held {
+            continue;
+        }
+        if rng.gen_bool(0.5) {
+            world.repaint(&name, unnamed_colour(&mut rng));
+        }
+    }
+}
+
 /// Records the expert doing `skill` in episode `seed`. For places, the pick that comes
-/// first runs unrecorded. `max_ticks` bounds each run. With `noise` > 0, each executed
-/// step is perturbed by up to that fraction of the largest step (the recorded label
-/// stays the expert's own action).
+/// first runs unrecorded. `max_ticks` bounds each run; `var` says how the run departs
+/// from the expert's own ([`Variation`]).
 pub fn demonstrate(
     cfg: &SimConfig,
     seed: u64,
@@ -357,12 +407,16 @@ pub fn demonstrate(
     colours: Colours,
     phrases: &Paraphraser,
     max_ticks: u32,
-    noise: f64,
+    var: Variation,
 ) -> Option<Episode> {
     let scene = scene(seed, colours);
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
     let (x, task) = task_of(&scene, skill, &mut rng);
     let mut world = World::new(cfg.clone(), &scene).ok()?;
+    if var.repaint {
+        repaint_unnamed(&mut world, &task, &x, seed);
+    }
+    let noise = var.noise;
     if skill == Skill::Place {
         sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
         if world.held() != Some(x.as_str()) {
@@ -497,7 +551,7 @@ mod tests {
                 Colours::Training,
                 &phrases,
                 60,
-                0.0,
+                Variation::default(),
             ) else {
                 continue;
             };
@@ -528,5 +582,59 @@ mod tests {
         }
         assert!(zones >= 8, "{zones} zone places in 160 seeds");
         assert_eq!(sides, zones);
+    }
+
+    #[test]
+    fn unnamed_colours_stay_away_from_every_named_colour() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..500 {
+            let c = unnamed_colour(&mut rng);
+            for (name, n) in COLORS {
+                let d = c.iter().zip(n).map(|(a, b)| (a - b) * (a - b)).sum::<f32>();
+                assert!(d.sqrt() >= UNNAMED_DISTANCE, "{c:?} is near {name}");
+            }
+        }
+    }
+
+    #[test]
+    fn repainting_changes_only_what_the_camera_sees_of_unnamed_objects() {
+        let cfg = SimConfig::default();
+        let phrases = Paraphraser::new();
+        let mut changed = 0;
+        for seed in 0..12 {
+            let run = |repaint| {
+                let var = Variation {
+                    noise: 0.0,
+                    repaint,
+                };
+                demonstrate(
+                    &cfg,
+                    seed,
+                    Skill::Pick,
+                    Colours::Training,
+                    &phrases,
+                    60,
+                    var,
+                )
+            };
+            let (Some(plain), Some(painted)) = (run(false), run(true)) else {
+                continue;
+            };
+            // The expert acts on the state, which repainting leaves alone.
+            assert_eq!(plain.task, painted.task);
+            assert_eq!(plain.samples.len(), painted.samples.len());
+            let (a, b) = (&plain.samples[0], &painted.samples[0]);
+            assert_eq!(a.action, b.action);
+            assert_eq!(a.target, b.target);
+            let frame = |s: &Sample| crate::features::frame(&s.obs, (64, 64)).unwrap();
+            let (fa, fb) = (frame(a), frame(b));
+            changed += (fa.rgb != fb.rgb) as usize;
+            // The named block keeps its colour: its pixel at the keypoint target is the same.
+            let t = a.target.unwrap();
+            let at = |p: f32| (((p + 1.0) * 32.0) as usize).min(63);
+            let i = 3 * (at(t[1]) * 64 + at(t[0]));
+            assert_eq!(fa.rgb[i..i + 3], fb.rgb[i..i + 3], "seed {seed}");
+        }
+        assert!(changed >= 6, "{changed} of 12 scenes repainted");
     }
 }

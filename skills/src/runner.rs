@@ -16,15 +16,44 @@ use crate::params::Params;
 use crate::policy::{Policy, PolicyConfig, Variant, SKILL_IDS};
 use crate::train::skill_id;
 
-/// The conditioning vector of a `variant` network for `task` given the embedding of its
-/// text: the embedding, or the one-hot skill id for `onehot`.
-pub fn condition(variant: Variant, task: &Task, embedding: &[f32]) -> Vec<f32> {
-    match variant {
-        Variant::Onehot => (0..SKILL_IDS)
+/// The words of `task`'s object that join the instruction with
+/// [`PolicyConfig::words`]: its colour and its kind ("purple", "block"); none for a zone.
+pub fn object_words(task: &Task) -> Option<[&str; 2]> {
+    let object = match task {
+        Task::Pick(x) | Task::PlaceIn(x) | Task::PlaceOn(x) => x,
+        Task::PlaceAt(_) => return None,
+    };
+    let mut words = object.split_whitespace();
+    Some([words.next()?, words.next()?])
+}
+
+/// The conditioning vector of a `cfg` network for `task` said as `text`, with `embed`
+/// the instruction encoder: the text's embedding, followed with `words` by those of
+/// [`object_words`] (zeros for a zone); or the one-hot skill id for `onehot`.
+pub fn condition(
+    cfg: &PolicyConfig,
+    task: &Task,
+    text: &str,
+    mut embed: impl FnMut(&str) -> Result<Vec<f32>>,
+) -> Result<Vec<f32>> {
+    if cfg.variant == Variant::Onehot {
+        return Ok((0..SKILL_IDS)
             .map(|j| if j == skill_id(task) { 1.0 } else { 0.0 })
-            .collect(),
-        _ => embedding.to_vec(),
+            .collect());
     }
+    let mut cond = embed(text)?;
+    if cfg.words {
+        let per = cond.len();
+        match object_words(task) {
+            Some(words) => {
+                for w in words {
+                    cond.extend(embed(w)?);
+                }
+            }
+            None => cond.resize(3 * per, 0.0),
+        }
+    }
+    Ok(cond)
 }
 
 /// A policy ready to act.
@@ -178,9 +207,14 @@ impl SkillPolicy {
         self.policy.config()
     }
 
-    /// The conditioning vector for `task` given the embedding of its text.
-    pub fn condition(&self, task: &Task, embedding: &[f32]) -> Vec<f32> {
-        condition(self.policy.config().variant, task, embedding)
+    /// The conditioning vector for `task` said as `text` ([`condition`]).
+    pub fn condition(
+        &self,
+        task: &Task,
+        text: &str,
+        embed: impl FnMut(&str) -> Result<Vec<f32>>,
+    ) -> Result<Vec<f32>> {
+        condition(self.policy.config(), task, text, embed)
     }
 
     /// The action for `obs`, and whether the skill says it is done.
@@ -436,7 +470,7 @@ pub fn rollout_to_end(
     else {
         return Ok(None);
     };
-    let cond = policy.condition(&task, &embed(&text)?);
+    let cond = policy.condition(&task, &text, &mut *embed)?;
     let (terminated, ticks) = drive(policy, &mut world, &cond, max_ticks, &mut |_| {})?;
     let end = world.state(Header::new("eval"));
     let success = task.goal(&x).holds(&end);
@@ -469,7 +503,7 @@ pub fn relabelled(
     else {
         return Ok(None);
     };
-    let cond = policy.condition(&task, &embed(&text)?);
+    let cond = policy.condition(&task, &text, embed)?;
     let mut expert = Expert::new(task.clone());
     let mut samples = Vec::new();
     let mut suction = world.held().is_some();

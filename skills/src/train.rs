@@ -31,6 +31,8 @@ pub struct Dataset {
     pub texts: Vec<String>,
     /// Their embeddings (filled by the caller, same order as `texts`).
     pub embeddings: Vec<Vec<f32>>,
+    /// Indices into `texts` of each sample's object words ([`crate::runner::object_words`]).
+    pub words: Vec<Option<[usize; 2]>>,
     /// One-hot skill id of each sample.
     pub skill: Vec<usize>,
     /// Expert action bins.
@@ -67,12 +69,17 @@ impl Dataset {
                 let Ok(frame) = features::frame(&s.obs, (side, side)) else {
                     continue;
                 };
-                let t = *index.entry(s.text.clone()).or_insert_with(|| {
-                    d.texts.push(s.text.clone());
-                    d.texts.len() - 1
-                });
+                let mut at = |text: &str| {
+                    *index.entry(text.to_string()).or_insert_with(|| {
+                        d.texts.push(text.to_string());
+                        d.texts.len() - 1
+                    })
+                };
+                let t = at(&s.text);
+                let words = crate::runner::object_words(&ep.task).map(|w| w.map(&mut at));
                 d.frames.push(frame);
                 d.text.push(t);
+                d.words.push(words);
                 d.skill.push(skill_id(&ep.task));
                 d.bins.push(features::action_bins(&s.action));
                 d.suction.push(s.action.suction);
@@ -93,15 +100,12 @@ impl Dataset {
     }
 
     /// Network inputs and targets of the samples `idx`.
-    pub fn batch(&self, idx: &[usize], variant: Variant, dev: &Device) -> Result<Batch> {
+    pub fn batch(&self, idx: &[usize], cfg: &PolicyConfig, dev: &Device) -> Result<Batch> {
         let b = idx.len();
         let side = self.frames[idx[0]].side;
         let mut image = Vec::with_capacity(b * CHANNELS * self.frames[idx[0]].pixels());
         let mut proprio = Vec::with_capacity(b * PROPRIO);
-        let cond_dim = match variant {
-            Variant::Onehot => SKILL_IDS,
-            _ => crate::encoder::DIM,
-        };
+        let cond_dim = cfg.cond_dim;
         let mut cond = Vec::with_capacity(b * cond_dim);
         let mut bins = vec![0f32; b * 4 * BINS];
         let mut suction = Vec::with_capacity(b);
@@ -115,11 +119,22 @@ impl Dataset {
             let f = &self.frames[i];
             f.push_image(&mut image);
             proprio.extend_from_slice(&f.proprio);
-            match variant {
+            match cfg.variant {
                 Variant::Onehot => {
                     cond.extend((0..SKILL_IDS).map(|j| if j == self.skill[i] { 1.0 } else { 0.0 }))
                 }
-                _ => cond.extend_from_slice(&self.embeddings[self.text[i]]),
+                _ => {
+                    let sentence = &self.embeddings[self.text[i]];
+                    cond.extend_from_slice(sentence);
+                    if cfg.words {
+                        match self.words[i] {
+                            Some(w) => w
+                                .iter()
+                                .for_each(|&t| cond.extend_from_slice(&self.embeddings[t])),
+                            None => cond.resize(cond.len() + 2 * sentence.len(), 0.0),
+                        }
+                    }
+                }
             }
             for (dim, &bin) in self.bins[i].iter().enumerate() {
                 let at = (k * 4 + dim) * BINS;
@@ -281,7 +296,7 @@ pub fn train_mixed(
     let mut curve = Vec::with_capacity(cfg.steps);
     fit(vars, cfg, data.len(), 0x0ba7_c4e5, |step, idx| {
         let idx = mix.map(idx, data.len());
-        let b = data.batch(&idx, policy.config().variant, &dev)?;
+        let b = data.batch(&idx, policy.config(), &dev)?;
         let (logits, keypoints) = policy.forward_with_keypoints(&b.image, &b.proprio, &b.cond)?;
         let Loss {
             total,

@@ -187,6 +187,8 @@ pub struct ValueSample {
     pub frame: Frame,
     /// The instruction.
     pub text: String,
+    /// What it asks for.
+    pub task: Task,
     /// The situation's kind.
     pub case: Case,
     /// 1 if the skill succeeded from here.
@@ -218,7 +220,7 @@ pub fn samples(
     };
     let mut later = Vec::new();
     let label = if s.case.feasible() {
-        let cond = policy.condition(&s.task, &embed(&s.text)?);
+        let cond = policy.condition(&s.task, &s.text, embed)?;
         let mut seen = Vec::new();
         drive(policy, &mut s.world, &cond, max_ticks, &mut |o| {
             if skill == Skill::Place || o.gripper.holding.is_none() {
@@ -240,6 +242,7 @@ pub fn samples(
     let mut out = vec![ValueSample {
         frame: first,
         text: s.text.clone(),
+        task: s.task.clone(),
         case: s.case,
         label,
         first: true,
@@ -247,6 +250,7 @@ pub fn samples(
     out.extend(later.into_iter().map(|frame| ValueSample {
         frame,
         text: s.text.clone(),
+        task: s.task.clone(),
         case: s.case,
         label,
         first: false,
@@ -318,9 +322,9 @@ impl ValueNet {
         for c in candidates {
             match Task::parse(c) {
                 Some(task) if Skill::of(&task) == skill => {
-                    let e = encoder.embed(c)?;
                     slots.push(Some(conds.len()));
-                    conds.push(crate::runner::condition(self.config().variant, &task, &e));
+                    let embed = |t: &str| Ok(encoder.embed(t)?);
+                    conds.push(crate::runner::condition(self.config(), &task, c, embed)?);
                 }
                 _ => slots.push(None),
             }

@@ -56,3 +56,29 @@ fn empty_and_huge_texts_are_refused() {
     assert!(matches!(enc.embed(&huge), Err(EncoderError::TooLong(_))));
     assert_eq!(enc.cached(), 0);
 }
+
+#[test]
+fn the_object_words_follow_the_instruction_in_a_words_network() {
+    use sayzen_sim::experts::Task;
+    use sayzen_sim::predicates::Zone;
+    use sayzen_skills::policy::{PolicyConfig, Variant};
+    use sayzen_skills::runner::condition;
+    let enc = encoder();
+    let embed = |t: &str| Ok(enc.embed(t)?);
+    let task = Task::Pick("purple block".into());
+    let text = "grasp the purple cube";
+    let plain = condition(&PolicyConfig::new(Variant::Film), &task, text, embed).unwrap();
+    assert_eq!(plain, enc.embed(text).unwrap());
+    let cfg = PolicyConfig::new(Variant::Film).with_words(true);
+    assert_eq!(cfg.cond_dim, 3 * DIM);
+    let c = condition(&cfg, &task, text, embed).unwrap();
+    assert_eq!(c.len(), 3 * DIM);
+    assert_eq!(c[..DIM], plain[..]);
+    assert_eq!(c[DIM..2 * DIM], enc.embed("purple").unwrap()[..]);
+    assert_eq!(c[2 * DIM..], enc.embed("block").unwrap()[..]);
+    // A zone names no object: its words are zeros.
+    let zone = Task::PlaceAt(Zone::Left);
+    let z = condition(&cfg, &zone, "place it on the left side", embed).unwrap();
+    assert_eq!(z.len(), 3 * DIM);
+    assert!(z[DIM..].iter().all(|&v| v == 0.0));
+}

@@ -2,7 +2,7 @@
 //! the same weights, and gradient reaches every parameter.
 
 use sayzen_sim::SimConfig;
-use sayzen_skills::data::{demonstrate, Colours, Paraphraser, Skill};
+use sayzen_skills::data::{demonstrate, Colours, Paraphraser, Skill, Variation};
 use sayzen_skills::encoder::Encoder;
 use sayzen_skills::policy::{PolicyConfig, Variant};
 use sayzen_skills::train::{fresh, train, Dataset, TrainConfig};
@@ -18,7 +18,7 @@ fn dataset(episodes: u64) -> Dataset {
                 Colours::Training,
                 &phrases,
                 200,
-                0.0,
+                Variation::default(),
             )
         })
         .collect();
@@ -70,17 +70,19 @@ fn a_few_steps_lower_the_loss_and_are_reproducible() {
 #[test]
 fn every_variant_builds_and_runs() {
     let data = dataset(2);
-    for v in [
-        Variant::Film,
-        Variant::Xattn,
-        Variant::Tokens,
-        Variant::Onehot,
+    for cfg in [
+        PolicyConfig::new(Variant::Film),
+        PolicyConfig::new(Variant::Film).with_words(true),
+        PolicyConfig::new(Variant::Xattn),
+        PolicyConfig::new(Variant::Tokens),
+        PolicyConfig::new(Variant::Onehot),
     ] {
-        let cfg = PolicyConfig::new(v);
+        let v = cfg.variant;
         let (policy, params) = fresh(&cfg, 1).unwrap();
         assert!(params.count() > 10_000);
         let idx: Vec<usize> = (0..4).collect();
-        let b = data.batch(&idx, v, &candle_core::Device::Cpu).unwrap();
+        let b = data.batch(&idx, &cfg, &candle_core::Device::Cpu).unwrap();
+        assert_eq!(b.cond.dims(), &[4, cfg.cond_dim]);
         let logits = policy.forward(&b.image, &b.proprio, &b.cond).unwrap();
         assert_eq!(logits.dims(), &[4, cfg.outputs()]);
         // Every parameter gets gradient. (A fused softmax without a backward pass once cut

@@ -37,6 +37,14 @@ pub struct TrainArgs {
     /// (default: the recipe's).
     #[arg(long, value_name = "SHARE")]
     distractors: Option<f64>,
+    /// Share of the other demonstrations whose objects the task does not name are
+    /// painted, one in two, in colours no word names (default: the recipe's).
+    #[arg(long, value_name = "SHARE")]
+    repaint: Option<f64>,
+    /// The instructed object's colour and kind words ("purple", "block") join the
+    /// instruction's embedding in the conditioning (film only).
+    #[arg(long)]
+    words: bool,
     /// Situations the value network (affordance) learns from; 0 trains none
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
@@ -171,6 +179,10 @@ impl TrainArgs {
         if let Some(d) = self.distractors {
             spec.distractor_share = d;
         }
+        spec.words = self.words;
+        if let Some(r) = self.repaint {
+            spec.repaint_share = r;
+        }
         if let Some(r) = self.dagger {
             spec.dagger_rounds = r;
         }
@@ -233,6 +245,7 @@ impl TrainArgs {
         }
         for (flag, share) in [
             ("--distractors", self.distractors),
+            ("--repaint", self.repaint),
             ("--dagger-share", self.dagger_share),
         ] {
             if share.is_some_and(|d| !(0.0..=1.0).contains(&d)) {

@@ -74,8 +74,14 @@ pub struct PolicyConfig {
     pub kernels: [usize; 3],
     /// Width of the hidden layers.
     pub hidden: usize,
-    /// Width of the conditioning vector (384 for language, [`SKILL_IDS`] for one-hot).
+    /// Width of the conditioning vector (384 for language, 3 × 384 with `words`,
+    /// [`SKILL_IDS`] for one-hot).
     pub cond_dim: usize,
+    /// The embeddings of the instructed object's colour word and kind word ("purple",
+    /// "block") join the instruction's (`film` only): a colour seen on one kind of object
+    /// is then the same input when it names the other kind.
+    #[serde(default)]
+    pub words: bool,
     /// What the head predicts.
     #[serde(default)]
     pub head: Head,
@@ -98,15 +104,27 @@ impl PolicyConfig {
                 Variant::Onehot => SKILL_IDS,
                 _ => crate::encoder::DIM,
             },
+            words: false,
             head: Head::Action,
         }
     }
 
-    /// The value network (affordance) beside the policy of `variant`: the same trunk.
-    pub fn value(variant: Variant) -> PolicyConfig {
+    /// `self` with the object's words in the conditioning or not ([`PolicyConfig::words`]).
+    pub fn with_words(self, words: bool) -> PolicyConfig {
+        let per = crate::encoder::DIM;
+        PolicyConfig {
+            words,
+            cond_dim: if words { 3 * per } else { per },
+            ..self
+        }
+    }
+
+    /// The value network (affordance) beside this policy: the same trunk and
+    /// conditioning, a value head.
+    pub fn value(&self) -> PolicyConfig {
         PolicyConfig {
             head: Head::Value,
-            ..PolicyConfig::new(variant)
+            ..self.clone()
         }
     }
 

@@ -39,10 +39,16 @@ pub struct TrainSpec {
     pub episodes: u64,
     /// Share of demonstrations run with perturbed actions.
     pub noisy_share: f64,
+    /// The instructed object's colour and kind words join the instruction's embedding
+    /// ([`PolicyConfig::words`], `film` only).
+    pub words: bool,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
     /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
     /// to 93% (docs/SKILLS.md, runs 16 and 17).
     pub distractor_share: f64,
+    /// Share of the other demonstrations whose objects the task does not name are
+    /// painted, one in two, in colours no word names ([`crate::data::Variation`]).
+    pub repaint_share: f64,
     /// Size of those perturbations, as a share of the largest step.
     pub noise: f64,
     /// Optimiser settings.
@@ -93,7 +99,9 @@ impl TrainSpec {
             seed,
             episodes: 6000,
             noisy_share: 0.5,
+            words: false,
             distractor_share: 0.3,
+            repaint_share: 0.0,
             noise: 0.3,
             train: TrainConfig {
                 steps: 4000,
@@ -345,7 +353,7 @@ fn train_joint(
 /// weights `spec.init` names (which must be of that variant).
 fn start(spec: &TrainSpec) -> Result<(crate::policy::Policy, Params, PolicyConfig)> {
     let Some(path) = &spec.init else {
-        let cfg = PolicyConfig::new(spec.variant);
+        let cfg = PolicyConfig::new(spec.variant).with_words(spec.words);
         let (policy, params) = fresh(&cfg, spec.seed)?;
         return Ok((policy, params, cfg));
     };

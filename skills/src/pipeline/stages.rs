@@ -6,7 +6,7 @@ use sayzen_sim::SimConfig;
 
 use super::error::{Result, TrainError};
 use super::{Progress, Success, TrainSpec};
-use crate::data::{demonstrate, Colours, Paraphraser, Skill};
+use crate::data::{demonstrate, Colours, Paraphraser, Skill, Variation};
 use crate::encoder::Encoder;
 use crate::runner::{rollout, SkillPolicy};
 use crate::value::{self, ValueSample};
@@ -87,6 +87,9 @@ pub fn demonstrations(
             true => Colours::Distractor,
             false => Colours::Training,
         };
+        // Repainted: a share of the scenes without a same-colour pair (which repainting
+        // would take away).
+        let repaint = colours == Colours::Training && repainted(spec, seed);
         Ok(demonstrate(
             &cfg,
             seed,
@@ -94,7 +97,7 @@ pub fn demonstrations(
             colours,
             &phrases,
             spec.max_ticks,
-            noise,
+            Variation { noise, repaint },
         )
         .into_iter()
         .collect())
@@ -107,6 +110,11 @@ pub fn demonstrations(
 /// `spec.distractor_share` by seed, drawn apart from the noisy ones.
 fn distracted(spec: &TrainSpec, seed: u64) -> bool {
     (seed.wrapping_mul(0x2545_f491) % 1000) as f64 / 1000.0 < spec.distractor_share
+}
+
+/// Whether the training scene of `seed` has its unnamed objects repainted.
+fn repainted(spec: &TrainSpec, seed: u64) -> bool {
+    (seed.wrapping_mul(0x4f1b_bcdd) % 1000) as f64 / 1000.0 < spec.repaint_share
 }
 
 /// Success of `policy` over closed-loop runs of the episodes `seeds`.

@@ -11,7 +11,8 @@ use super::{Progress, TrainSpec, ValueReport};
 use crate::data::Colours;
 use crate::encoder::Encoder;
 use crate::params::Params;
-use crate::policy::{Policy, PolicyConfig};
+use crate::policy::Policy;
+use crate::runner::condition;
 use crate::runner::SkillPolicy;
 use crate::value::{self, ValueNet, ValueQuality, ValueSample};
 
@@ -54,14 +55,15 @@ pub fn run_value(
         .into_iter()
         .filter(|s| spec.value_absent || s.case != value::Case::Absent)
         .collect::<Vec<_>>();
-    let texts: Vec<Vec<f32>> = data
+    let cfg = policy.config().value();
+    let embed = |t: &str| Ok(encoder.embed(t)?);
+    let conds: Vec<Vec<f32>> = data
         .iter()
-        .map(|s| encoder.embed(&s.text))
-        .collect::<std::result::Result<_, _>>()?;
+        .map(|s| condition(&cfg, &s.task, &s.text, embed))
+        .collect::<candle_core::Result<_>>()?;
     let t_data = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
-    let cfg = PolicyConfig::value(spec.variant);
     let mut params = Params::warm(spec.value_train.seed, policy_params);
     let net = Policy::new(&cfg, &mut params)?;
     let steps = spec.value_train.steps as u64;
@@ -69,7 +71,7 @@ pub fn run_value(
         &net,
         params.vars(),
         &data,
-        &|i| texts[i].clone(),
+        &|i| conds[i].clone(),
         &spec.value_train,
         &mut |step, _| {
             if step % 10 == 0 {
@@ -93,7 +95,7 @@ pub fn run_value(
                 .collect();
         let mut p = Vec::with_capacity(samples.len());
         for s in &samples {
-            let c = encoder.embed(&s.text)?;
+            let c = condition(net.config(), &s.task, &s.text, embed)?;
             p.push(net.values(&s.frame, &[c])?[0]);
         }
         Ok(value::quality(&samples, &p))
