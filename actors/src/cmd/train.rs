@@ -41,10 +41,11 @@ pub struct TrainArgs {
     /// painted, one in two, in colours no word names (default: the recipe's).
     #[arg(long, value_name = "SHARE")]
     repaint: Option<f64>,
-    /// The instructed object's colour and kind words ("purple", "block") join the
-    /// instruction's embedding in the conditioning (film only).
-    #[arg(long)]
-    words: bool,
+    /// Whether the instructed object's colour and kind words ("purple", "block") join
+    /// the instruction's embedding in the conditioning (default: on for film, which
+    /// alone takes them).
+    #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
+    words: Option<bool>,
     /// Situations the value network (affordance) learns from; 0 trains none
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
@@ -179,7 +180,7 @@ impl TrainArgs {
         if let Some(d) = self.distractors {
             spec.distractor_share = d;
         }
-        spec.words = self.words;
+        spec.words = self.words.unwrap_or(variant == Variant::Film);
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }
@@ -238,6 +239,11 @@ impl TrainArgs {
                 self.variant
             ))
         })?;
+        if self.words == Some(true) && variant != Variant::Film {
+            return Err(usage(
+                "--words true conditions FiLM layers: it needs --variant film",
+            ));
+        }
         if self.episodes == Some(0) || (self.steps == Some(0) && self.init.is_none()) {
             return Err(usage(
                 "--episodes and --steps must be at least 1 (--steps 0 only with --init)",

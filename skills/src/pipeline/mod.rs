@@ -40,7 +40,8 @@ pub struct TrainSpec {
     /// Share of demonstrations run with perturbed actions.
     pub noisy_share: f64,
     /// The instructed object's colour and kind words join the instruction's embedding
-    /// ([`PolicyConfig::words`], `film` only).
+    /// ([`PolicyConfig::words`], `film` only; on in the recipe: it took the held-out
+    /// pick from 36% to 76% at the reduced recipe, docs/SKILLS.md).
     pub words: bool,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
     /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
@@ -99,7 +100,7 @@ impl TrainSpec {
             seed,
             episodes: 6000,
             noisy_share: 0.5,
-            words: false,
+            words: variant == Variant::Film,
             distractor_share: 0.3,
             repaint_share: 0.0,
             noise: 0.3,
@@ -359,10 +360,15 @@ fn start(spec: &TrainSpec) -> Result<(crate::policy::Policy, Params, PolicyConfi
     };
     let (policy, params) = SkillPolicy::load_with_params(path)?;
     let cfg = policy.config().clone();
-    if cfg.variant != spec.variant {
+    if cfg.variant != spec.variant || cfg.words != spec.words {
+        let words = if spec.words {
+            " --words true"
+        } else {
+            " --words false"
+        };
         return Err(TrainError::NotPolicy {
             path: path.clone(),
-            variant: spec.variant.name().to_string(),
+            variant: format!("{}{words}", spec.variant.name()),
         });
     }
     Ok((policy, params, cfg))
