@@ -42,22 +42,26 @@ fn main() {
     let obs = world.observe(Header::new("bench"));
     let encoder = Encoder::from_cache().expect("run `sayzen models fetch` first");
     let text = "pick up the blue block";
-    let emb = encoder.embed(text).expect("embed");
     println!("candle threads: {threads}");
     println!("| what | p50 ms | p99 ms |");
     println!("|---|---|---|");
-    for variant in [
-        Variant::Film,
-        Variant::Xattn,
-        Variant::Tokens,
-        Variant::Onehot,
+    let film = PolicyConfig::new(Variant::Film);
+    for cfg in [
+        film.clone().with_words(true),
+        film.clone(),
+        PolicyConfig::new(Variant::Xattn),
+        PolicyConfig::new(Variant::Tokens),
+        PolicyConfig::new(Variant::Onehot),
     ] {
-        let (net, _) = fresh(&PolicyConfig::new(variant), 0).expect("net");
+        let name = match cfg.words {
+            true => "film (object words)".to_string(),
+            false => cfg.variant.name().to_string(),
+        };
+        let (net, _) = fresh(&cfg, 0).expect("net");
         let policy = SkillPolicy::new(net);
         let task = sayzen_sim::experts::Task::Pick("blue block".into());
-        let cond = policy
-            .condition(&task, text, |_: &str| Ok(emb.clone()))
-            .expect("condition");
+        let embed = |t: &str| Ok(encoder.embed(t)?);
+        let cond = policy.condition(&task, text, embed).expect("condition");
         let frame = sayzen_skills::features::frame(&obs, (64, 64)).expect("frame");
         let mut image = Vec::new();
         frame.push_image(&mut image);
@@ -65,30 +69,28 @@ fn main() {
         let img = candle_core::Tensor::from_vec(image, (1, 4, 64, 64), &dev).expect("t");
         let pro = candle_core::Tensor::from_vec(frame.proprio.to_vec(), (1, 7), &dev).expect("t");
         let c = candle_core::Tensor::from_vec(cond.clone(), (1, cond.len()), &dev).expect("t");
-        let (net2, _) = fresh(&PolicyConfig::new(variant), 0).expect("net");
+        let (net2, _) = fresh(&cfg, 0).expect("net");
         let (b50, b99) = time(300, || {
             net2.forward(&img, &pro, &c).expect("forward");
         });
         let (p50, p99) = time(300, || {
             policy.act(&obs, &cond).expect("act");
         });
-        println!(
-            "| {} network forward (baseline) | {b50:.2} | {b99:.2} |",
-            variant.name()
-        );
-        println!(
-            "| {} policy step: observation in, action out | {p50:.2} | {p99:.2} |",
-            variant.name()
-        );
+        println!("| {name} network forward (baseline) | {b50:.2} | {b99:.2} |");
+        println!("| {name} policy step: observation in, action out | {p50:.2} | {p99:.2} |");
     }
-    let (vnet, _) = fresh(&PolicyConfig::value(Variant::Film), 0).expect("net");
+    let words = film.with_words(true).value();
+    let (vnet, _) = fresh(&words, 0).expect("net");
     let value = ValueNet::new(vnet);
+    let task = sayzen_sim::experts::Task::Pick("blue block".into());
+    let embed = |t: &str| Ok(encoder.embed(t)?);
+    let cond = sayzen_skills::runner::condition(&words, &task, text, embed).expect("condition");
     for n in [1usize, 10] {
-        let conds = vec![emb.clone(); n];
+        let conds = vec![cond.clone(); n];
         let (v50, v99) = time(200, || {
             value.values_for(&obs, &conds).expect("value");
         });
-        println!("| film value network, {n} candidate(s) in one batch | {v50:.2} | {v99:.2} |");
+        println!("| film value network (object words), {n} candidate(s) in one batch | {v50:.2} | {v99:.2} |");
     }
     let (c50, c99) = time(1000, || {
         encoder.embed(text).expect("embed");
