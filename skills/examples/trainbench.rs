@@ -23,19 +23,29 @@ fn main() -> candle_core::Result<()> {
     let mut data = Dataset::from_episodes(&eps, 64);
     let enc = Encoder::from_cache().map_err(|e| candle_core::Error::Msg(e.to_string()))?;
     data.embeddings = data.texts.iter().map(|t| enc.embed(t).unwrap()).collect();
-    let pcfg = PolicyConfig::new(Variant::Film);
-    let (pol, params) = fresh(&pcfg, 1)?;
     let steps: usize = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(30);
+    // The plain film network as the baseline, then the one with the object's words (the
+    // recipe's), on the same data in the same process.
+    for words in [false, true] {
+        let pcfg = PolicyConfig::new(Variant::Film).with_words(words);
+        println!("film, object words {words}");
+        run(&pcfg, &data, steps)?;
+    }
+    Ok(())
+}
+
+fn run(pcfg: &PolicyConfig, data: &Dataset, steps: usize) -> candle_core::Result<()> {
+    let (pol, params) = fresh(pcfg, 1)?;
     let tc = TrainConfig {
         steps,
         ..Default::default()
     };
     let mut last = Instant::now();
     let t0 = Instant::now();
-    train(&pol, params.vars(), &data, &tc, |p| {
+    train(&pol, params.vars(), data, &tc, |p| {
         if p.step % 10 == 9 {
             println!(
                 "step {} {:?}/step loss {:.3} action {:.3} kp {:.4}",
