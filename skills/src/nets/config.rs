@@ -109,12 +109,14 @@ impl PolicyConfig {
         }
     }
 
-    /// `self` with the object's words in the conditioning or not ([`PolicyConfig::words`]).
+    /// `self` with the object's words in the conditioning or not ([`PolicyConfig::words`]):
+    /// three embeddings instead of one (a one-hot conditioning stays as it is).
     pub fn with_words(self, words: bool) -> PolicyConfig {
-        let per = crate::encoder::DIM;
+        let base = PolicyConfig::new(self.variant).cond_dim;
+        let language = self.variant != Variant::Onehot;
         PolicyConfig {
-            words,
-            cond_dim: if words { 3 * per } else { per },
+            words: words && language,
+            cond_dim: if words && language { 3 * base } else { base },
             ..self
         }
     }
@@ -135,5 +137,23 @@ impl PolicyConfig {
             Head::Action => 4 * BINS + 4,
             Head::Value => 1,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_object_words_widen_a_language_conditioning_only() {
+        let dim = crate::encoder::DIM;
+        let film = PolicyConfig::new(Variant::Film);
+        assert_eq!(film.clone().with_words(true).cond_dim, 3 * dim);
+        assert_eq!(film.with_words(false).cond_dim, dim);
+        // The recipe passes `words: false` for every other variant: one-hot keeps its ids.
+        let onehot = PolicyConfig::new(Variant::Onehot).with_words(false);
+        assert_eq!((onehot.cond_dim, onehot.words), (SKILL_IDS, false));
+        let onehot = PolicyConfig::new(Variant::Onehot).with_words(true);
+        assert_eq!((onehot.cond_dim, onehot.words), (SKILL_IDS, false));
     }
 }
