@@ -246,10 +246,10 @@ impl World {
         else {
             return false;
         };
-        let handles: Vec<ColliderHandle> = self.phys.bodies[body].colliders().to_vec();
+        let (packed, handles) = (pack_rgb(rgb), self.phys.bodies[body].colliders().to_vec());
         for h in handles {
             if let Some(c) = self.phys.colliders.get_mut(h) {
-                c.user_data = pack_rgb(rgb);
+                c.user_data = packed;
             }
         }
         true

@@ -382,10 +382,7 @@ pub fn unnamed_colour(rng: &mut impl Rng) -> [f32; 3] {
 /// `held` in an [`unnamed_colour`] (its own random stream, from `seed`).
 fn repaint_unnamed(world: &mut World, task: &Task, held: &str, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5e9a_1a7e_c010_0125);
-    let named = match task {
-        Task::Pick(o) | Task::PlaceIn(o) | Task::PlaceOn(o) => Some(o.as_str()),
-        Task::PlaceAt(_) => None,
-    };
+    let named = task.object();
     let names: Vec<String> = world.objects().into_iter().map(|(o, _)| o.name).collect();
     for name in names {
         if Some(name.as_str()) == named || name == held {

@@ -19,11 +19,7 @@ use crate::train::skill_id;
 /// The words of `task`'s object that join the instruction with
 /// [`PolicyConfig::words`]: its colour and its kind ("purple", "block"); none for a zone.
 pub fn object_words(task: &Task) -> Option<[&str; 2]> {
-    let object = match task {
-        Task::Pick(x) | Task::PlaceIn(x) | Task::PlaceOn(x) => x,
-        Task::PlaceAt(_) => return None,
-    };
-    let mut words = object.split_whitespace();
+    let mut words = task.object()?.split_whitespace();
     Some([words.next()?, words.next()?])
 }
 
@@ -36,24 +32,43 @@ pub fn condition(
     text: &str,
     mut embed: impl FnMut(&str) -> Result<Vec<f32>>,
 ) -> Result<Vec<f32>> {
+    let mut cond = Vec::with_capacity(cfg.cond_dim);
     if cfg.variant == Variant::Onehot {
-        return Ok((0..SKILL_IDS)
-            .map(|j| if j == skill_id(task) { 1.0 } else { 0.0 })
-            .collect());
+        push_condition(cfg, skill_id(task), &[], None, &mut cond);
+        return Ok(cond);
     }
-    let mut cond = embed(text)?;
+    let sentence = embed(text)?;
+    let words = match (cfg.words, object_words(task)) {
+        (true, Some([c, k])) => Some([embed(c)?, embed(k)?]),
+        _ => None,
+    };
+    let words = words.as_ref().map(|[c, k]| [c.as_slice(), k.as_slice()]);
+    push_condition(cfg, skill_id(task), &sentence, words, &mut cond);
+    Ok(cond)
+}
+
+/// Appends the conditioning vector to `out` from its parts: the one-hot `skill` for
+/// `onehot`; otherwise the `sentence`'s embedding and, with [`PolicyConfig::words`], the
+/// object words' embeddings (zeros where there are none). Rollouts ([`condition`]) and
+/// training batches (`train::Dataset::batch`) both lay it out here.
+pub(crate) fn push_condition(
+    cfg: &PolicyConfig,
+    skill: usize,
+    sentence: &[f32],
+    words: Option<[&[f32]; 2]>,
+    out: &mut Vec<f32>,
+) {
+    if cfg.variant == Variant::Onehot {
+        out.extend((0..SKILL_IDS).map(|j| if j == skill { 1.0 } else { 0.0 }));
+        return;
+    }
+    out.extend_from_slice(sentence);
     if cfg.words {
-        let per = cond.len();
-        match object_words(task) {
-            Some(words) => {
-                for w in words {
-                    cond.extend(embed(w)?);
-                }
-            }
-            None => cond.resize(3 * per, 0.0),
+        match words {
+            Some(w) => w.iter().for_each(|e| out.extend_from_slice(e)),
+            None => out.resize(out.len() + 2 * sentence.len(), 0.0),
         }
     }
-    Ok(cond)
 }
 
 /// A policy ready to act.

@@ -8,7 +8,7 @@ use sayzen_sim::experts::Task;
 
 use crate::data::Episode;
 use crate::features::{self, Frame, BINS, CHANNELS, PROPRIO};
-use crate::policy::{self, Loss, Policy, PolicyConfig, Targets, Variant, SKILL_IDS};
+use crate::policy::{self, Loss, Policy, PolicyConfig, Targets};
 
 /// The one-hot id of a task for the `onehot` variant: the kind of motion, not its object.
 pub fn skill_id(task: &Task) -> usize {
@@ -119,23 +119,9 @@ impl Dataset {
             let f = &self.frames[i];
             f.push_image(&mut image);
             proprio.extend_from_slice(&f.proprio);
-            match cfg.variant {
-                Variant::Onehot => {
-                    cond.extend((0..SKILL_IDS).map(|j| if j == self.skill[i] { 1.0 } else { 0.0 }))
-                }
-                _ => {
-                    let sentence = &self.embeddings[self.text[i]];
-                    cond.extend_from_slice(sentence);
-                    if cfg.words {
-                        match self.words[i] {
-                            Some(w) => w
-                                .iter()
-                                .for_each(|&t| cond.extend_from_slice(&self.embeddings[t])),
-                            None => cond.resize(cond.len() + 2 * sentence.len(), 0.0),
-                        }
-                    }
-                }
-            }
+            let words = self.words[i].map(|w| w.map(|t| self.embeddings[t].as_slice()));
+            let sentence = &self.embeddings[self.text[i]];
+            crate::runner::push_condition(cfg, self.skill[i], sentence, words, &mut cond);
             for (dim, &bin) in self.bins[i].iter().enumerate() {
                 let at = (k * 4 + dim) * BINS;
                 policy::smooth_label(bin, &mut bins[at..at + BINS]);

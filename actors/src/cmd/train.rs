@@ -180,7 +180,9 @@ impl TrainArgs {
         if let Some(d) = self.distractors {
             spec.distractor_share = d;
         }
-        spec.words = self.words.unwrap_or(variant == Variant::Film);
+        if let Some(w) = self.words {
+            spec.words = w;
+        }
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }

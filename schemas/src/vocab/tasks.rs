@@ -91,6 +91,15 @@ impl Task {
         None
     }
 
+    /// The object the task names (the block to pick, the bowl or block to place on);
+    /// none for a zone.
+    pub fn object(&self) -> Option<&str> {
+        match self {
+            Task::Pick(x) | Task::PlaceIn(x) | Task::PlaceOn(x) => Some(x),
+            Task::PlaceAt(_) => None,
+        }
+    }
+
     /// The skill that carries the task out.
     pub fn skill(&self) -> &'static str {
         match self {
