@@ -10,7 +10,10 @@ use crate::predicates::Zone;
 use crate::scene::{BLOCK_HALF, BOWL_BASE, BOWL_RADIUS, WORK_HALF};
 use crate::{SimConfig, World};
 
+mod bowl;
 mod report;
+use bowl::bowl_floor;
+pub use bowl::bowl_spot;
 pub use report::{evaluate, random_scene, ExpertReport};
 
 /// Height the cup travels at between objects.
@@ -82,7 +85,7 @@ pub struct Expert {
     phase: Phase,
     ticks: u32,
     retries: u32,
-    /// Where a place goes, fixed once chosen.
+    /// Where a place goes, fixed once chosen (in a bowl: from the bowl's centre).
     spot: Option<[f64; 2]>,
     /// The block being placed, fixed at the start.
     held: Option<String>,
@@ -329,7 +332,14 @@ impl Expert {
         Ok(match task {
             Task::PlaceIn(y) => match state.objects.iter().find(|o| &o.name == y) {
                 Some(o) if o.kind == ObjectKind::Bowl => {
-                    ([o.pose.position[0], o.pose.position[1]], BOWL_BASE)
+                    // Kept relative to the bowl, chosen once.
+                    let [bx, by, _] = o.pose.position;
+                    let [dx, dy] = *self.spot.get_or_insert_with(|| {
+                        let [x, y] = bowl_spot(state, o, held);
+                        [x - bx, y - by]
+                    });
+                    let spot = [bx + dx, by + dy];
+                    (spot, bowl_floor(state, spot, held))
                 }
                 Some(_) => return Err(format!("the {y} is not a bowl")),
                 None => return Err(format!("there is no {y} on the table")),

@@ -15,6 +15,8 @@ use sayzen_sim::scene::COLORS;
 use sayzen_sim::{SimConfig, World};
 use serde::Deserialize;
 
+mod crowd;
+
 /// The frozen phrasings (`skills/data/paraphrases.json`).
 pub const PARAPHRASES: &str = include_str!("../data/paraphrases.json");
 
@@ -29,15 +31,21 @@ pub enum Colours {
     /// block with a bowl of its colour next to it, which a pick picks, or in which a
     /// place puts another block ([`beside_pair`]).
     Distractor,
+    /// Training colours, and the target crowded as earlier steps of a plan leave it: a
+    /// place's bowl already holding blocks or its block standing on another, a pick's
+    /// block in a bowl or on another block ([`crowd`]).
+    Crowded,
 }
 
 impl Colours {
-    /// The scenes named `training`, `held-out` or `distractor` (the examples' arguments).
+    /// The scenes named `training`, `held-out`, `distractor` or `crowded` (the examples'
+    /// arguments).
     pub fn parse(name: &str) -> Option<Colours> {
         match name {
             "training" => Some(Colours::Training),
             "held-out" => Some(Colours::HeldOut),
             "distractor" => Some(Colours::Distractor),
+            "crowded" => Some(Colours::Crowded),
             _ => None,
         }
     }
@@ -159,7 +167,8 @@ impl Default for Paraphraser {
 }
 
 /// A scene for episode `seed` under `colours`: 2 to 4 blocks, 1 or 2 bowls, distinct
-/// colours per kind.
+/// colours per kind (a crowded episode's scene is the training scene; [`start`] crowds
+/// it).
 pub fn scene(seed: u64, colours: Colours) -> SceneSpec {
     if colours == Colours::Distractor {
         return distractor_scene(seed);
@@ -346,6 +355,36 @@ pub fn task_of(scene: &SceneSpec, skill: Skill, rng: &mut impl Rng) -> (String, 
     }
 }
 
+/// The start of episode `seed` of `skill` in scenes of `colours`: the world, the block
+/// the task is about, and the task (drawn with `rng`, which the caller goes on using).
+/// A crowded episode is arranged by the experts first; a place starts from the
+/// expert's pick of its block. `None` when the scene cannot be built or an expert's
+/// move fails.
+pub fn start(
+    cfg: &SimConfig,
+    seed: u64,
+    skill: Skill,
+    colours: Colours,
+    rng: &mut impl Rng,
+) -> Option<(World, String, Task)> {
+    let scene = scene(seed, colours);
+    let (x, task) = match colours {
+        Colours::Crowded => crowd::task(&scene, skill, rng),
+        _ => task_of(&scene, skill, rng),
+    };
+    let mut world = World::new(cfg.clone(), &scene).ok()?;
+    if colours == Colours::Crowded {
+        crowd::arrange(&mut world, &x, &task, rng)?;
+    }
+    if skill == Skill::Place {
+        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
+        if world.held() != Some(x.as_str()) {
+            return None;
+        }
+    }
+    Some((world, x, task))
+}
+
 /// How a demonstration departs from the expert's own run in its own scene.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Variation {
@@ -406,20 +445,12 @@ pub fn demonstrate(
     max_ticks: u32,
     var: Variation,
 ) -> Option<Episode> {
-    let scene = scene(seed, colours);
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
-    let (x, task) = task_of(&scene, skill, &mut rng);
-    let mut world = World::new(cfg.clone(), &scene).ok()?;
+    let (mut world, x, task) = start(cfg, seed, skill, colours, &mut rng)?;
     if var.repaint {
         repaint_unnamed(&mut world, &task, &x, seed);
     }
     let noise = var.noise;
-    if skill == Skill::Place {
-        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
-        if world.held() != Some(x.as_str()) {
-            return None;
-        }
-    }
     let text = phrases.draw(&task, &mut rng);
     // Start from a wandered-off arm in three episodes of four: from the same home pose
     // every time, the tool's position a few ticks in already says where the expert is

@@ -442,17 +442,9 @@ fn episode_start(
     colours: Colours,
     salt: u64,
 ) -> Option<(World, String, Task, String)> {
-    let scene = data::scene(seed, colours);
     let mut rng =
         <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed.wrapping_mul(salt));
-    let (x, task) = data::task_of(&scene, skill, &mut rng);
-    let mut world = World::new(SimConfig::default(), &scene).ok()?;
-    if skill == Skill::Place {
-        sayzen_sim::experts::run(&mut world, &mut Expert::new(Task::Pick(x.clone())));
-        if world.held() != Some(x.as_str()) {
-            return None;
-        }
-    }
+    let (world, x, task) = data::start(&SimConfig::default(), seed, skill, colours, &mut rng)?;
     let text = Paraphraser::new().draw(&task, &mut rng);
     Some((world, x, task, text))
 }

@@ -41,6 +41,11 @@ pub struct TrainArgs {
     /// painted, one in two, in colours no word names (default: the recipe's).
     #[arg(long, value_name = "SHARE")]
     repaint: Option<f64>,
+    /// Share of the other demonstrations whose target is crowded as earlier steps of a
+    /// plan leave it: a bowl already holding blocks, a block on another block, a pick
+    /// from a bowl or a stack (default: the recipe's).
+    #[arg(long, value_name = "SHARE")]
+    crowded: Option<f64>,
     /// Whether the instructed object's colour and kind words ("purple", "block") join
     /// the instruction's embedding in the conditioning (default: on for film, which
     /// alone takes them).
@@ -186,6 +191,9 @@ impl TrainArgs {
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }
+        if let Some(c) = self.crowded {
+            spec.crowded_share = c;
+        }
         if let Some(r) = self.dagger {
             spec.dagger_rounds = r;
         }
@@ -206,6 +214,7 @@ impl TrainArgs {
             spec.eval_training = e;
             spec.eval_held_out = e.div_ceil(2);
             spec.eval_distractor = e.div_ceil(2);
+            spec.eval_crowded = e.div_ceil(2);
             spec.value_eval = spec.value_eval.min(e.max(50));
         }
         match self.value {
@@ -254,6 +263,7 @@ impl TrainArgs {
         for (flag, share) in [
             ("--distractors", self.distractors),
             ("--repaint", self.repaint),
+            ("--crowded", self.crowded),
             ("--dagger-share", self.dagger_share),
         ] {
             if share.is_some_and(|d| !(0.0..=1.0).contains(&d)) {
@@ -298,11 +308,12 @@ impl TrainArgs {
                 .map_err(|e| anyhow!("training {name}: {e}"))?;
             for r in &reports {
                 eprintln!(
-                    "{}-{}: {} samples, {} params; success {:.1}% (training colours, {} episodes), {:.1}% (held out, {}), {:.1}% (same-colour distractor beside, {}); {:.0} s data, {:.0} s training, {:.0} s evaluation",
+                    "{}-{}: {} samples, {} params; success {:.1}% (training colours, {} episodes), {:.1}% (held out, {}), {:.1}% (same-colour distractor beside, {}), {:.1}% (crowded target, {}); {:.0} s data, {:.0} s training, {:.0} s evaluation",
                     r.skill, variant.name(), r.samples, r.parameters,
                     100.0 * r.training.rate, r.training.episodes,
                     100.0 * r.held_out.rate, r.held_out.episodes,
                     100.0 * r.distractor.rate, r.distractor.episodes,
+                    100.0 * r.crowded.rate, r.crowded.episodes,
                     r.seconds[0], r.seconds[1], r.seconds[2]
                 );
             }

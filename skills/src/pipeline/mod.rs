@@ -50,6 +50,10 @@ pub struct TrainSpec {
     /// Share of the other demonstrations whose objects the task does not name are
     /// painted, one in two, in colours no word names ([`crate::data::Variation`]).
     pub repaint_share: f64,
+    /// Share of the demonstrations without a same-coloured pair whose target is crowded
+    /// as earlier steps of a plan leave it ([`Colours::Crowded`]: a bowl already holding
+    /// blocks, a block on another block, a pick from a bowl or a stack).
+    pub crowded_share: f64,
     /// Size of those perturbations, as a share of the largest step.
     pub noise: f64,
     /// Optimiser settings.
@@ -60,6 +64,8 @@ pub struct TrainSpec {
     pub eval_held_out: u64,
     /// Closed-loop evaluation episodes with a same-coloured object beside the task's.
     pub eval_distractor: u64,
+    /// Closed-loop evaluation episodes with a crowded target.
+    pub eval_crowded: u64,
     /// Tick budget of one skill run.
     pub max_ticks: u32,
     /// DAgger rounds after the first training: the policy drives, the expert labels.
@@ -103,6 +109,7 @@ impl TrainSpec {
             words: variant == Variant::Film,
             distractor_share: 0.3,
             repaint_share: 0.0,
+            crowded_share: 0.0,
             noise: 0.3,
             train: TrainConfig {
                 steps: 4000,
@@ -112,6 +119,7 @@ impl TrainSpec {
             eval_training: 200,
             eval_held_out: 100,
             eval_distractor: 100,
+            eval_crowded: 100,
             max_ticks: 60,
             dagger_rounds: 0,
             dagger_episodes: 600,
@@ -176,6 +184,8 @@ pub struct Report {
     pub held_out: Success,
     /// Training colours, a same-coloured object beside the task's.
     pub distractor: Success,
+    /// Training colours, a crowded target.
+    pub crowded: Success,
     /// The value network, when one was trained.
     pub value: Option<ValueReport>,
 }
@@ -469,6 +479,7 @@ fn finish_skill(
     let training = eval(Colours::Training, spec.eval_training)?;
     let held_out = eval(Colours::HeldOut, spec.eval_held_out)?;
     let distractor = eval(Colours::Distractor, spec.eval_distractor)?;
+    let crowded = eval(Colours::Crowded, spec.eval_crowded)?;
     let t_eval = t2.elapsed().as_secs_f64();
     let value = if spec.value_situations > 0 {
         Some(run_value(
@@ -490,6 +501,7 @@ fn finish_skill(
         training,
         held_out,
         distractor,
+        crowded,
         value,
         dagger_samples: t.dagger_samples.clone(),
     };

@@ -83,10 +83,7 @@ pub fn demonstrations(
     };
     let episodes = on_two_threads(&seeds, "demonstrations", progress, |seed| {
         let noise = if noisy(seed) { spec.noise } else { 0.0 };
-        let colours = match distracted(spec, seed) {
-            true => Colours::Distractor,
-            false => Colours::Training,
-        };
+        let colours = scenes_of(spec, seed);
         // Repainted: a share of the scenes without a same-colour pair (which repainting
         // would take away).
         let repaint = colours == Colours::Training && repainted(spec, seed);
@@ -106,10 +103,18 @@ pub fn demonstrations(
     episodes.unwrap_or_default()
 }
 
-/// Whether episode `seed` stands a same-coloured object beside the task's: a share
-/// `spec.distractor_share` by seed, drawn apart from the noisy ones.
-fn distracted(spec: &TrainSpec, seed: u64) -> bool {
-    (seed.wrapping_mul(0x2545_f491) % 1000) as f64 / 1000.0 < spec.distractor_share
+/// The scenes of training episode `seed`: a same-coloured object beside the task's
+/// ([`Colours::Distractor`]) for a share `spec.distractor_share` by seed, drawn apart
+/// from the noisy ones; a crowded target ([`Colours::Crowded`]) for a share
+/// `spec.crowded_share` of the rest; training colours otherwise.
+fn scenes_of(spec: &TrainSpec, seed: u64) -> Colours {
+    if (seed.wrapping_mul(0x2545_f491) % 1000) as f64 / 1000.0 < spec.distractor_share {
+        Colours::Distractor
+    } else if (seed.wrapping_mul(0x6c8e_9cf5) % 1000) as f64 / 1000.0 < spec.crowded_share {
+        Colours::Crowded
+    } else {
+        Colours::Training
+    }
 }
 
 /// Whether the training scene of `seed` has its unnamed objects repainted.
@@ -135,6 +140,7 @@ pub fn evaluate(
         Colours::Training => "evaluation (training colours)",
         Colours::HeldOut => "evaluation (held-out colours)",
         Colours::Distractor => "evaluation (same-colour distractors)",
+        Colours::Crowded => "evaluation (crowded targets)",
     };
     for k in 0..episodes {
         progress(stage, k, episodes);
@@ -184,10 +190,7 @@ pub(super) fn relabel(
     let embed = |t: &str| Ok(encoder.embed(t)?);
     let seeds: Vec<u64> = seeds.collect();
     on_two_threads(&seeds, stage, progress, |seed| {
-        let colours = match distracted(spec, seed) {
-            true => Colours::Distractor,
-            false => Colours::Training,
-        };
+        let colours = scenes_of(spec, seed);
         let episodes =
             crate::runner::relabelled(policy, &embed, seed, skill, colours, spec.max_ticks)?;
         Ok(episodes.into_iter().collect())
