@@ -15,7 +15,7 @@ use sayzen_sim::scene::COLORS;
 use sayzen_sim::{SimConfig, World};
 use serde::Deserialize;
 
-mod crowd;
+pub(crate) mod crowd;
 
 /// The frozen phrasings (`skills/data/paraphrases.json`).
 pub const PARAPHRASES: &str = include_str!("../data/paraphrases.json");

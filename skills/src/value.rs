@@ -87,8 +87,16 @@ pub fn situation(
 ) -> Option<Situation> {
     let scene = data::scene(seed, colours);
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7a1e_0f5e);
-    let (x, own) = data::task_of(&scene, skill, &mut rng);
+    let (x, own) = match colours {
+        Colours::Crowded => data::crowd::task(&scene, skill, &mut rng),
+        _ => data::task_of(&scene, skill, &mut rng),
+    };
     let mut world = World::new(SimConfig::default(), &scene).ok()?;
+    // A crowded situation: the earlier steps of a plan have left the target crowded
+    // (the situation's other cases then happen in that world too).
+    if colours == Colours::Crowded {
+        data::crowd::arrange(&mut world, &x, &own, &mut rng)?;
+    }
     let blocks: Vec<String> = sayzen_sim::scene::blocks(&scene)
         .into_iter()
         .cloned()

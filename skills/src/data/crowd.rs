@@ -13,7 +13,7 @@ use super::Skill;
 
 /// The task of a crowded episode in `scene`: a pick of any block; a place into a bowl
 /// or, with a third block to build on, onto another block (half the time each).
-pub(super) fn task(
+pub(crate) fn task(
     scene: &sayzen_schemas::SceneSpec,
     skill: Skill,
     rng: &mut impl Rng,
@@ -50,7 +50,7 @@ fn carry(world: &mut World, block: &str, to: Task) -> bool {
 /// place into a bowl, one or two other blocks put in it first; onto a block, that block
 /// put on another first; for a pick, `x` put in a bowl or on another block first.
 /// `None` when the scene lacks what it needs or an expert's move fails.
-pub(super) fn arrange(world: &mut World, x: &str, task: &Task, rng: &mut impl Rng) -> Option<()> {
+pub(crate) fn arrange(world: &mut World, x: &str, task: &Task, rng: &mut impl Rng) -> Option<()> {
     let state = world.state(Header::new("crowd"));
     let blocks: Vec<String> = state
         .objects

@@ -32,7 +32,10 @@ pub fn run_value(
     // asks about picks beside a bowl of the block's colour too, and a value that never
     // saw one rated them as it rated the policies that failed there.
     let beside = (spec.value_situations as f64 * spec.distractor_share).round() as u64;
-    let plain = spec.value_situations - beside;
+    // And of crowded targets: after a stack or a bowl that already holds blocks, a
+    // value that never saw one stopped plans on their next step (docs/SKILLS.md).
+    let crowded = ((spec.value_situations - beside) as f64 * spec.crowded_share).round() as u64;
+    let plain = spec.value_situations - beside - crowded;
     let mut data = value_samples(
         policy,
         encoder,
@@ -51,6 +54,18 @@ pub fn run_value(
         "value rollouts (same-colour distractors)",
         progress,
     )?);
+    let first = base + plain + beside;
+    if crowded > 0 {
+        data.extend(value_samples(
+            policy,
+            encoder,
+            spec,
+            Colours::Crowded,
+            first..first + crowded,
+            "value rollouts (crowded targets)",
+            progress,
+        )?);
+    }
     let data = data
         .into_iter()
         .filter(|s| spec.value_absent || s.case != value::Case::Absent)
