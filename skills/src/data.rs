@@ -9,7 +9,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sayzen_schemas::{Action, Header, Observation, SceneSpec};
-use sayzen_sim::experts::{free_spot, Expert, Step, Task};
+use sayzen_sim::experts::{bowl_spot, free_spot, Expert, Step, Task};
 use sayzen_sim::predicates::ZONES;
 use sayzen_sim::scene::COLORS;
 use sayzen_sim::{SimConfig, World};
@@ -287,7 +287,10 @@ pub fn target_in_image(world: &World, task: &Task) -> Option<[f32; 2]> {
         Task::Pick(name) | Task::PlaceIn(name) | Task::PlaceOn(name) => {
             let (_, pose) = world.objects().into_iter().find(|(o, _)| &o.name == name)?;
             let p = pose.translation.vector;
-            world.camera()?.project([p.x, p.y, p.z + 0.02])?
+            match (task, crowded_bowl_spot(world, name)) {
+                (Task::PlaceIn(_), Some([x, y])) => world.camera()?.project([x, y, p.z + 0.02])?,
+                _ => world.camera()?.project([p.x, p.y, p.z + 0.02])?,
+            }
         }
         Task::PlaceAt(zone) => {
             // Once the block is let go it would stand on the spot, and the next free one
@@ -299,6 +302,18 @@ pub fn target_in_image(world: &World, task: &Task) -> Option<[f32; 2]> {
         }
     };
     Some([x as f32, y as f32])
+}
+
+/// While a block is held, where the place expert puts it in `bowl` when the bowl
+/// already holds blocks ([`bowl_spot`]: the free side, which is then the place's
+/// keypoint, as a zone's free spot is); `None` for an empty bowl (its centre) or
+/// nothing held.
+fn crowded_bowl_spot(world: &World, bowl: &str) -> Option<[f64; 2]> {
+    let held = world.held()?;
+    let state = world.state(Header::new("target"));
+    let b = state.objects.iter().find(|o| o.name == bowl)?;
+    let spot = bowl_spot(&state, b, held);
+    (spot != [b.pose.position[0], b.pose.position[1]]).then_some(spot)
 }
 
 /// A demonstration: one skill run by its expert.

@@ -106,11 +106,15 @@ pub fn demonstrations(
 /// The scenes of training episode `seed`: a same-coloured object beside the task's
 /// ([`Colours::Distractor`]) for a share `spec.distractor_share` by seed, drawn apart
 /// from the noisy ones; a crowded target ([`Colours::Crowded`]) for a share
-/// `spec.crowded_share` of the rest; training colours otherwise.
+/// `spec.crowded_share` of the rest, for places only; training colours otherwise.
+/// (Crowded picks too, from a bowl or a stack, took the reduced recipe's pick from 77%
+/// to 57% with training colours and did not raise its crowded picks: docs/SKILLS.md.)
 fn scenes_of(spec: &TrainSpec, seed: u64) -> Colours {
     if (seed.wrapping_mul(0x2545_f491) % 1000) as f64 / 1000.0 < spec.distractor_share {
         Colours::Distractor
-    } else if (seed.wrapping_mul(0x6c8e_9cf5) % 1000) as f64 / 1000.0 < spec.crowded_share {
+    } else if spec.skill == Skill::Place
+        && (seed.wrapping_mul(0x6c8e_9cf5) % 1000) as f64 / 1000.0 < spec.crowded_share
+    {
         Colours::Crowded
     } else {
         Colours::Training
