@@ -51,19 +51,17 @@ fn carry(world: &mut World, block: &str, to: Task) -> bool {
 /// put on another first; for a pick, `x` put in a bowl or on another block first.
 /// `None` when the scene lacks what it needs or an expert's move fails.
 pub(crate) fn arrange(world: &mut World, x: &str, task: &Task, rng: &mut impl Rng) -> Option<()> {
+    use sayzen_schemas::ObjectKind;
     let state = world.state(Header::new("crowd"));
-    let blocks: Vec<String> = state
-        .objects
-        .iter()
-        .filter(|o| o.kind == sayzen_schemas::ObjectKind::Block)
-        .map(|o| o.name.clone())
-        .collect();
-    let bowls: Vec<String> = state
-        .objects
-        .iter()
-        .filter(|o| o.kind == sayzen_schemas::ObjectKind::Bowl)
-        .map(|o| o.name.clone())
-        .collect();
+    let names = |kind: ObjectKind| -> Vec<String> {
+        state
+            .objects
+            .iter()
+            .filter(|o| o.kind == kind)
+            .map(|o| o.name.clone())
+            .collect()
+    };
+    let (blocks, bowls) = (names(ObjectKind::Block), names(ObjectKind::Bowl));
     let others: Vec<&String> = blocks.iter().filter(|b| *b != x).collect();
     let ok = match task {
         Task::PlaceIn(bowl) => {
