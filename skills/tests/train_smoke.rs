@@ -73,6 +73,9 @@ fn every_variant_builds_and_runs() {
     for cfg in [
         PolicyConfig::new(Variant::Film),
         PolicyConfig::new(Variant::Film).with_words(true),
+        PolicyConfig::new(Variant::Film)
+            .with_words(true)
+            .with_colour_map(true),
         PolicyConfig::new(Variant::Xattn),
         PolicyConfig::new(Variant::Tokens),
         PolicyConfig::new(Variant::Onehot),

@@ -51,6 +51,10 @@ pub struct TrainArgs {
     /// alone takes them).
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     words: Option<bool>,
+    /// Whether a per-pixel colour detector, asked for the colour word, joins the map the
+    /// policy locates the object on (needs the words; default: the recipe's).
+    #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
+    colour_map: Option<bool>,
     /// Situations the value network (affordance) learns from; 0 trains none
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
@@ -188,6 +192,9 @@ impl TrainArgs {
         if let Some(w) = self.words {
             spec.words = w;
         }
+        if let Some(c) = self.colour_map {
+            spec.colour_map = c;
+        }
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }
@@ -253,6 +260,12 @@ impl TrainArgs {
         if self.words == Some(true) && variant != Variant::Film {
             return Err(usage(
                 "--words true conditions FiLM layers: it needs --variant film",
+            ));
+        }
+        if self.colour_map == Some(true) && (variant != Variant::Film || self.words == Some(false))
+        {
+            return Err(usage(
+                "--colour-map true reads the colour word: it needs --variant film and the words",
             ));
         }
         if self.episodes == Some(0) || (self.steps == Some(0) && self.init.is_none()) {

@@ -82,6 +82,10 @@ pub struct PolicyConfig {
     /// is then the same input when it names the other kind.
     #[serde(default)]
     pub words: bool,
+    /// A per-pixel colour detector asked for the colour word joins the object keypoint's
+    /// map ([`super::colour`]; needs `words`).
+    #[serde(default)]
+    pub colour_map: bool,
     /// What the head predicts.
     #[serde(default)]
     pub head: Head,
@@ -105,6 +109,7 @@ impl PolicyConfig {
                 _ => crate::encoder::DIM,
             },
             words: false,
+            colour_map: false,
             head: Head::Action,
         }
     }
@@ -117,6 +122,15 @@ impl PolicyConfig {
         PolicyConfig {
             words: words && language,
             cond_dim: if words && language { 3 * base } else { base },
+            ..self
+        }
+    }
+
+    /// `self` with the colour map or not ([`PolicyConfig::colour_map`]); it reads the
+    /// colour word, so it stays off without the object's words.
+    pub fn with_colour_map(self, colour_map: bool) -> PolicyConfig {
+        PolicyConfig {
+            colour_map: colour_map && self.words,
             ..self
         }
     }
@@ -155,5 +169,22 @@ mod tests {
         assert_eq!((onehot.cond_dim, onehot.words), (SKILL_IDS, false));
         let onehot = PolicyConfig::new(Variant::Onehot).with_words(true);
         assert_eq!((onehot.cond_dim, onehot.words), (SKILL_IDS, false));
+    }
+
+    #[test]
+    fn the_colour_map_needs_the_object_words() {
+        let film = PolicyConfig::new(Variant::Film);
+        assert!(
+            film.clone()
+                .with_words(true)
+                .with_colour_map(true)
+                .colour_map
+        );
+        assert!(!film.with_words(false).with_colour_map(true).colour_map);
+        // Weights saved before the colour map read as without it.
+        let mut json = serde_json::to_value(PolicyConfig::new(Variant::Film)).unwrap();
+        json.as_object_mut().unwrap().remove("colour_map");
+        let back: PolicyConfig = serde_json::from_value(json).unwrap();
+        assert!(!back.colour_map);
     }
 }

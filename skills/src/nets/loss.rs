@@ -118,11 +118,20 @@ pub fn loss_with_keypoints(
             let kp = ((err * &t.target_mask)?.sum_all()? / known as f64)?;
             let side = (e.log_map.dim(1)? as f64).sqrt().round() as usize;
             let want = target_maps(&t.target, side)?;
-            let ce = (want * &e.log_map)?.sum(D::Minus1)?.neg()?; // (B,)
+            let ce = (&want * &e.log_map)?.sum(D::Minus1)?.neg()?; // (B,)
             let ce = ((ce * &t.target_mask)?.sum_all()? / known as f64)?;
             keypoint = scalar(&kp)?;
             map = scalar(&ce)?;
             total = (total + (kp * KEYPOINT_WEIGHT)? + ce)?;
+            if let Some((colour_map, given)) = &e.colour {
+                // The colour map alone, where there is a colour word to look for.
+                let mask = (&t.target_mask * given)?;
+                let n = mask.sum_all()?.to_scalar::<f32>()?;
+                if n > 0.0 {
+                    let ce = (&want * colour_map)?.sum(D::Minus1)?.neg()?;
+                    total = (total + ((ce * mask)?.sum_all()? / n as f64)?)?;
+                }
+            }
         }
     }
     Ok(Loss {

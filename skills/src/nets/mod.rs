@@ -1,9 +1,10 @@
 //! The networks, one per file: the policy trunk and head ([`policy`]), its FiLM
-//! ([`film`]), cross-attention ([`xattn`]) and token-concatenation ([`tokens`])
+//! ([`film`]), colour map ([`colour`]), cross-attention ([`xattn`]) and token-concatenation ([`tokens`])
 //! conditioning, shared layers ([`layers`]),
 //! what a network is ([`config`], serialised next to its weights) and how it learns
 //! ([`loss`]).
 
+pub mod colour;
 pub mod config;
 pub mod film;
 pub mod layers;

@@ -43,6 +43,9 @@ pub struct TrainSpec {
     /// ([`PolicyConfig::words`], `film` only; on in the recipe: it took the held-out
     /// pick from 36% to 76% at the reduced recipe, docs/SKILLS.md).
     pub words: bool,
+    /// A per-pixel colour detector asked for the colour word joins the object keypoint's
+    /// map ([`PolicyConfig::colour_map`]; needs `words`).
+    pub colour_map: bool,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
     /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
     /// to 93% (docs/SKILLS.md, runs 16 and 17).
@@ -107,6 +110,7 @@ impl TrainSpec {
             episodes: 6000,
             noisy_share: 0.5,
             words: variant == Variant::Film,
+            colour_map: false,
             distractor_share: 0.3,
             repaint_share: 0.0,
             crowded_share: 0.0,
@@ -364,21 +368,23 @@ fn train_joint(
 /// weights `spec.init` names (which must be of that variant).
 fn start(spec: &TrainSpec) -> Result<(crate::policy::Policy, Params, PolicyConfig)> {
     let Some(path) = &spec.init else {
-        let cfg = PolicyConfig::new(spec.variant).with_words(spec.words);
+        let cfg = PolicyConfig::new(spec.variant)
+            .with_words(spec.words)
+            .with_colour_map(spec.colour_map);
         let (policy, params) = fresh(&cfg, spec.seed)?;
         return Ok((policy, params, cfg));
     };
     let (policy, params) = SkillPolicy::load_with_params(path)?;
     let cfg = policy.config().clone();
-    if cfg.variant != spec.variant || cfg.words != spec.words {
-        let words = if spec.words {
-            " --words true"
-        } else {
-            " --words false"
-        };
+    let colour_map = spec.colour_map && spec.words;
+    if cfg.variant != spec.variant || cfg.words != spec.words || cfg.colour_map != colour_map {
         return Err(TrainError::NotPolicy {
             path: path.clone(),
-            variant: format!("{}{words}", spec.variant.name()),
+            variant: format!(
+                "{} --words {} --colour-map {colour_map}",
+                spec.variant.name(),
+                spec.words
+            ),
         });
     }
     Ok((policy, params, cfg))
