@@ -47,15 +47,22 @@ fn main() {
     println!("|---|---|---|");
     let film = PolicyConfig::new(Variant::Film);
     for cfg in [
+        film.clone()
+            .with_words(true)
+            .with_colour_map(true)
+            .with_kind_map(true),
+        film.clone().with_words(true).with_colour_map(true),
         film.clone().with_words(true),
         film.clone(),
         PolicyConfig::new(Variant::Xattn),
         PolicyConfig::new(Variant::Tokens),
         PolicyConfig::new(Variant::Onehot),
     ] {
-        let name = match cfg.words {
-            true => "film (object words)".to_string(),
-            false => cfg.variant.name().to_string(),
+        let name = match (cfg.words, cfg.colour_map, cfg.kind_map) {
+            (true, true, true) => "film (object words, colour and kind maps)".to_string(),
+            (true, true, false) => "film (object words, colour map)".to_string(),
+            (true, false, _) => "film (object words)".to_string(),
+            _ => cfg.variant.name().to_string(),
         };
         let (net, _) = fresh(&cfg, 0).expect("net");
         let policy = SkillPolicy::new(net);

@@ -27,11 +27,23 @@ fn main() -> candle_core::Result<()> {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(30);
-    // The plain film network as the baseline, then the one with the object's words (the
-    // recipe's), on the same data in the same process.
-    for words in [false, true] {
-        let pcfg = PolicyConfig::new(Variant::Film).with_words(words);
-        println!("film, object words {words}");
+    // The plain film network as the baseline, then the one with the object's words, then
+    // that with the colour map, then with the kind map too, on the same data in the same
+    // process.
+    for (words, maps) in [
+        (false, [false; 2]),
+        (true, [false; 2]),
+        (true, [true, false]),
+        (true, [true; 2]),
+    ] {
+        let pcfg = PolicyConfig::new(Variant::Film)
+            .with_words(words)
+            .with_colour_map(maps[0])
+            .with_kind_map(maps[1]);
+        println!(
+            "film, object words {words}, colour map {}, kind map {}",
+            maps[0], maps[1]
+        );
         run(&pcfg, &data, steps)?;
     }
     Ok(())

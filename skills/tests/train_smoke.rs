@@ -76,6 +76,10 @@ fn every_variant_builds_and_runs() {
         PolicyConfig::new(Variant::Film)
             .with_words(true)
             .with_colour_map(true),
+        PolicyConfig::new(Variant::Film)
+            .with_words(true)
+            .with_colour_map(true)
+            .with_kind_map(true),
         PolicyConfig::new(Variant::Xattn),
         PolicyConfig::new(Variant::Tokens),
         PolicyConfig::new(Variant::Onehot),

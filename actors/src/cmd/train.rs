@@ -55,6 +55,10 @@ pub struct TrainArgs {
     /// policy locates the object on (needs the words; default: the recipe's).
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     colour_map: Option<bool>,
+    /// Whether a detector on the depth image alone, asked for the kind word, joins that
+    /// map too (needs the words; default: the recipe's).
+    #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
+    kind_map: Option<bool>,
     /// Situations the value network (affordance) learns from; 0 trains none
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
@@ -195,6 +199,9 @@ impl TrainArgs {
         if let Some(c) = self.colour_map {
             spec.colour_map = c;
         }
+        if let Some(k) = self.kind_map {
+            spec.kind_map = k;
+        }
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }
@@ -262,11 +269,16 @@ impl TrainArgs {
                 "--words true conditions FiLM layers: it needs --variant film",
             ));
         }
-        if self.colour_map == Some(true) && (variant != Variant::Film || self.words == Some(false))
-        {
-            return Err(usage(
-                "--colour-map true reads the colour word: it needs --variant film and the words",
-            ));
+        let wordless = variant != Variant::Film || self.words == Some(false);
+        for (flag, on) in [
+            ("--colour-map", self.colour_map),
+            ("--kind-map", self.kind_map),
+        ] {
+            if on == Some(true) && wordless {
+                return Err(usage(format!(
+                    "{flag} true reads the object's words: it needs --variant film and the words"
+                )));
+            }
         }
         if self.episodes == Some(0) || (self.steps == Some(0) && self.init.is_none()) {
             return Err(usage(

@@ -83,9 +83,13 @@ pub struct PolicyConfig {
     #[serde(default)]
     pub words: bool,
     /// A per-pixel colour detector asked for the colour word joins the object keypoint's
-    /// map ([`super::colour`]; needs `words`).
+    /// map ([`super::word_maps`]; needs `words`).
     #[serde(default)]
     pub colour_map: bool,
+    /// A detector on the depth image alone, asked for the kind word, joins the object
+    /// keypoint's map ([`super::word_maps`]; needs `words`).
+    #[serde(default)]
+    pub kind_map: bool,
     /// What the head predicts.
     #[serde(default)]
     pub head: Head,
@@ -110,6 +114,7 @@ impl PolicyConfig {
             },
             words: false,
             colour_map: false,
+            kind_map: false,
             head: Head::Action,
         }
     }
@@ -131,6 +136,15 @@ impl PolicyConfig {
     pub fn with_colour_map(self, colour_map: bool) -> PolicyConfig {
         PolicyConfig {
             colour_map: colour_map && self.words,
+            ..self
+        }
+    }
+
+    /// `self` with the kind map or not ([`PolicyConfig::kind_map`]); it reads the kind
+    /// word, so it stays off without the object's words.
+    pub fn with_kind_map(self, kind_map: bool) -> PolicyConfig {
+        PolicyConfig {
+            kind_map: kind_map && self.words,
             ..self
         }
     }
@@ -172,7 +186,7 @@ mod tests {
     }
 
     #[test]
-    fn the_colour_map_needs_the_object_words() {
+    fn the_word_maps_need_the_object_words() {
         let film = PolicyConfig::new(Variant::Film);
         assert!(
             film.clone()
@@ -180,11 +194,20 @@ mod tests {
                 .with_colour_map(true)
                 .colour_map
         );
-        assert!(!film.with_words(false).with_colour_map(true).colour_map);
-        // Weights saved before the colour map read as without it.
+        assert!(
+            !film
+                .clone()
+                .with_words(false)
+                .with_colour_map(true)
+                .colour_map
+        );
+        assert!(film.clone().with_words(true).with_kind_map(true).kind_map);
+        assert!(!film.with_words(false).with_kind_map(true).kind_map);
+        // Weights saved before the word maps read as without them.
         let mut json = serde_json::to_value(PolicyConfig::new(Variant::Film)).unwrap();
         json.as_object_mut().unwrap().remove("colour_map");
+        json.as_object_mut().unwrap().remove("kind_map");
         let back: PolicyConfig = serde_json::from_value(json).unwrap();
-        assert!(!back.colour_map);
+        assert!(!back.colour_map && !back.kind_map);
     }
 }

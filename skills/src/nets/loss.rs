@@ -123,12 +123,12 @@ pub fn loss_with_keypoints(
             keypoint = scalar(&kp)?;
             map = scalar(&ce)?;
             total = (total + (kp * KEYPOINT_WEIGHT)? + ce)?;
-            if let Some((colour_map, given)) = &e.colour {
-                // The colour map alone, where there is a colour word to look for.
+            for (word_map, given) in &e.maps {
+                // Each word map alone, where there is its word to look for.
                 let mask = (&t.target_mask * given)?;
                 let n = mask.sum_all()?.to_scalar::<f32>()?;
                 if n > 0.0 {
-                    let ce = (&want * colour_map)?.sum(D::Minus1)?.neg()?;
+                    let ce = (&want * word_map)?.sum(D::Minus1)?.neg()?;
                     total = (total + ((ce * mask)?.sum_all()? / n as f64)?)?;
                 }
             }

@@ -1,16 +1,16 @@
 //! The networks, one per file: the policy trunk and head ([`policy`]), its FiLM
-//! ([`film`]), colour map ([`colour`]), cross-attention ([`xattn`]) and token-concatenation ([`tokens`])
+//! ([`film`]), word maps ([`word_maps`]), cross-attention ([`xattn`]) and token-concatenation ([`tokens`])
 //! conditioning, shared layers ([`layers`]),
 //! what a network is ([`config`], serialised next to its weights) and how it learns
 //! ([`loss`]).
 
-pub mod colour;
 pub mod config;
 pub mod film;
 pub mod layers;
 pub mod loss;
 pub mod policy;
 pub mod tokens;
+pub mod word_maps;
 pub mod xattn;
 
 pub use config::{Head, PolicyConfig, Variant, SKILL_IDS, SOFTMAX_START};

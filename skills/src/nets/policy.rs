@@ -26,11 +26,11 @@
 use candle_core::{Module, Result, Tensor, D};
 use candle_nn::Linear;
 
-use super::colour::ColourMap;
 use super::config::{PolicyConfig, Variant, SOFTMAX_START};
 use super::film::Film;
 use super::layers::{conv, linear, pixel_grid, spatial_softmax};
 use super::tokens::TokenMixer;
+use super::word_maps::WordMap;
 use super::xattn::CrossAttention;
 use crate::conv::Conv;
 use crate::features::{BINS, CHANNELS, PROPRIO};
@@ -45,9 +45,9 @@ pub struct ObjectEstimate {
     pub position: Tensor,
     /// Log-probability of each cell of the map it is read from (B, H·W), row-major.
     pub log_map: Tensor,
-    /// The colour map's own log-probabilities (B, H·W) and whether each row had a colour
-    /// word (B,), with [`PolicyConfig::colour_map`].
-    pub colour: Option<(Tensor, Tensor)>,
+    /// Each word map's own log-probabilities (B, H·W) and whether each row had its word
+    /// (B,), with [`PolicyConfig::colour_map`] and [`PolicyConfig::kind_map`].
+    pub maps: Vec<(Tensor, Tensor)>,
 }
 
 /// How the instruction enters the network: FiLM after every conv block and the first
@@ -69,7 +69,7 @@ pub struct Policy {
     cfg: PolicyConfig,
     convs: Vec<Conv>,
     conditioning: Conditioning,
-    colour: Option<ColourMap>,
+    maps: Vec<WordMap>,
     fc1: Linear,
     fc2: Linear,
     head: Linear,
@@ -157,15 +157,18 @@ impl Policy {
         xy.extend((0..s * s).map(|i| ((i / s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
         let coords = Tensor::from_vec(xy, (1, 2, s, s), p.device())?;
         // Drawn last, so that a network without it is the same for the same seed.
-        let colour = match cfg.colour_map && cfg.words {
-            true => Some(ColourMap::new(p)?),
-            false => None,
-        };
+        let mut maps = Vec::new();
+        if cfg.colour_map && cfg.words {
+            maps.push(WordMap::colour(p)?);
+        }
+        if cfg.kind_map && cfg.words {
+            maps.push(WordMap::kind(p)?);
+        }
         Ok(Policy {
             cfg: cfg.clone(),
             convs,
             conditioning,
-            colour,
+            maps,
             fc1,
             fc2,
             head,
@@ -228,15 +231,18 @@ impl Policy {
                 x = x.relu()?;
             }
         }
-        let mut colour = None;
-        if let Some(cm) = &self.colour {
-            let out = cm.forward(image, cond)?;
+        let mut maps = Vec::new();
+        if !self.maps.is_empty() {
+            let mut first = x.narrow(1, 0, 1)?;
+            let sharpness = self.temperature.narrow(1, 0, 1)?.squeeze(2)?;
+            for m in &self.maps {
+                let out = m.forward(image, cond)?;
+                first = (first + &out.logits)?;
+                let sharp = out.logits.flatten_from(1)?.broadcast_mul(&sharpness)?;
+                maps.push((candle_nn::ops::log_softmax(&sharp, D::Minus1)?, out.given));
+            }
             let c = x.dim(1)?;
-            let first = (x.narrow(1, 0, 1)? + &out.logits)?;
             x = Tensor::cat(&[&first, &x.narrow(1, 1, c - 1)?], 1)?;
-            let logits = out.logits.flatten_from(1)?;
-            let sharp = logits.broadcast_mul(&self.temperature.narrow(1, 0, 1)?.squeeze(2)?)?;
-            colour = Some((candle_nn::ops::log_softmax(&sharp, D::Minus1)?, out.given));
         }
         let (mut points, mut log_map) = spatial_softmax(&x, &self.grid, &self.temperature)?;
         if let Some(g) = given {
@@ -271,7 +277,7 @@ impl Policy {
             ObjectEstimate {
                 position: keypoint,
                 log_map,
-                colour,
+                maps,
             },
         ))
     }

@@ -46,6 +46,9 @@ pub struct TrainSpec {
     /// A per-pixel colour detector asked for the colour word joins the object keypoint's
     /// map ([`PolicyConfig::colour_map`]; needs `words`).
     pub colour_map: bool,
+    /// A detector on the depth image alone asked for the kind word joins it too
+    /// ([`PolicyConfig::kind_map`]; needs `words`).
+    pub kind_map: bool,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
     /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
     /// to 93% (docs/SKILLS.md, runs 16 and 17).
@@ -111,6 +114,7 @@ impl TrainSpec {
             noisy_share: 0.5,
             words: variant == Variant::Film,
             colour_map: false,
+            kind_map: false,
             distractor_share: 0.3,
             repaint_share: 0.0,
             crowded_share: 0.0,
@@ -370,18 +374,23 @@ fn start(spec: &TrainSpec) -> Result<(crate::policy::Policy, Params, PolicyConfi
     let Some(path) = &spec.init else {
         let cfg = PolicyConfig::new(spec.variant)
             .with_words(spec.words)
-            .with_colour_map(spec.colour_map);
+            .with_colour_map(spec.colour_map)
+            .with_kind_map(spec.kind_map);
         let (policy, params) = fresh(&cfg, spec.seed)?;
         return Ok((policy, params, cfg));
     };
     let (policy, params) = SkillPolicy::load_with_params(path)?;
     let cfg = policy.config().clone();
-    let colour_map = spec.colour_map && spec.words;
-    if cfg.variant != spec.variant || cfg.words != spec.words || cfg.colour_map != colour_map {
+    let (colour_map, kind_map) = (spec.colour_map && spec.words, spec.kind_map && spec.words);
+    if cfg.variant != spec.variant
+        || cfg.words != spec.words
+        || cfg.colour_map != colour_map
+        || cfg.kind_map != kind_map
+    {
         return Err(TrainError::NotPolicy {
             path: path.clone(),
             variant: format!(
-                "{} --words {} --colour-map {colour_map}",
+                "{} --words {} --colour-map {colour_map} --kind-map {kind_map}",
                 spec.variant.name(),
                 spec.words
             ),
