@@ -59,6 +59,10 @@ pub struct TrainArgs {
     /// map too (needs the words; default: the recipe's).
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     kind_map: Option<bool>,
+    /// Whether those two maps alone locate an object the instruction names by colour and
+    /// kind, the trunk keeping that map for zones (needs the words; implies both maps).
+    #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
+    maps_alone: Option<bool>,
     /// Situations the value network (affordance) learns from; 0 trains none
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
@@ -201,6 +205,9 @@ impl TrainArgs {
         }
         if let Some(k) = self.kind_map {
             spec.kind_map = k;
+        }
+        if let Some(a) = self.maps_alone {
+            spec.maps_alone = a;
         }
         if let Some(r) = self.repaint {
             spec.repaint_share = r;

@@ -90,6 +90,11 @@ pub struct PolicyConfig {
     /// keypoint's map ([`super::word_maps`]; needs `words`).
     #[serde(default)]
     pub kind_map: bool,
+    /// Where the object has words, the colour and kind maps alone make the object
+    /// keypoint's map: the trunk, whose conditioning holds the whole instruction, keeps
+    /// it for a zone only (implies both maps).
+    #[serde(default)]
+    pub maps_alone: bool,
     /// What the head predicts.
     #[serde(default)]
     pub head: Head,
@@ -115,6 +120,7 @@ impl PolicyConfig {
             words: false,
             colour_map: false,
             kind_map: false,
+            maps_alone: false,
             head: Head::Action,
         }
     }
@@ -145,6 +151,18 @@ impl PolicyConfig {
     pub fn with_kind_map(self, kind_map: bool) -> PolicyConfig {
         PolicyConfig {
             kind_map: kind_map && self.words,
+            ..self
+        }
+    }
+
+    /// `self` with [`PolicyConfig::maps_alone`] or not; with it, both maps (it needs the
+    /// object's words).
+    pub fn with_maps_alone(self, alone: bool) -> PolicyConfig {
+        let alone = alone && self.words;
+        PolicyConfig {
+            maps_alone: alone,
+            colour_map: self.colour_map || alone,
+            kind_map: self.kind_map || alone,
             ..self
         }
     }
@@ -207,7 +225,14 @@ mod tests {
         let mut json = serde_json::to_value(PolicyConfig::new(Variant::Film)).unwrap();
         json.as_object_mut().unwrap().remove("colour_map");
         json.as_object_mut().unwrap().remove("kind_map");
+        json.as_object_mut().unwrap().remove("maps_alone");
         let back: PolicyConfig = serde_json::from_value(json).unwrap();
-        assert!(!back.colour_map && !back.kind_map);
+        assert!(!back.colour_map && !back.kind_map && !back.maps_alone);
+        let alone = PolicyConfig::new(Variant::Film)
+            .with_words(true)
+            .with_maps_alone(true);
+        assert!(alone.maps_alone && alone.colour_map && alone.kind_map);
+        let wordless = PolicyConfig::new(Variant::Film).with_maps_alone(true);
+        assert!(!wordless.maps_alone && !wordless.colour_map);
     }
 }

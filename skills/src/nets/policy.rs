@@ -158,10 +158,10 @@ impl Policy {
         let coords = Tensor::from_vec(xy, (1, 2, s, s), p.device())?;
         // Drawn last, so that a network without it is the same for the same seed.
         let mut maps = Vec::new();
-        if cfg.colour_map && cfg.words {
+        if (cfg.colour_map || cfg.maps_alone) && cfg.words {
             maps.push(WordMap::colour(p)?);
         }
-        if cfg.kind_map && cfg.words {
+        if (cfg.kind_map || cfg.maps_alone) && cfg.words {
             maps.push(WordMap::kind(p)?);
         }
         Ok(Policy {
@@ -233,10 +233,20 @@ impl Policy {
         }
         let mut maps = Vec::new();
         if !self.maps.is_empty() {
+            let outs = self
+                .maps
+                .iter()
+                .map(|m| m.forward(image, cond))
+                .collect::<Result<Vec<_>>>()?;
             let mut first = x.narrow(1, 0, 1)?;
+            if self.cfg.maps_alone {
+                // Where the object has words, the maps alone locate it; a zone keeps the
+                // trunk's channel.
+                let worded = outs[0].given.reshape((b, 1, 1, 1))?;
+                first = first.broadcast_mul(&(1.0 - worded)?)?;
+            }
             let sharpness = self.temperature.narrow(1, 0, 1)?.squeeze(2)?;
-            for m in &self.maps {
-                let out = m.forward(image, cond)?;
+            for out in outs {
                 first = (first + &out.logits)?;
                 let sharp = out.logits.flatten_from(1)?.broadcast_mul(&sharpness)?;
                 maps.push((candle_nn::ops::log_softmax(&sharp, D::Minus1)?, out.given));

@@ -49,6 +49,8 @@ pub struct TrainSpec {
     /// A detector on the depth image alone asked for the kind word joins it too
     /// ([`PolicyConfig::kind_map`]; needs `words`).
     pub kind_map: bool,
+    /// The two maps alone locate a worded object ([`PolicyConfig::maps_alone`]).
+    pub maps_alone: bool,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
     /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
     /// to 93% (docs/SKILLS.md, runs 16 and 17).
@@ -104,6 +106,15 @@ pub struct TrainSpec {
 }
 
 impl TrainSpec {
+    /// The policy network this spec trains from fresh weights.
+    pub fn network(&self) -> PolicyConfig {
+        PolicyConfig::new(self.variant)
+            .with_words(self.words)
+            .with_colour_map(self.colour_map)
+            .with_kind_map(self.kind_map)
+            .with_maps_alone(self.maps_alone)
+    }
+
     /// The default recipe for `skill` and `variant`.
     pub fn new(skill: Skill, variant: Variant, seed: u64) -> TrainSpec {
         TrainSpec {
@@ -115,6 +126,7 @@ impl TrainSpec {
             words: variant == Variant::Film,
             colour_map: false,
             kind_map: false,
+            maps_alone: false,
             distractor_share: 0.3,
             repaint_share: 0.0,
             crowded_share: 0.0,
@@ -371,28 +383,24 @@ fn train_joint(
 /// The network training starts from: fresh weights of the spec's variant, or the
 /// weights `spec.init` names (which must be of that variant).
 fn start(spec: &TrainSpec) -> Result<(crate::policy::Policy, Params, PolicyConfig)> {
+    let want = spec.network();
     let Some(path) = &spec.init else {
-        let cfg = PolicyConfig::new(spec.variant)
-            .with_words(spec.words)
-            .with_colour_map(spec.colour_map)
-            .with_kind_map(spec.kind_map);
-        let (policy, params) = fresh(&cfg, spec.seed)?;
-        return Ok((policy, params, cfg));
+        let (policy, params) = fresh(&want, spec.seed)?;
+        return Ok((policy, params, want));
     };
     let (policy, params) = SkillPolicy::load_with_params(path)?;
     let cfg = policy.config().clone();
-    let (colour_map, kind_map) = (spec.colour_map && spec.words, spec.kind_map && spec.words);
-    if cfg.variant != spec.variant
-        || cfg.words != spec.words
-        || cfg.colour_map != colour_map
-        || cfg.kind_map != kind_map
-    {
+    let shape = |c: &PolicyConfig| (c.variant, c.words, c.colour_map, c.kind_map, c.maps_alone);
+    if shape(&cfg) != shape(&want) {
         return Err(TrainError::NotPolicy {
             path: path.clone(),
             variant: format!(
-                "{} --words {} --colour-map {colour_map} --kind-map {kind_map}",
+                "{} --words {} --colour-map {} --kind-map {} --maps-alone {}",
                 spec.variant.name(),
-                spec.words
+                want.words,
+                want.colour_map,
+                want.kind_map,
+                want.maps_alone
             ),
         });
     }
