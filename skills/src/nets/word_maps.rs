@@ -194,4 +194,39 @@ mod tests {
         let sums = rows.sum(1).unwrap().to_vec1::<f32>().unwrap();
         assert!(sums[0] > 0.0 && sums[1] == 0.0, "{sums:?}");
     }
+
+    #[test]
+    fn with_the_maps_alone_the_trunk_locates_only_a_zone() {
+        let cfg = PolicyConfig::new(Variant::Film)
+            .with_words(true)
+            .with_maps_alone(true);
+        let mut p = Params::seeded(3);
+        let net = Policy::new(&cfg, &mut p).unwrap();
+        let dev = Device::Cpu;
+        let image = Tensor::randn(0f32, 0.3, (2, 4, 64, 64), &dev).unwrap();
+        let proprio = Tensor::zeros((2, 7), candle_core::DType::F32, &dev).unwrap();
+        // Row 0 names an object (colour and kind words), row 1 a zone (no words).
+        let mut cond = vec![0.05f32; 2 * 3 * DIM];
+        cond[3 * DIM..].iter_mut().skip(DIM).for_each(|x| *x = 0.0);
+        let cond = Tensor::from_vec(cond, (2, 3 * DIM), &dev).unwrap();
+        let (_, est) = net.forward_with_keypoints(&image, &proprio, &cond).unwrap();
+        let norm = |row: usize, name: &str| -> f32 {
+            let l = est.log_map.get(row).unwrap().sum_all().unwrap();
+            let grads = (l * -1.0).unwrap().backward().unwrap();
+            let (_, var) = p.named().find(|(n, _)| *n == name).unwrap();
+            grads.get(var.as_tensor()).map_or(0.0, |g| {
+                g.sqr()
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+                    .to_scalar::<f32>()
+                    .unwrap()
+            })
+        };
+        assert_eq!(norm(0, "conv3.weight"), 0.0);
+        assert!(norm(0, "colour.conv1.weight") > 0.0);
+        assert!(norm(0, "kind.conv1.weight") > 0.0);
+        assert!(norm(1, "conv3.weight") > 0.0);
+        assert_eq!(norm(1, "colour.conv1.weight"), 0.0);
+    }
 }
