@@ -18,6 +18,10 @@
 //! [`super::tokens`]); `onehot` (FiLM on a one-hot skill id instead of language: the
 //! no-language baseline).
 //!
+//! Optional word maps (`PolicyConfig::colour_map`, `kind_map`, `maps_alone`; off by
+//! default): detectors asked for the object's colour or kind word alone, whose logits
+//! join channel 0 before the spatial softmax (`super::word_maps`).
+//!
 //! Actions are discretised (256 bins per dimension, cross-entropy against a Gaussian-
 //! smoothed target, σ = 1.5 bins): the expert's actions are multi-modal near the end of
 //! a motion (saturated steps, then small corrections) and a classification head keeps
