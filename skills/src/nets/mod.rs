@@ -1,6 +1,6 @@
 //! The networks, one per file: the policy trunk and head ([`policy`]), its FiLM
-//! ([`film`]), word maps ([`word_maps`]), cross-attention ([`xattn`]) and token-concatenation ([`tokens`])
-//! conditioning, shared layers ([`layers`]),
+//! ([`film`]), word maps ([`word_maps`]), cross-attention ([`xattn`]) and
+//! token-concatenation ([`tokens`]) conditioning, shared layers ([`layers`]),
 //! what a network is ([`config`], serialised next to its weights) and how it learns
 //! ([`loss`]).
 
