@@ -280,6 +280,7 @@ impl TrainArgs {
         for (flag, on) in [
             ("--colour-map", self.colour_map),
             ("--kind-map", self.kind_map),
+            ("--maps-alone", self.maps_alone),
         ] {
             if on == Some(true) && wordless {
                 return Err(usage(format!(
