@@ -52,7 +52,8 @@ pub struct TrainArgs {
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     words: Option<bool>,
     /// Whether a per-pixel colour detector, asked for the colour word, joins the map the
-    /// policy locates the object on (needs the words; default: the recipe's).
+    /// policy locates the object on (needs the words; default: on for film with the
+    /// words, the recipe's).
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     colour_map: Option<bool>,
     /// Whether a detector on the depth image alone, asked for the kind word, joins that
@@ -199,6 +200,8 @@ impl TrainArgs {
         }
         if let Some(w) = self.words {
             spec.words = w;
+            // The recipe's colour map reads the words: without them it is off.
+            spec.colour_map &= w;
         }
         if let Some(c) = self.colour_map {
             spec.colour_map = c;

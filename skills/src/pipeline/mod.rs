@@ -44,7 +44,8 @@ pub struct TrainSpec {
     /// pick from 36% to 76% at the reduced recipe, docs/SKILLS.md).
     pub words: bool,
     /// A per-pixel colour detector asked for the colour word joins the object keypoint's
-    /// map ([`PolicyConfig::colour_map`]; needs `words`).
+    /// map ([`PolicyConfig::colour_map`]; needs `words`; on in the recipe: with seed 0 it
+    /// took the held-out pick on 200 episodes from 86% to 93%, docs/SKILLS.md).
     pub colour_map: bool,
     /// A detector on the depth image alone asked for the kind word joins it too
     /// ([`PolicyConfig::kind_map`]; needs `words`).
@@ -124,7 +125,7 @@ impl TrainSpec {
             episodes: 6000,
             noisy_share: 0.5,
             words: variant == Variant::Film,
-            colour_map: false,
+            colour_map: variant == Variant::Film,
             kind_map: false,
             maps_alone: false,
             distractor_share: 0.3,
