@@ -64,6 +64,10 @@ pub struct TrainArgs {
     /// kind, the trunk keeping that map for zones (needs the words; implies both maps).
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     maps_alone: Option<bool>,
+    /// Whether the colour word reaches the colour map alone, the trunk's FiLM layers
+    /// seeing zeros in its place (needs the colour map).
+    #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
+    colour_in_map_only: Option<bool>,
     /// Situations the value network (affordance) learns from; 0 trains none
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
@@ -212,6 +216,9 @@ impl TrainArgs {
         if let Some(a) = self.maps_alone {
             spec.maps_alone = a;
         }
+        if let Some(o) = self.colour_in_map_only {
+            spec.colour_in_map_only = o;
+        }
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }
@@ -284,12 +291,18 @@ impl TrainArgs {
             ("--colour-map", self.colour_map),
             ("--kind-map", self.kind_map),
             ("--maps-alone", self.maps_alone),
+            ("--colour-in-map-only", self.colour_in_map_only),
         ] {
             if on == Some(true) && wordless {
                 return Err(usage(format!(
                     "{flag} true reads the object's words: it needs --variant film and the words"
                 )));
             }
+        }
+        if self.colour_in_map_only == Some(true) && self.colour_map == Some(false) {
+            return Err(usage(
+                "--colour-in-map-only true keeps the colour word for the colour map: it needs --colour-map true",
+            ));
         }
         if self.episodes == Some(0) || (self.steps == Some(0) && self.init.is_none()) {
             return Err(usage(

@@ -95,6 +95,12 @@ pub struct PolicyConfig {
     /// it for a zone only (implies both maps).
     #[serde(default)]
     pub maps_alone: bool,
+    /// The colour word reaches the network through the colour map alone: the trunk's
+    /// FiLM layers see zeros in its slot, so an unseen pairing of a colour and a kind
+    /// ("purple" + "block") is never one conditioning vector there (needs the colour
+    /// map).
+    #[serde(default)]
+    pub colour_in_map_only: bool,
     /// What the head predicts.
     #[serde(default)]
     pub head: Head,
@@ -121,6 +127,7 @@ impl PolicyConfig {
             colour_map: false,
             kind_map: false,
             maps_alone: false,
+            colour_in_map_only: false,
             head: Head::Action,
         }
     }
@@ -151,6 +158,15 @@ impl PolicyConfig {
     pub fn with_kind_map(self, kind_map: bool) -> PolicyConfig {
         PolicyConfig {
             kind_map: kind_map && self.words,
+            ..self
+        }
+    }
+
+    /// `self` with [`PolicyConfig::colour_in_map_only`] or not; it stays off without the
+    /// colour map.
+    pub fn with_colour_in_map_only(self, only: bool) -> PolicyConfig {
+        PolicyConfig {
+            colour_in_map_only: only && self.colour_map,
             ..self
         }
     }

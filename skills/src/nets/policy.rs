@@ -18,9 +18,10 @@
 //! [`super::tokens`]); `onehot` (FiLM on a one-hot skill id instead of language: the
 //! no-language baseline).
 //!
-//! Optional word maps (`PolicyConfig::colour_map`, `kind_map`, `maps_alone`; off by
-//! default): detectors asked for the object's colour or kind word alone, whose logits
-//! join channel 0 before the spatial softmax (`super::word_maps`).
+//! Optional word maps (`PolicyConfig::colour_map`, `kind_map`, `maps_alone`): detectors
+//! asked for the object's colour or kind word alone, whose logits join channel 0 before
+//! the spatial softmax (`super::word_maps`); with `colour_in_map_only` the trunk's FiLM
+//! layers do not see the colour word.
 //!
 //! Actions are discretised (256 bins per dimension, cross-entropy against a Gaussian-
 //! smoothed target, σ = 1.5 bins): the expert's actions are multi-modal near the end of
@@ -74,6 +75,9 @@ pub struct Policy {
     convs: Vec<Conv>,
     conditioning: Conditioning,
     maps: Vec<WordMap>,
+    /// With [`PolicyConfig::colour_in_map_only`]: (1, cond_dim), zero in the colour
+    /// word's slot, multiplied into the conditioning of the trunk's FiLM layers.
+    trunk_mask: Option<Tensor>,
     fc1: Linear,
     fc2: Linear,
     head: Linear,
@@ -168,11 +172,22 @@ impl Policy {
         if (cfg.kind_map || cfg.maps_alone) && cfg.words {
             maps.push(WordMap::kind(p)?);
         }
+        // Ones, with zeros in the colour word's slot: what the trunk's FiLM layers see.
+        let trunk_mask = if cfg.colour_in_map_only && cfg.words {
+            let dim = cfg.cond_dim / 3;
+            let mask: Vec<f32> = (0..cfg.cond_dim)
+                .map(|i| if (dim..2 * dim).contains(&i) { 0.0 } else { 1.0 })
+                .collect();
+            Some(Tensor::from_vec(mask, (1, cfg.cond_dim), p.device())?)
+        } else {
+            None
+        };
         Ok(Policy {
             cfg: cfg.clone(),
             convs,
             conditioning,
             maps,
+            trunk_mask,
             fc1,
             fc2,
             head,
@@ -218,6 +233,12 @@ impl Policy {
         given: Option<&Tensor>,
     ) -> Result<(Tensor, ObjectEstimate)> {
         let b = image.dim(0)?;
+        let words = cond;
+        let trunk_cond = match &self.trunk_mask {
+            Some(m) => cond.broadcast_mul(m)?,
+            None => cond.clone(),
+        };
+        let cond = &trunk_cond;
         let coords = self
             .coords
             .broadcast_as((b, 2, self.cfg.side, self.cfg.side))?;
@@ -240,7 +261,7 @@ impl Policy {
             let outs = self
                 .maps
                 .iter()
-                .map(|m| m.forward(image, cond))
+                .map(|m| m.forward(image, words))
                 .collect::<Result<Vec<_>>>()?;
             let mut first = x.narrow(1, 0, 1)?;
             if self.cfg.maps_alone {

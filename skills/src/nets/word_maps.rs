@@ -196,6 +196,49 @@ mod tests {
     }
 
     #[test]
+    fn with_the_colour_in_the_map_only_the_trunk_never_reads_the_colour_word() {
+        let dev = Device::Cpu;
+        let image = Tensor::randn(0f32, 0.3, (1, 4, 64, 64), &dev).unwrap();
+        let proprio = Tensor::zeros((1, 7), candle_core::DType::F32, &dev).unwrap();
+        // Two conditionings that differ only in the colour word's slot.
+        let cond = |colour: f32| {
+            let mut c = vec![0.05f32; 3 * DIM];
+            c[DIM..2 * DIM].iter_mut().for_each(|x| *x = colour);
+            Tensor::from_vec(c, (1, 3 * DIM), &dev).unwrap()
+        };
+        let film = PolicyConfig::new(Variant::Film)
+            .with_words(true)
+            .with_colour_map(true);
+        let mut changed = Vec::new();
+        for only in [false, true] {
+            let cfg = film.clone().with_colour_in_map_only(only);
+            assert_eq!(cfg.colour_in_map_only, only);
+            let mut p = Params::seeded(4);
+            let net = Policy::new(&cfg, &mut p).unwrap();
+            // FiLM projections start at zero: give them weights, and silence the map.
+            for (name, var) in p.named() {
+                let t = var.as_tensor();
+                if name.starts_with("film") {
+                    var.set(&Tensor::randn(0f32, 0.05, t.dims(), &dev).unwrap())
+                        .unwrap();
+                }
+                if name.starts_with("colour.conv2") {
+                    var.set(&t.zeros_like().unwrap()).unwrap();
+                }
+            }
+            let out = |c: f32| {
+                let logits = net.forward(&image, &proprio, &cond(c)).unwrap();
+                logits.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+            };
+            changed.push(out(0.05) != out(0.5));
+        }
+        // Read by the trunk without the flag; with it, only the (silenced) map reads it.
+        assert_eq!(changed, vec![true, false]);
+        let no_map = film.with_colour_map(false).with_colour_in_map_only(true);
+        assert!(!no_map.colour_in_map_only);
+    }
+
+    #[test]
     fn with_the_maps_alone_the_trunk_locates_only_a_zone() {
         let cfg = PolicyConfig::new(Variant::Film)
             .with_words(true)

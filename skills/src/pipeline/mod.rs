@@ -52,6 +52,9 @@ pub struct TrainSpec {
     pub kind_map: bool,
     /// The two maps alone locate a worded object ([`PolicyConfig::maps_alone`]).
     pub maps_alone: bool,
+    /// The colour word reaches the colour map alone, not the trunk
+    /// ([`PolicyConfig::colour_in_map_only`]; needs `colour_map`).
+    pub colour_in_map_only: bool,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
     /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
     /// to 93% (docs/SKILLS.md, runs 16 and 17).
@@ -114,6 +117,7 @@ impl TrainSpec {
             .with_colour_map(self.colour_map)
             .with_kind_map(self.kind_map)
             .with_maps_alone(self.maps_alone)
+            .with_colour_in_map_only(self.colour_in_map_only)
     }
 
     /// The default recipe for `skill` and `variant`.
@@ -128,6 +132,7 @@ impl TrainSpec {
             colour_map: variant == Variant::Film,
             kind_map: false,
             maps_alone: false,
+            colour_in_map_only: false,
             distractor_share: 0.3,
             repaint_share: 0.0,
             crowded_share: 0.0,
