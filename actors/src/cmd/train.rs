@@ -65,7 +65,8 @@ pub struct TrainArgs {
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     maps_alone: Option<bool>,
     /// Whether the colour word reaches the colour map alone, the trunk's FiLM layers
-    /// seeing zeros in its place (needs the colour map).
+    /// seeing zeros in its place (needs the colour map; default: on with it, the
+    /// recipe's).
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     colour_in_map_only: Option<bool>,
     /// Situations the value network (affordance) learns from; 0 trains none
@@ -219,6 +220,8 @@ impl TrainArgs {
         if let Some(o) = self.colour_in_map_only {
             spec.colour_in_map_only = o;
         }
+        // Without the colour map the colour word has no other way in: the trunk keeps it.
+        spec.colour_in_map_only &= spec.colour_map;
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }

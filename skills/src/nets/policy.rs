@@ -176,7 +176,13 @@ impl Policy {
         let trunk_mask = if cfg.colour_in_map_only && cfg.words {
             let dim = cfg.cond_dim / 3;
             let mask: Vec<f32> = (0..cfg.cond_dim)
-                .map(|i| if (dim..2 * dim).contains(&i) { 0.0 } else { 1.0 })
+                .map(|i| {
+                    if (dim..2 * dim).contains(&i) {
+                        0.0
+                    } else {
+                        1.0
+                    }
+                })
                 .collect();
             Some(Tensor::from_vec(mask, (1, cfg.cond_dim), p.device())?)
         } else {

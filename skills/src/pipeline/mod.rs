@@ -44,8 +44,8 @@ pub struct TrainSpec {
     /// pick from 36% to 76% at the reduced recipe, docs/SKILLS.md).
     pub words: bool,
     /// A per-pixel colour detector asked for the colour word joins the object keypoint's
-    /// map ([`PolicyConfig::colour_map`]; needs `words`; on in the recipe: with seed 0 it
-    /// took the held-out pick on 200 episodes from 86% to 93%, docs/SKILLS.md).
+    /// map ([`PolicyConfig::colour_map`]; needs `words`; on in the recipe, docs/SKILLS.md
+    /// "Twenty-first session").
     pub colour_map: bool,
     /// A detector on the depth image alone asked for the kind word joins it too
     /// ([`PolicyConfig::kind_map`]; needs `words`).
@@ -53,7 +53,9 @@ pub struct TrainSpec {
     /// The two maps alone locate a worded object ([`PolicyConfig::maps_alone`]).
     pub maps_alone: bool,
     /// The colour word reaches the colour map alone, not the trunk
-    /// ([`PolicyConfig::colour_in_map_only`]; needs `colour_map`).
+    /// ([`PolicyConfig::colour_in_map_only`]; needs `colour_map`; on in the recipe: with
+    /// the colour map alone the held-out place fell to 89.5% on 200 episodes, with this
+    /// 98%, the held-out pick 94%; docs/SKILLS.md, runs 31 and 33).
     pub colour_in_map_only: bool,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
     /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
@@ -132,7 +134,7 @@ impl TrainSpec {
             colour_map: variant == Variant::Film,
             kind_map: false,
             maps_alone: false,
-            colour_in_map_only: false,
+            colour_in_map_only: variant == Variant::Film,
             distractor_share: 0.3,
             repaint_share: 0.0,
             crowded_share: 0.0,
