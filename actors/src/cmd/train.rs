@@ -550,4 +550,24 @@ mod tests {
         let missing = refusal(&["--init", "/nonexistent/pick-film.safetensors"]);
         assert!(missing.contains("no such weights file"), "{missing}");
     }
+
+    #[test]
+    fn word_map_flags_without_what_they_read_are_refused() {
+        for flag in [
+            "--colour-map",
+            "--kind-map",
+            "--maps-alone",
+            "--colour-in-map-only",
+        ] {
+            let xattn = refusal(&["--variant", "xattn", flag, "true"]);
+            assert!(
+                xattn.contains("needs --variant film and the words"),
+                "{xattn}"
+            );
+            let wordless = refusal(&["--words", "false", flag, "true"]);
+            assert!(wordless.contains(flag), "{wordless}");
+        }
+        let mapless = refusal(&["--colour-map", "false", "--colour-in-map-only", "true"]);
+        assert!(mapless.contains("needs --colour-map true"), "{mapless}");
+    }
 }
