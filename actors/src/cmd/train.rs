@@ -205,8 +205,6 @@ impl TrainArgs {
         }
         if let Some(w) = self.words {
             spec.words = w;
-            // The recipe's colour map reads the words: without them it is off.
-            spec.colour_map &= w;
         }
         if let Some(c) = self.colour_map {
             spec.colour_map = c;
@@ -220,8 +218,6 @@ impl TrainArgs {
         if let Some(o) = self.colour_in_map_only {
             spec.colour_in_map_only = o;
         }
-        // Without the colour map the colour word has no other way in: the trunk keeps it.
-        spec.colour_in_map_only &= spec.colour_map;
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }
@@ -256,7 +252,7 @@ impl TrainArgs {
             None if variant != Variant::Film => spec.value_situations = 0,
             None => {}
         }
-        spec
+        spec.settled()
     }
 
     /// Trains; writes the weights, configs, reports and plots into `--out`.

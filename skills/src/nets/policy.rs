@@ -174,7 +174,7 @@ impl Policy {
         }
         // Ones, with zeros in the colour word's slot: what the trunk's FiLM layers see.
         let trunk_mask = if cfg.colour_in_map_only && cfg.words {
-            let dim = cfg.cond_dim / 3;
+            let dim = crate::encoder::DIM;
             let mask: Vec<f32> = (0..cfg.cond_dim)
                 .map(|i| {
                     if (dim..2 * dim).contains(&i) {

@@ -122,6 +122,16 @@ impl TrainSpec {
             .with_colour_in_map_only(self.colour_in_map_only)
     }
 
+    /// `self` with what reads a missing input switched off: the colour map without the
+    /// object's words, the colour word kept from the trunk without the colour map (it
+    /// would reach the network nowhere). The recipe turns both on for film; `sayzen
+    /// train` settles its spec after the flags, so `--words false` needs no other flag.
+    pub fn settled(mut self) -> TrainSpec {
+        self.colour_map &= self.words;
+        self.colour_in_map_only &= self.colour_map;
+        self
+    }
+
     /// The default recipe for `skill` and `variant`.
     pub fn new(skill: Skill, variant: Variant, seed: u64) -> TrainSpec {
         TrainSpec {
