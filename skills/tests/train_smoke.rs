@@ -114,3 +114,70 @@ fn every_variant_builds_and_runs() {
         assert!(d.iter().all(|x| (0.0..=1.0).contains(&x.suction)));
     }
 }
+
+#[test]
+fn a_trained_network_computes_what_its_saved_file_loads() {
+    // Every parameter must reach the forward pass as it is now, not as it was when the
+    // network was built: a keypoint sharpness computed once at construction stayed at
+    // its start while training moved the parameter under it, so the file loaded as
+    // another network than the one trained and evaluated (the twenty-second session).
+    let data = dataset(2);
+    let cfg = PolicyConfig::new(Variant::Film)
+        .with_words(true)
+        .with_colour_map(true)
+        .with_colour_in_map_only(true);
+    let (policy, params) = fresh(&cfg, 5).unwrap();
+    let tc = TrainConfig {
+        steps: 10,
+        batch: 8,
+        lr: 1e-2,
+        ..Default::default()
+    };
+    train(&policy, params.vars(), &data, &tc, |_| {}).unwrap();
+    let moved = params
+        .named()
+        .find(|(n, _)| *n == "keypoint_temperature")
+        .map(|(_, v)| {
+            let t = v.as_tensor().abs().unwrap().sum_all().unwrap();
+            t.to_scalar::<f32>().unwrap()
+        })
+        .expect("a keypoint temperature");
+    assert!(
+        moved > 0.0,
+        "training left the keypoint temperature at its start"
+    );
+    let dir = std::env::temp_dir().join(format!("sayzen-saved-net-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (weights, config) = (
+        dir.join("pick-film.safetensors"),
+        dir.join("pick-film.json"),
+    );
+    sayzen_skills::pipeline::artifacts::write_network(
+        &params,
+        Skill::Pick,
+        &cfg,
+        &weights,
+        &config,
+    )
+    .unwrap();
+    let loaded = sayzen_skills::runner::SkillPolicy::load_network(&weights).unwrap();
+    let idx: Vec<usize> = (0..6).collect();
+    let b = data.batch(&idx, &cfg, &candle_core::Device::Cpu).unwrap();
+    let bits = |p: &sayzen_skills::policy::Policy| -> Vec<u32> {
+        let (logits, kp) = p
+            .forward_with_keypoints(&b.image, &b.proprio, &b.cond)
+            .unwrap();
+        let mut v: Vec<f32> = logits.flatten_all().unwrap().to_vec1().unwrap();
+        v.extend(kp.position.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        v.into_iter().map(f32::to_bits).collect()
+    };
+    let (a, b) = (bits(&policy), bits(&loaded));
+    let differ = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+    assert_eq!(
+        differ,
+        0,
+        "the loaded network computes {differ} of {} outputs otherwise",
+        a.len()
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -343,11 +343,12 @@ impl TrainArgs {
                 .map_err(|e| anyhow!("training the {name} value networks: {e}"))?;
             for (sk, v) in skills.iter().zip(&values) {
                 eprintln!(
-                    "{}-{}-value: ROC AUC feasible vs infeasible {:.3} (training colours) / {:.3} (held out), {:.3} / {:.3} without absent objects; calibration error {:.3} / {:.3}",
+                    "{}-{}-value: ROC AUC feasible vs infeasible {:.3} (training colours) / {:.3} (held out) / {:.3} (same-colour distractor beside), {:.3} / {:.3} / {:.3} without absent objects; calibration error {:.3} / {:.3} / {:.3}",
                     sk.name(), variant.name(),
-                    v.training.auc_feasible, v.held_out.auc_feasible,
+                    v.training.auc_feasible, v.held_out.auc_feasible, v.distractor.auc_feasible,
                     v.training.auc_feasible_present, v.held_out.auc_feasible_present,
-                    v.training.ece, v.held_out.ece
+                    v.distractor.auc_feasible_present,
+                    v.training.ece, v.held_out.ece, v.distractor.ece
                 );
             }
             serde_json::json!({ "seconds": started.elapsed().as_secs_f64(), "values": values })

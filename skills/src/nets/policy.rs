@@ -83,7 +83,9 @@ pub struct Policy {
     head: Linear,
     grid: Tensor,
     coords: Tensor,
-    temperature: Tensor,
+    /// Log of the keypoint softmax's sharpness per channel over [`SOFTMAX_START`]
+    /// (1, C, 1): the parameter itself.
+    log_temperature: Tensor,
 }
 
 /// What the head says, decoded.
@@ -141,11 +143,12 @@ impl Policy {
         // activations start small, and a near-uniform softmax gives every keypoint the
         // image centre and almost no gradient.
         // Learned in log space, so that it can grow by a large factor in a few hundred
-        // steps.
-        let temperature = (p
-            .get("keypoint_temperature", &[1, c3, 1], Init::Zeros)?
-            .exp()?
-            * SOFTMAX_START)?;
+        // steps. Kept as the parameter and exponentiated in every forward pass: a
+        // sharpness computed here once was a constant the optimiser never moved, while
+        // the parameter under it did, so until the twenty-second session a network
+        // trained at the starting sharpness and its file loaded with another (channel
+        // 0: 1.9 times as sharp in run 33's weights).
+        let log_temperature = p.get("keypoint_temperature", &[1, c3, 1], Init::Zeros)?;
         let fc1 = linear(p, "fc1", features, cfg.hidden)?;
         let conditioning = match (xattn, mixer) {
             (Some((xa, language)), _) => Conditioning::CrossAttention(xa, language),
@@ -199,7 +202,7 @@ impl Policy {
             head,
             grid,
             coords,
-            temperature,
+            log_temperature,
         })
     }
 
@@ -262,6 +265,7 @@ impl Policy {
                 x = x.relu()?;
             }
         }
+        let temperature = (self.log_temperature.exp()? * SOFTMAX_START)?;
         let mut maps = Vec::new();
         if !self.maps.is_empty() {
             let outs = self
@@ -276,7 +280,7 @@ impl Policy {
                 let worded = outs[0].given.reshape((b, 1, 1, 1))?;
                 first = first.broadcast_mul(&(1.0 - worded)?)?;
             }
-            let sharpness = self.temperature.narrow(1, 0, 1)?.squeeze(2)?;
+            let sharpness = temperature.narrow(1, 0, 1)?.squeeze(2)?;
             for out in outs {
                 first = (first + &out.logits)?;
                 let sharp = out.logits.flatten_from(1)?.broadcast_mul(&sharpness)?;
@@ -285,7 +289,7 @@ impl Policy {
             let c = x.dim(1)?;
             x = Tensor::cat(&[&first, &x.narrow(1, 1, c - 1)?], 1)?;
         }
-        let (mut points, mut log_map) = spatial_softmax(&x, &self.grid, &self.temperature)?;
+        let (mut points, mut log_map) = spatial_softmax(&x, &self.grid, &temperature)?;
         if let Some(g) = given {
             let c = points.dim(1)?;
             points = Tensor::cat(&[g, &points.narrow(1, 2, c - 2)?], 1)?;

@@ -97,7 +97,10 @@ pub struct TrainSpec {
     /// Policy weights to start from instead of fresh ones (the same variant); with
     /// `train.steps` 0 only the DAgger rounds train.
     pub init: Option<std::path::PathBuf>,
-    /// Value-network (affordance) situations to learn from; 0 trains none.
+    /// Value-network (affordance) situations to learn from; 0 trains none. 2,400 in
+    /// the recipe (the same 400 steps): with 1,200 the pick value rated feasible picks
+    /// beside a bowl of the block's colour 0.87 on average and refused some that
+    /// succeed; with 2,400, 0.95 (docs/SKILLS.md, "Twenty-second session").
     pub value_situations: u64,
     /// Value-network situations to measure on, per colour set.
     pub value_eval: u64,
@@ -165,7 +168,7 @@ impl TrainSpec {
             dagger_share: 0.5,
             dagger_lr: 5e-4,
             init: None,
-            value_situations: 1200,
+            value_situations: 2400,
             value_eval: 300,
             value_absent: false,
             value_train: TrainConfig {
@@ -245,6 +248,8 @@ pub struct ValueReport {
     pub training: ValueQuality,
     /// Fresh situations, held-out colours.
     pub held_out: ValueQuality,
+    /// Fresh situations with a same-coloured object beside the task's (training colours).
+    pub distractor: ValueQuality,
 }
 
 /// Progress: a stage name, done, total.

@@ -1,6 +1,6 @@
 //! The value network (affordance) of a trained policy: rollouts of situations, training
 //! warm-started from the policy's trunk, and its quality on fresh situations of both
-//! colour sets.
+//! colour sets and beside same-colour distractors.
 
 use std::time::Instant;
 
@@ -117,6 +117,12 @@ pub fn run_value(
     };
     let training = measure(Colours::Training, "value measure (training colours)")?;
     let held_out = measure(Colours::HeldOut, "value measure (held-out colours)")?;
+    // Where the planner met the value's false refusals: a feasible pick beside a bowl of
+    // the block's colour.
+    let distractor = measure(
+        Colours::Distractor,
+        "value measure (same-colour distractors)",
+    )?;
     let t_eval = t2.elapsed().as_secs_f64();
     write_calibration_png(&png, &training, &held_out)?;
     Ok(ValueReport {
@@ -130,5 +136,6 @@ pub fn run_value(
             .collect(),
         training,
         held_out,
+        distractor,
     })
 }
