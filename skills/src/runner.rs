@@ -161,6 +161,14 @@ impl SkillPolicy {
         }
     }
 
+    /// The policy network `cfg` built again from trained `params`: what its saved file
+    /// loads as (the keypoint sharpness is fixed when a network is built, so the
+    /// network that trained still runs at its starting one; `Policy::new`).
+    pub fn from_params(cfg: &PolicyConfig, params: &Params) -> Result<SkillPolicy> {
+        let mut p = Params::warm(0, params);
+        Ok(SkillPolicy::new(Policy::new(cfg, &mut p)?))
+    }
+
     /// Loads `<stem>.safetensors` with its `<stem>.json`.
     pub fn load(weights: &Path) -> Result<SkillPolicy> {
         let (net, _, camera) = SkillPolicy::load_file(weights)?;

@@ -5,6 +5,7 @@ use sayzen_sim::SimConfig;
 use sayzen_skills::data::{demonstrate, Colours, Paraphraser, Skill, Variation};
 use sayzen_skills::encoder::Encoder;
 use sayzen_skills::policy::{PolicyConfig, Variant};
+use sayzen_skills::runner::SkillPolicy;
 use sayzen_skills::train::{fresh, train, Dataset, TrainConfig};
 
 fn dataset(episodes: u64) -> Dataset {
@@ -116,11 +117,14 @@ fn every_variant_builds_and_runs() {
 }
 
 #[test]
-fn a_trained_network_computes_what_its_saved_file_loads() {
-    // Every parameter must reach the forward pass as it is now, not as it was when the
-    // network was built: a keypoint sharpness computed once at construction stayed at
-    // its start while training moved the parameter under it, so the file loaded as
-    // another network than the one trained and evaluated (the twenty-second session).
+fn a_trained_network_built_again_computes_what_its_saved_file_loads() {
+    // The keypoint sharpness is fixed when a network is built (`Policy::new`): the
+    // network that trained keeps its starting one while training moves the parameter
+    // under it. What the recipe evaluates, rolls out for the values and saves is the
+    // network built again from the trained parameters (`SkillPolicy::from_params`), and
+    // that must be what the file loads, bit for bit. Until the twenty-second session
+    // the recipe evaluated the network that trained, and its figures and its value
+    // networks' labels were of another network than the skill actors ran.
     let data = dataset(2);
     let cfg = PolicyConfig::new(Variant::Film)
         .with_words(true)
@@ -160,7 +164,8 @@ fn a_trained_network_computes_what_its_saved_file_loads() {
         &config,
     )
     .unwrap();
-    let loaded = sayzen_skills::runner::SkillPolicy::load_network(&weights).unwrap();
+    let loaded = SkillPolicy::load_network(&weights).unwrap();
+    let rebuilt = SkillPolicy::from_params(&cfg, &params).unwrap();
     let idx: Vec<usize> = (0..6).collect();
     let b = data.batch(&idx, &cfg, &candle_core::Device::Cpu).unwrap();
     let bits = |p: &sayzen_skills::policy::Policy| -> Vec<u32> {
@@ -171,7 +176,7 @@ fn a_trained_network_computes_what_its_saved_file_loads() {
         v.extend(kp.position.flatten_all().unwrap().to_vec1::<f32>().unwrap());
         v.into_iter().map(f32::to_bits).collect()
     };
-    let (a, b) = (bits(&policy), bits(&loaded));
+    let (a, b) = (bits(rebuilt.network()), bits(&loaded));
     let differ = a.iter().zip(&b).filter(|(x, y)| x != y).count();
     assert_eq!(
         differ,

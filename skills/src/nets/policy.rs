@@ -83,9 +83,7 @@ pub struct Policy {
     head: Linear,
     grid: Tensor,
     coords: Tensor,
-    /// Log of the keypoint softmax's sharpness per channel over [`SOFTMAX_START`]
-    /// (1, C, 1): the parameter itself.
-    log_temperature: Tensor,
+    temperature: Tensor,
 }
 
 /// What the head says, decoded.
@@ -143,12 +141,18 @@ impl Policy {
         // activations start small, and a near-uniform softmax gives every keypoint the
         // image centre and almost no gradient.
         // Learned in log space, so that it can grow by a large factor in a few hundred
-        // steps. Kept as the parameter and exponentiated in every forward pass: a
-        // sharpness computed here once was a constant the optimiser never moved, while
-        // the parameter under it did, so until the twenty-second session a network
-        // trained at the starting sharpness and its file loaded with another (channel
-        // 0: 1.9 times as sharp in run 33's weights).
-        let log_temperature = p.get("keypoint_temperature", &[1, c3, 1], Init::Zeros)?;
+        // steps. It is fixed when the network is built, from the parameter's value then:
+        // a network trains at the sharpness it was built with while the optimiser moves
+        // the parameter by its gradient there, and a network built again from the
+        // trained parameters (its saved file; the recipe's evaluation, values and DAgger,
+        // `SkillPolicy::from_params`) runs at the moved one. Measured (docs/SKILLS.md,
+        // "Twenty-second session"): run 33 at the sharpness it trained with picks 86% of
+        // held-out episodes, built again 94%; a sharpness learned in every forward pass
+        // instead (run 37) 58%.
+        let temperature = (p
+            .get("keypoint_temperature", &[1, c3, 1], Init::Zeros)?
+            .exp()?
+            * SOFTMAX_START)?;
         let fc1 = linear(p, "fc1", features, cfg.hidden)?;
         let conditioning = match (xattn, mixer) {
             (Some((xa, language)), _) => Conditioning::CrossAttention(xa, language),
@@ -202,7 +206,7 @@ impl Policy {
             head,
             grid,
             coords,
-            log_temperature,
+            temperature,
         })
     }
 
@@ -265,7 +269,6 @@ impl Policy {
                 x = x.relu()?;
             }
         }
-        let temperature = (self.log_temperature.exp()? * SOFTMAX_START)?;
         let mut maps = Vec::new();
         if !self.maps.is_empty() {
             let outs = self
@@ -280,7 +283,7 @@ impl Policy {
                 let worded = outs[0].given.reshape((b, 1, 1, 1))?;
                 first = first.broadcast_mul(&(1.0 - worded)?)?;
             }
-            let sharpness = temperature.narrow(1, 0, 1)?.squeeze(2)?;
+            let sharpness = self.temperature.narrow(1, 0, 1)?.squeeze(2)?;
             for out in outs {
                 first = (first + &out.logits)?;
                 let sharp = out.logits.flatten_from(1)?.broadcast_mul(&sharpness)?;
@@ -289,7 +292,7 @@ impl Policy {
             let c = x.dim(1)?;
             x = Tensor::cat(&[&first, &x.narrow(1, 1, c - 1)?], 1)?;
         }
-        let (mut points, mut log_map) = spatial_softmax(&x, &self.grid, &temperature)?;
+        let (mut points, mut log_map) = spatial_softmax(&x, &self.grid, &self.temperature)?;
         if let Some(g) = given {
             let c = points.dim(1)?;
             points = Tensor::cat(&[g, &points.narrow(1, 2, c - 2)?], 1)?;

@@ -372,18 +372,26 @@ fn train_joint(
         })?;
         progress("training", steps, steps);
     }
-    // The optimiser updates the network's variables in place: the policy that drives
-    // each DAgger round is the one trained so far.
-    let policy = SkillPolicy::new(policy);
+    // The optimiser updates the network's variables in place, but the network that
+    // trains keeps the keypoint sharpness it was built with (`Policy::new`): what drives
+    // a DAgger round, and what is evaluated, measured by the values and saved, is the
+    // network built again from the parameters trained so far, as its file loads.
     let mut dagger_samples = Vec::new();
     for round in 0..spec.dagger_rounds {
+        let driver = SkillPolicy::from_params(&cfg, &params)?;
         let before = data.len();
         let job = Job {
             spec,
             skills,
             encoder,
         };
-        let more = dagger_round(&job, round, (&policy, &params), &mut data, progress)?;
+        let more = dagger_round(
+            &job,
+            round,
+            (&driver, &policy, &params),
+            &mut data,
+            progress,
+        )?;
         let offset = curve.len();
         curve.extend(more.into_iter().map(|mut p| {
             p.step += offset;
@@ -391,6 +399,7 @@ fn train_joint(
         }));
         dagger_samples.push(data.len() - before);
     }
+    let policy = SkillPolicy::from_params(&cfg, &params)?;
     Ok(Trained {
         policy,
         params,
@@ -441,7 +450,7 @@ struct Job<'a> {
 fn dagger_round(
     job: &Job,
     round: usize,
-    (policy, params): (&SkillPolicy, &Params),
+    (policy, trainee, params): (&SkillPolicy, &crate::policy::Policy, &Params),
     data: &mut Dataset,
     progress: Progress,
 ) -> Result<Vec<LossPoint>> {
@@ -484,18 +493,11 @@ fn dagger_round(
         from: before,
         share: spec.dagger_share,
     };
-    Ok(train_mixed(
-        policy.network(),
-        params.vars(),
-        data,
-        &cfg,
-        mix,
-        |p| {
-            if p.step % 10 == 0 {
-                progress(&stage, p.step as u64, cfg.steps as u64);
-            }
-        },
-    )?)
+    Ok(train_mixed(trainee, params.vars(), data, &cfg, mix, |p| {
+        if p.step % 10 == 0 {
+            progress(&stage, p.step as u64, cfg.steps as u64);
+        }
+    })?)
 }
 
 /// One skill of a joint training: its files, closed-loop evaluation and value network.
