@@ -71,8 +71,8 @@ fn main() -> anyhow::Result<()> {
                 }
                 drive(&pol, &mut world, &cond, 60, &mut |_| {})?;
                 if task.goal(&x).holds(&world.state(Header::new("r"))) {
-                    for k in t..3 {
-                        ok[m][k] += 1;
+                    for n in ok[m].iter_mut().skip(t) {
+                        *n += 1;
                     }
                     break;
                 }
