@@ -7,7 +7,8 @@ use sayzen_schemas::{Action, Header};
 use sayzen_sim::SimConfig;
 use sayzen_skills::data::{self, Colours, Paraphraser, Skill};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::{back_off, drive, SkillPolicy};
+use sayzen_skills::pipeline::EVAL_SEED;
+use sayzen_skills::runner::{back_off, drive, SkillPolicy, BACK_OFF_TICKS};
 
 fn travel(world: &mut sayzen_sim::World, to: [f64; 2]) {
     for _ in 0..20 {
@@ -37,7 +38,7 @@ fn main() -> anyhow::Result<()> {
     let mut ok = [[0u32; 3]; 3];
     let mut runs = 0;
     for seed in 0..n {
-        let seed = (1u64 << 40) + seed;
+        let seed = EVAL_SEED + seed;
         for (m, mode) in modes.iter().enumerate() {
             let mut rng =
                 rand_chacha::ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15));
@@ -53,7 +54,7 @@ fn main() -> anyhow::Result<()> {
             let cond = pol.condition(&task, &text, |t: &str| Ok(enc.embed(t)?))?;
             for t in 0..3 {
                 if t > 0 {
-                    for _ in 0..12 {
+                    for _ in 0..BACK_OFF_TICKS {
                         match back_off(&world.observe(Header::new("r"))) {
                             Some(a) => world.step(&a),
                             None => break,

@@ -56,17 +56,24 @@ impl Params {
     /// Parameters that start from `from`'s tensors where a name and shape match, and are
     /// drawn from `seed` elsewhere (a value network starting from its policy's trunk).
     pub fn warm(seed: u64, from: &Params) -> Params {
-        let loaded = from
-            .vars
-            .iter()
-            .map(|(k, v)| (k.clone(), v.as_tensor().detach()))
-            .collect();
         Params {
-            vars: BTreeMap::new(),
-            loaded: Some(loaded),
             lenient: true,
             rng: ChaCha8Rng::seed_from_u64(seed),
-            device: Device::Cpu,
+            ..from.detached()
+        }
+    }
+
+    /// A copy of these parameters' current values, to build the same network from
+    /// again (every name must be there: nothing is drawn).
+    pub fn detached(&self) -> Params {
+        Params {
+            loaded: Some(
+                self.vars
+                    .iter()
+                    .map(|(k, v)| (k.clone(), v.as_tensor().detach()))
+                    .collect(),
+            ),
+            ..Params::seeded(0)
         }
     }
 

@@ -161,12 +161,10 @@ impl SkillPolicy {
         }
     }
 
-    /// The policy network `cfg` built again from trained `params`: what its saved file
-    /// loads as (the keypoint sharpness is fixed when a network is built, so the
-    /// network that trained still runs at its starting one; `Policy::new`).
+    /// The policy network `cfg` built again from trained `params` ([`Policy::rebuilt`]):
+    /// what its saved file loads as.
     pub fn from_params(cfg: &PolicyConfig, params: &Params) -> Result<SkillPolicy> {
-        let mut p = Params::warm(0, params);
-        Ok(SkillPolicy::new(Policy::new(cfg, &mut p)?))
+        Ok(SkillPolicy::new(Policy::rebuilt(cfg, params)?))
     }
 
     /// Loads `<stem>.safetensors` with its `<stem>.json`.

@@ -210,6 +210,13 @@ impl Policy {
         })
     }
 
+    /// The network of `cfg` built again from trained `params`: what their saved file
+    /// loads as. The keypoint sharpness is fixed when a network is built, so the network
+    /// that trained still runs at its starting one ([`Policy::new`]).
+    pub fn rebuilt(cfg: &PolicyConfig, params: &Params) -> Result<Policy> {
+        Policy::new(cfg, &mut params.detached())
+    }
+
     /// Its configuration.
     pub fn config(&self) -> &PolicyConfig {
         &self.cfg

@@ -100,9 +100,8 @@ pub fn run_value(
     write_network(&params, spec.skill, &cfg, &weights, &config)?;
 
     let t2 = Instant::now();
-    // Measured as its file loads: built again from the trained parameters (the keypoint
-    // sharpness is fixed when a network is built, `Policy::new`).
-    let net = ValueNet::new(Policy::new(&cfg, &mut Params::warm(0, &params))?);
+    // Measured as its file loads: built again from the trained parameters.
+    let net = ValueNet::new(Policy::rebuilt(&cfg, &params)?);
     let mut measure = |colours: Colours, stage: &str| -> Result<ValueQuality> {
         let seeds = EVAL_SEED + 7_000..EVAL_SEED + 7_000 + spec.value_eval;
         let samples: Vec<ValueSample> =
