@@ -50,6 +50,11 @@ fn main() {
         film.clone()
             .with_words(true)
             .with_colour_map(true)
+            .with_colour_in_map_only(true)
+            .with_refine(true),
+        film.clone()
+            .with_words(true)
+            .with_colour_map(true)
             .with_kind_map(true),
         film.clone().with_words(true).with_colour_map(true),
         film.clone().with_words(true),
@@ -59,6 +64,7 @@ fn main() {
         PolicyConfig::new(Variant::Onehot),
     ] {
         let name = match (cfg.words, cfg.colour_map, cfg.kind_map) {
+            _ if cfg.refine => "film (object words, colour map, finer keypoint)".to_string(),
             (true, true, true) => "film (object words, colour and kind maps)".to_string(),
             (true, true, false) => "film (object words, colour map)".to_string(),
             (true, false, _) => "film (object words)".to_string(),

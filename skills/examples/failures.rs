@@ -2,7 +2,8 @@
 //! holds, how far it is from the object the goal names, and which object it is
 //! nearest, so that a failure can be told apart as the wrong object (grounding), the
 //! right one missed (precision) or a grasp that was never tried:
-//! `cargo run --release -p sayzen-skills --example failures -- WEIGHTS [N] [training|held-out|distractor] [pick|place]`.
+//! `cargo run --release -p sayzen-skills --example failures -- WEIGHTS [N] [training|held-out|distractor] [pick|place] [FIRST_SEED]`
+//! (the episodes of the recipe's evaluation unless FIRST_SEED says otherwise).
 use sayzen_schemas::WorldState;
 use sayzen_sim::experts::Task;
 use sayzen_skills::data::{Colours, Skill};
@@ -28,7 +29,9 @@ fn xy_distance(end: &WorldState, name: &str) -> Option<f64> {
 fn main() -> candle_core::Result<()> {
     let arg = |i: usize| std::env::args().nth(i);
     let Some(path) = arg(1) else {
-        eprintln!("usage: failures WEIGHTS [N] [training|held-out|distractor] [pick|place]");
+        eprintln!(
+            "usage: failures WEIGHTS [N] [training|held-out|distractor] [pick|place] [FIRST_SEED]"
+        );
         std::process::exit(2);
     };
     let n: u64 = arg(2).and_then(|s| s.parse().ok()).unwrap_or(100);
@@ -40,6 +43,9 @@ fn main() -> candle_core::Result<()> {
     let skill = arg(4)
         .and_then(|s| Skill::from_name(&s))
         .unwrap_or(Skill::Pick);
+    let first: u64 = arg(5)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(sayzen_skills::pipeline::EVAL_SEED);
     let enc = Encoder::from_cache().map_err(|e| candle_core::Error::Msg(e.to_string()))?;
     let mut embed = |t: &str| {
         enc.embed(t)
@@ -49,7 +55,7 @@ fn main() -> candle_core::Result<()> {
     let (mut runs, mut ok) = (0, 0);
     for seed in 0..n {
         let Some((r, end, task, block)) =
-            rollout_to_end(&pol, &mut embed, (1 << 40) + seed, skill, colours, 60)?
+            rollout_to_end(&pol, &mut embed, first + seed, skill, colours, 60)?
         else {
             continue;
         };

@@ -1,7 +1,8 @@
 //! Diagnostic: how far the policy's object keypoint is from the object's true image
-//! position, by how close the tool is to it, on the expert's states and in closed loop.
+//! position, by how close the tool is to it, on the expert's states and in closed loop
+//! (the finer keypoint on a crop where the network has one, `PolicyConfig::refine`).
 //!
-//! `cargo run --release -p sayzen-skills --example kperror -- WEIGHTS [EPISODES] [PNG_DIR|-] [training|held-out|distractor]`
+//! `cargo run --release -p sayzen-skills --example kperror -- WEIGHTS [EPISODES] [PNG_DIR|-] [training|held-out|distractor] [coarse]`
 //! (held-out and distractor scenes pick the block [`data::task_of`] would).
 use candle_core::{Device, Tensor};
 use sayzen_schemas::Header;
@@ -12,7 +13,12 @@ use sayzen_skills::encoder::Encoder;
 use sayzen_skills::features::{self, PROPRIO};
 use sayzen_skills::runner::SkillPolicy;
 
-fn keypoint(pol: &SkillPolicy, obs: &sayzen_schemas::Observation, cond: &[f32]) -> [f32; 2] {
+fn keypoint(
+    pol: &SkillPolicy,
+    obs: &sayzen_schemas::Observation,
+    cond: &[f32],
+    coarse: bool,
+) -> [f32; 2] {
     let side = pol.config().side as u32;
     let f = features::frame(obs, (side, side)).unwrap();
     let mut img = Vec::new();
@@ -26,7 +32,8 @@ fn keypoint(pol: &SkillPolicy, obs: &sayzen_schemas::Observation, cond: &[f32]) 
         .network()
         .forward_with_keypoints(&image, &proprio, &c)
         .unwrap();
-    let v = kp.position.to_vec2::<f32>().unwrap();
+    let v = if coarse { &kp.position } else { kp.best() };
+    let v = v.to_vec2::<f32>().unwrap();
     [v[0][0], v[0][1]]
 }
 
@@ -39,6 +46,8 @@ fn main() {
         .get(4)
         .map(|c| Colours::parse(c).expect("training, held-out or distractor"))
         .unwrap_or(Colours::Training);
+    // `coarse`: the trunk's keypoint even where the network has a finer one.
+    let coarse = args.get(5).is_some_and(|a| a == "coarse");
     let enc = Encoder::from_cache().unwrap();
     let half = pol.config().side as f32 / 2.0;
     // buckets: tool-object xy distance >10 cm, 3–10 cm, < 3 cm; expert / policy driving
@@ -66,7 +75,7 @@ fn main() {
                 let Some(t) = data::target_in_image(&world, &task) else {
                     break;
                 };
-                let k = keypoint(&pol, &obs, &cond);
+                let k = keypoint(&pol, &obs, &cond, coarse);
                 let e = ((k[0] - t[0]).powi(2) + (k[1] - t[1]).powi(2)).sqrt() * half;
                 let tool = world.world_from_tool().translation.vector;
                 let (_, pose) = world

@@ -28,20 +28,25 @@ fn main() -> candle_core::Result<()> {
         .and_then(|s| s.parse().ok())
         .unwrap_or(30);
     // The plain film network as the baseline, then the one with the object's words, then
-    // that with the colour map, then with the kind map too, on the same data in the same
-    // process.
-    for (words, maps) in [
-        (false, [false; 2]),
-        (true, [false; 2]),
-        (true, [true, false]),
-        (true, [true; 2]),
+    // that with the colour map, then with the kind map too, then the colour map with the
+    // colour word kept out of the trunk (run 33's) and that with the finer keypoint on a
+    // crop, on the same data in the same process.
+    for (words, maps, only, refine) in [
+        (false, [false; 2], false, false),
+        (true, [false; 2], false, false),
+        (true, [true, false], false, false),
+        (true, [true; 2], false, false),
+        (true, [true, false], true, false),
+        (true, [true, false], true, true),
     ] {
         let pcfg = PolicyConfig::new(Variant::Film)
             .with_words(words)
             .with_colour_map(maps[0])
-            .with_kind_map(maps[1]);
+            .with_kind_map(maps[1])
+            .with_colour_in_map_only(only)
+            .with_refine(refine);
         println!(
-            "film, object words {words}, colour map {}, kind map {}",
+            "film, object words {words}, colour map {}, kind map {}, colour in the map only {only}, finer keypoint {refine}",
             maps[0], maps[1]
         );
         run(&pcfg, &data, steps)?;

@@ -240,6 +240,18 @@ impl SkillPolicy {
 
     /// The action for `obs`, and whether the skill says it is done.
     pub fn act(&self, obs: &Observation, cond: &[f32]) -> Result<(Action, f32)> {
+        self.act_given(obs, cond, None)
+    }
+
+    /// [`SkillPolicy::act`], with the object keypoint replaced by `given` (its image
+    /// position in [-1, 1]) when there is one: a diagnostic that tells perception errors
+    /// from control errors (`--example hovertrace`), never used by a skill.
+    pub fn act_given(
+        &self,
+        obs: &Observation,
+        cond: &[f32],
+        given: Option<[f32; 2]>,
+    ) -> Result<(Action, f32)> {
         let side = self.policy.config().side as u32;
         let frame = features::frame(obs, (side, side))
             .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
@@ -250,7 +262,12 @@ impl SkillPolicy {
         let image = Tensor::from_vec(image, (1, features::CHANNELS, s, s), &dev)?;
         let proprio = Tensor::from_vec(frame.proprio.to_vec(), (1, PROPRIO), &dev)?;
         let cond = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev)?;
-        let logits = self.policy.forward(&image, &proprio, &cond)?;
+        let given = given
+            .map(|g| Tensor::from_vec(g.to_vec(), (1, 2), &dev))
+            .transpose()?;
+        let (logits, _) = self
+            .policy
+            .forward_parts(&image, &proprio, &cond, given.as_ref())?;
         let d = Policy::decode(&logits)?.remove(0);
         let value = |k: usize| match self.decode {
             Decode::Argmax => from_bin(d.bins[k], MAX_STEP[k]),

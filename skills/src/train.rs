@@ -201,6 +201,8 @@ pub struct LossPoint {
     pub keypoint: f32,
     /// Cross-entropy of the object map against a Gaussian at the object.
     pub map: f32,
+    /// Squared image-position error of the finer keypoint on its crop (0 without it).
+    pub refined: f32,
 }
 
 /// The rate at `step`: cosine decay from `cfg.lr` to a tenth of it.
@@ -291,6 +293,7 @@ pub fn train_mixed(
             terminate,
             keypoint,
             map,
+            refined,
         } = policy::loss_with_keypoints(&logits, Some(&keypoints), &b.targets)?;
         let point = LossPoint {
             step,
@@ -300,6 +303,7 @@ pub fn train_mixed(
             terminate,
             keypoint,
             map,
+            refined,
         };
         progress(&point);
         curve.push(point);

@@ -81,6 +81,11 @@ fn every_variant_builds_and_runs() {
             .with_words(true)
             .with_colour_map(true)
             .with_kind_map(true),
+        PolicyConfig::new(Variant::Film)
+            .with_words(true)
+            .with_colour_map(true)
+            .with_colour_in_map_only(true)
+            .with_refine(true),
         PolicyConfig::new(Variant::Xattn),
         PolicyConfig::new(Variant::Tokens),
         PolicyConfig::new(Variant::Onehot),
@@ -129,7 +134,8 @@ fn a_trained_network_built_again_computes_what_its_saved_file_loads() {
     let cfg = PolicyConfig::new(Variant::Film)
         .with_words(true)
         .with_colour_map(true)
-        .with_colour_in_map_only(true);
+        .with_colour_in_map_only(true)
+        .with_refine(true);
     let (policy, params) = fresh(&cfg, 5).unwrap();
     let tc = TrainConfig {
         steps: 10,
@@ -174,6 +180,7 @@ fn a_trained_network_built_again_computes_what_its_saved_file_loads() {
             .unwrap();
         let mut v: Vec<f32> = logits.flatten_all().unwrap().to_vec1().unwrap();
         v.extend(kp.position.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        v.extend(kp.best().flatten_all().unwrap().to_vec1::<f32>().unwrap());
         v.into_iter().map(f32::to_bits).collect()
     };
     let (a, b) = (bits(rebuilt.network()), bits(&loaded));

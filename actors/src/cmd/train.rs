@@ -69,6 +69,11 @@ pub struct TrainArgs {
     /// recipe's).
     #[arg(long, value_name = "true|false", action = clap::ArgAction::Set)]
     colour_in_map_only: Option<bool>,
+    /// Steps of the refine stage after the training: a second, finer object keypoint on
+    /// a crop of the full image around the first trains alone and takes its place in
+    /// the head's input; 0 for none (needs the colour map; default: the recipe's).
+    #[arg(long, value_name = "STEPS")]
+    refine: Option<usize>,
     /// Situations the value network (affordance) learns from; 0 trains none
     /// (default: the recipe's for film, none for the comparison variants).
     #[arg(long)]
@@ -218,6 +223,9 @@ impl TrainArgs {
         if let Some(o) = self.colour_in_map_only {
             spec.colour_in_map_only = o;
         }
+        if let Some(r) = self.refine {
+            spec.refine = r;
+        }
         if let Some(r) = self.repaint {
             spec.repaint_share = r;
         }
@@ -291,6 +299,7 @@ impl TrainArgs {
             ("--kind-map", self.kind_map),
             ("--maps-alone", self.maps_alone),
             ("--colour-in-map-only", self.colour_in_map_only),
+            ("--refine", self.refine.map(|n| n > 0)),
         ] {
             if on == Some(true) && wordless {
                 return Err(usage(format!(
@@ -301,6 +310,11 @@ impl TrainArgs {
         if self.colour_in_map_only == Some(true) && self.colour_map == Some(false) {
             return Err(usage(
                 "--colour-in-map-only true keeps the colour word for the colour map: it needs --colour-map true",
+            ));
+        }
+        if self.refine.is_some_and(|n| n > 0) && self.colour_map == Some(false) {
+            return Err(usage(
+                "--refine finds the object on a crop of the colour map: it needs --colour-map true",
             ));
         }
         if self.episodes == Some(0) || (self.steps == Some(0) && self.init.is_none()) {
@@ -555,16 +569,20 @@ mod tests {
             "--kind-map",
             "--maps-alone",
             "--colour-in-map-only",
+            "--refine",
         ] {
-            let xattn = refusal(&["--variant", "xattn", flag, "true"]);
+            let on = if flag == "--refine" { "100" } else { "true" };
+            let xattn = refusal(&["--variant", "xattn", flag, on]);
             assert!(
                 xattn.contains("needs --variant film and the words"),
                 "{xattn}"
             );
-            let wordless = refusal(&["--words", "false", flag, "true"]);
+            let wordless = refusal(&["--words", "false", flag, on]);
             assert!(wordless.contains(flag), "{wordless}");
         }
         let mapless = refusal(&["--colour-map", "false", "--colour-in-map-only", "true"]);
+        assert!(mapless.contains("needs --colour-map true"), "{mapless}");
+        let mapless = refusal(&["--colour-map", "false", "--refine", "100"]);
         assert!(mapless.contains("needs --colour-map true"), "{mapless}");
     }
 }

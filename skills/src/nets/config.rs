@@ -101,6 +101,11 @@ pub struct PolicyConfig {
     /// map).
     #[serde(default)]
     pub colour_in_map_only: bool,
+    /// A finer object keypoint on a crop of the full image around the trunk's, which
+    /// takes the trunk's keypoint's place in the head's input ([`super::refine`]; needs
+    /// the colour map).
+    #[serde(default)]
+    pub refine: bool,
     /// What the head predicts.
     #[serde(default)]
     pub head: Head,
@@ -128,6 +133,7 @@ impl PolicyConfig {
             kind_map: false,
             maps_alone: false,
             colour_in_map_only: false,
+            refine: false,
             head: Head::Action,
         }
     }
@@ -167,6 +173,14 @@ impl PolicyConfig {
     pub fn with_colour_in_map_only(self, only: bool) -> PolicyConfig {
         PolicyConfig {
             colour_in_map_only: only && self.colour_map,
+            ..self
+        }
+    }
+
+    /// `self` with [`PolicyConfig::refine`] or not; it stays off without the colour map.
+    pub fn with_refine(self, refine: bool) -> PolicyConfig {
+        PolicyConfig {
+            refine: refine && self.colour_map,
             ..self
         }
     }
@@ -250,5 +264,17 @@ mod tests {
         assert!(alone.maps_alone && alone.colour_map && alone.kind_map);
         let wordless = PolicyConfig::new(Variant::Film).with_maps_alone(true);
         assert!(!wordless.maps_alone && !wordless.colour_map);
+    }
+
+    #[test]
+    fn the_finer_keypoint_needs_the_colour_map() {
+        let words = PolicyConfig::new(Variant::Film).with_words(true);
+        assert!(!words.clone().with_refine(true).refine);
+        assert!(words.with_colour_map(true).with_refine(true).refine);
+        // Weights saved before it read as without it.
+        let mut json = serde_json::to_value(PolicyConfig::new(Variant::Film)).unwrap();
+        json.as_object_mut().unwrap().remove("refine");
+        let back: PolicyConfig = serde_json::from_value(json).unwrap();
+        assert!(!back.refine);
     }
 }

@@ -60,6 +60,9 @@ pub struct Loss {
     pub keypoint: f32,
     /// Cross-entropy of the object map against its target (0 without keypoints).
     pub map: f32,
+    /// Mean squared image-position error of the finer keypoint on its crop, where the
+    /// object is inside the crop (0 without it).
+    pub refined: f32,
 }
 
 /// Binary cross-entropy of a value head's logits (B, 1) against labels (B,) in {0, 1}:
@@ -110,7 +113,7 @@ pub fn loss_with_keypoints(
         candle_nn::loss::cross_entropy(&logits.narrow(1, 4 * BINS + 2, 2)?, &t.terminate)?;
     let mut total = ((&action * 4.0)? + &suction + (&terminate * 2.0)?)?;
     let scalar = |t: &Tensor| -> Result<f32> { t.to_dtype(DType::F32)?.to_scalar::<f32>() };
-    let (mut keypoint, mut map) = (0.0, 0.0);
+    let (mut keypoint, mut map, mut refined) = (0.0, 0.0, 0.0);
     if let Some(e) = estimate {
         let known = t.target_mask.sum_all()?.to_scalar::<f32>()?;
         if known > 0.0 {
@@ -123,6 +126,12 @@ pub fn loss_with_keypoints(
             keypoint = scalar(&kp)?;
             map = scalar(&ce)?;
             total = (total + (kp * KEYPOINT_WEIGHT)? + ce)?;
+            if let Some(r) = &e.refined {
+                if let Some((ce, err)) = super::refine::losses(r, &t.target, &t.target_mask)? {
+                    refined = scalar(&err)?;
+                    total = (total + (err * KEYPOINT_WEIGHT)? + ce)?;
+                }
+            }
             for (word_map, given) in &e.maps {
                 // Each word map alone, where there is its word to look for.
                 let mask = (&t.target_mask * given)?;
@@ -140,6 +149,7 @@ pub fn loss_with_keypoints(
         terminate: scalar(&terminate)?,
         keypoint,
         map,
+        refined,
         total,
     })
 }

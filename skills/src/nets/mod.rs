@@ -1,5 +1,5 @@
 //! The networks, one per file: the policy trunk and head ([`policy`]), its FiLM
-//! ([`film`]), word maps ([`word_maps`]), cross-attention ([`xattn`]) and
+//! ([`film`]), word maps ([`word_maps`]), a finer keypoint on a crop ([`refine`]), cross-attention ([`xattn`]) and
 //! token-concatenation ([`tokens`]) conditioning, shared layers ([`layers`]),
 //! what a network is ([`config`], serialised next to its weights) and how it learns
 //! ([`loss`]).
@@ -9,6 +9,7 @@ pub mod film;
 pub mod layers;
 pub mod loss;
 pub mod policy;
+pub mod refine;
 pub mod tokens;
 pub mod word_maps;
 pub mod xattn;

@@ -23,6 +23,10 @@
 //! the spatial softmax (`super::word_maps`); with `colour_in_map_only` the trunk's FiLM
 //! layers do not see the colour word.
 //!
+//! Optional finer keypoint (`PolicyConfig::refine`, with the colour map): a second object
+//! keypoint found at every pixel of a crop of the full image around the trunk's, which
+//! takes the trunk's keypoint's place in the head's input (`super::refine`).
+//!
 //! Actions are discretised (256 bins per dimension, cross-entropy against a Gaussian-
 //! smoothed target, σ = 1.5 bins): the expert's actions are multi-modal near the end of
 //! a motion (saturated steps, then small corrections) and a classification head keeps
@@ -34,6 +38,7 @@ use candle_nn::Linear;
 use super::config::{PolicyConfig, Variant, SOFTMAX_START};
 use super::film::Film;
 use super::layers::{conv, linear, pixel_grid, spatial_softmax};
+use super::refine::{Refine, Refined};
 use super::tokens::TokenMixer;
 use super::word_maps::WordMap;
 use super::xattn::CrossAttention;
@@ -53,6 +58,17 @@ pub struct ObjectEstimate {
     /// Each word map's own log-probabilities (B, H·W) and whether each row had its word
     /// (B,), with [`PolicyConfig::colour_map`] and [`PolicyConfig::kind_map`].
     pub maps: Vec<(Tensor, Tensor)>,
+    /// The finer keypoint on a crop, with [`PolicyConfig::refine`].
+    pub refined: Option<Refined>,
+}
+
+impl ObjectEstimate {
+    /// The best estimate there is: the finer keypoint where the network has one.
+    pub fn best(&self) -> &Tensor {
+        self.refined
+            .as_ref()
+            .map_or(&self.position, |r| &r.position)
+    }
 }
 
 /// How the instruction enters the network: FiLM after every conv block and the first
@@ -75,6 +91,7 @@ pub struct Policy {
     convs: Vec<Conv>,
     conditioning: Conditioning,
     maps: Vec<WordMap>,
+    refine: Option<Refine>,
     /// With [`PolicyConfig::colour_in_map_only`]: (1, cond_dim), zero in the colour
     /// word's slot, multiplied into the conditioning of the trunk's FiLM layers.
     trunk_mask: Option<Tensor>,
@@ -179,6 +196,12 @@ impl Policy {
         if (cfg.kind_map || cfg.maps_alone) && cfg.words {
             maps.push(WordMap::kind(p)?);
         }
+        // After the maps, for the same reason.
+        let refine = if cfg.refine && cfg.colour_map && cfg.words {
+            Some(Refine::new(p)?)
+        } else {
+            None
+        };
         // Ones, with zeros in the colour word's slot: what the trunk's FiLM layers see.
         let trunk_mask = if cfg.colour_in_map_only && cfg.words {
             let dim = crate::encoder::DIM;
@@ -200,6 +223,7 @@ impl Policy {
             convs,
             conditioning,
             maps,
+            refine,
             trunk_mask,
             fc1,
             fc2,
@@ -277,12 +301,16 @@ impl Policy {
             }
         }
         let mut maps = Vec::new();
+        let mut colour = None;
         if !self.maps.is_empty() {
             let outs = self
                 .maps
                 .iter()
                 .map(|m| m.forward(image, words))
                 .collect::<Result<Vec<_>>>()?;
+            if self.cfg.colour_map {
+                colour = Some(outs[0].logits.clone());
+            }
             let mut first = x.narrow(1, 0, 1)?;
             if self.cfg.maps_alone {
                 // Where the object has words, the maps alone locate it; a zone keeps the
@@ -305,6 +333,17 @@ impl Policy {
             points = Tensor::cat(&[g, &points.narrow(1, 2, c - 2)?], 1)?;
         }
         let mut keypoint = points.narrow(1, 0, 2)?;
+        // The finer keypoint takes the trunk's place in the head's input (a given one
+        // stays).
+        let mut refined = None;
+        if let (Some(r), Some(colour)) = (&self.refine, &colour) {
+            let found = r.forward(image, colour, words, &keypoint)?;
+            if given.is_none() {
+                let c = points.dim(1)?;
+                points = Tensor::cat(&[&found.position, &points.narrow(1, 2, c - 2)?], 1)?;
+            }
+            refined = Some(found);
+        }
         let mut feats = vec![points, proprio.clone()];
         if let Conditioning::CrossAttention(xa, language) = &self.conditioning {
             let (b, c, h, w) = x.dims4()?;
@@ -333,6 +372,7 @@ impl Policy {
                 position: keypoint,
                 log_map,
                 maps,
+                refined,
             },
         ))
     }

@@ -127,6 +127,7 @@ pub fn loss_curve(curve: &[LossPoint]) -> Vec<LossPoint> {
                 terminate: c.iter().map(|p| p.terminate).sum::<f32>() / n,
                 keypoint: c.iter().map(|p| p.keypoint).sum::<f32>() / n,
                 map: c.iter().map(|p| p.map).sum::<f32>() / n,
+                refined: c.iter().map(|p| p.refined).sum::<f32>() / n,
             }
         })
         .collect()

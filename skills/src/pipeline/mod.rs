@@ -4,6 +4,7 @@
 
 pub mod artifacts;
 mod error;
+mod refine_stage;
 pub mod stages;
 mod value_stage;
 
@@ -57,6 +58,10 @@ pub struct TrainSpec {
     /// the colour map alone the held-out place fell to 89.5% on 200 episodes, with this
     /// 98%, the held-out pick 94%; docs/SKILLS.md, runs 31 and 33).
     pub colour_in_map_only: bool,
+    /// Steps of the refine stage after the training (0: none): a finer object keypoint
+    /// on a crop of the full image trains alone and takes the trunk's keypoint's place
+    /// in the head's input ([`PolicyConfig::refine`]; needs `colour_map`).
+    pub refine: usize,
     /// Share of demonstrations in a scene with a same-coloured object beside the task's
     /// ([`Colours::Distractor`]); 0.3 took the pick beside a bowl of its colour from 84%
     /// to 93% (docs/SKILLS.md, runs 16 and 17).
@@ -132,6 +137,9 @@ impl TrainSpec {
     pub fn settled(mut self) -> TrainSpec {
         self.colour_map &= self.words;
         self.colour_in_map_only &= self.colour_map;
+        if !self.colour_map {
+            self.refine = 0;
+        }
         self
     }
 
@@ -148,6 +156,7 @@ impl TrainSpec {
             kind_map: false,
             maps_alone: false,
             colour_in_map_only: variant == Variant::Film,
+            refine: if variant == Variant::Film { 1000 } else { 0 },
             distractor_share: 0.3,
             repaint_share: 0.0,
             crowded_share: 0.0,
@@ -219,6 +228,9 @@ pub struct Report {
     pub loss: Vec<LossPoint>,
     /// Samples added by each DAgger round.
     pub dagger_samples: Vec<usize>,
+    /// The refine stage's squared position error of the finer keypoint every 10 steps
+    /// (empty without the stage).
+    pub refine_loss: Vec<f32>,
     /// Training colours.
     pub training: Success,
     /// Held-out colours (purple blocks, orange bowls).
@@ -262,6 +274,7 @@ struct Trained {
     cfg: PolicyConfig,
     curve: Vec<LossPoint>,
     dagger_samples: Vec<usize>,
+    refine_loss: Vec<f32>,
     samples: usize,
     phrasings: usize,
     /// Seconds on data and on training.
@@ -399,6 +412,12 @@ fn train_joint(
         }));
         dagger_samples.push(data.len() - before);
     }
+    let (cfg, params, refine_loss) = if spec.refine > 0 && cfg.colour_map {
+        let r = refine_stage::run(spec, &cfg, &params, &data, progress)?;
+        (r.cfg, r.params, r.curve)
+    } else {
+        (cfg, params, Vec::new())
+    };
     let policy = SkillPolicy::from_params(&cfg, &params)?;
     Ok(Trained {
         policy,
@@ -406,6 +425,7 @@ fn train_joint(
         cfg,
         curve,
         dagger_samples,
+        refine_loss,
         samples: data.len(),
         phrasings: data.texts.len(),
         seconds: [t_data, t1.elapsed().as_secs_f64()],
@@ -552,6 +572,7 @@ fn finish_skill(
         crowded,
         value,
         dagger_samples: t.dagger_samples.clone(),
+        refine_loss: t.refine_loss.clone(),
     };
     artifacts::write_loss_png(&png, &report.loss)?;
     artifacts::write_json(&report_path, &report)?;
