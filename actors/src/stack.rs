@@ -206,9 +206,16 @@ impl Stack {
                 )),
             ));
         }
-        for (ready, (name, _)) in readies.into_iter().zip(&actors) {
+        for (i, ready) in readies.into_iter().enumerate() {
             if ready.await.is_err() {
-                bail!("{name} stopped before it was ready");
+                // The actor ended without saying it was ready: say why it ended.
+                let (name, handle) = actors.swap_remove(i);
+                let why = match handle.await {
+                    Ok(Err(e)) => format!("{e:#}"),
+                    Ok(Ok(())) => "it ended without an error".to_string(),
+                    Err(e) => format!("its task failed: {e}"),
+                };
+                bail!("{name} stopped before it was ready: {why}");
             }
         }
         Ok(Stack {

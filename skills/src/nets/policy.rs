@@ -300,33 +300,7 @@ impl Policy {
                 x = x.relu()?;
             }
         }
-        let mut maps = Vec::new();
-        let mut colour = None;
-        if !self.maps.is_empty() {
-            let outs = self
-                .maps
-                .iter()
-                .map(|m| m.forward(image, words))
-                .collect::<Result<Vec<_>>>()?;
-            if self.cfg.colour_map {
-                colour = Some(outs[0].logits.clone());
-            }
-            let mut first = x.narrow(1, 0, 1)?;
-            if self.cfg.maps_alone {
-                // Where the object has words, the maps alone locate it; a zone keeps the
-                // trunk's channel.
-                let worded = outs[0].given.reshape((b, 1, 1, 1))?;
-                first = first.broadcast_mul(&(1.0 - worded)?)?;
-            }
-            let sharpness = self.temperature.narrow(1, 0, 1)?.squeeze(2)?;
-            for out in outs {
-                first = (first + &out.logits)?;
-                let sharp = out.logits.flatten_from(1)?.broadcast_mul(&sharpness)?;
-                maps.push((candle_nn::ops::log_softmax(&sharp, D::Minus1)?, out.given));
-            }
-            let c = x.dim(1)?;
-            x = Tensor::cat(&[&first, &x.narrow(1, 1, c - 1)?], 1)?;
-        }
+        let (x, maps, colour) = self.join_word_maps(x, image, words)?;
         let (mut points, mut log_map) = spatial_softmax(&x, &self.grid, &self.temperature)?;
         if let Some(g) = given {
             let c = points.dim(1)?;
@@ -375,6 +349,45 @@ impl Policy {
                 refined,
             },
         ))
+    }
+
+    /// The trunk's last map `x` with the word maps' logits joined to channel 0 (which
+    /// they alone make with `maps_alone`, where the object has words); each map's own
+    /// log-probabilities and whether its word was given; the colour map's logits.
+    #[allow(clippy::type_complexity)]
+    fn join_word_maps(
+        &self,
+        mut x: Tensor,
+        image: &Tensor,
+        words: &Tensor,
+    ) -> Result<(Tensor, Vec<(Tensor, Tensor)>, Option<Tensor>)> {
+        let mut maps = Vec::new();
+        if self.maps.is_empty() {
+            return Ok((x, maps, None));
+        }
+        let b = x.dim(0)?;
+        let outs = self
+            .maps
+            .iter()
+            .map(|m| m.forward(image, words))
+            .collect::<Result<Vec<_>>>()?;
+        let colour = self.cfg.colour_map.then(|| outs[0].logits.clone());
+        let mut first = x.narrow(1, 0, 1)?;
+        if self.cfg.maps_alone {
+            // Where the object has words, the maps alone locate it; a zone keeps the
+            // trunk's channel.
+            let worded = outs[0].given.reshape((b, 1, 1, 1))?;
+            first = first.broadcast_mul(&(1.0 - worded)?)?;
+        }
+        let sharpness = self.temperature.narrow(1, 0, 1)?.squeeze(2)?;
+        for out in outs {
+            first = (first + &out.logits)?;
+            let sharp = out.logits.flatten_from(1)?.broadcast_mul(&sharpness)?;
+            maps.push((candle_nn::ops::log_softmax(&sharp, D::Minus1)?, out.given));
+        }
+        let c = x.dim(1)?;
+        x = Tensor::cat(&[&first, &x.narrow(1, 1, c - 1)?], 1)?;
+        Ok((x, maps, colour))
     }
 
     /// Decodes logits (B, outputs) into one decision per row.
