@@ -4,30 +4,12 @@
 //! `cargo run --release -p sayzen-skills --example hovertrace -- WEIGHTS SEED [training|held-out|distractor] [FIRST_SEED] [repaint|given]`
 //! (`repaint`: the block's same-colour bowl painted in a colour no word names; `given`:
 //! the object keypoint replaced by the block's true image position).
-use candle_core::{Device, Tensor};
-use sayzen_schemas::{Header, Observation};
+use sayzen_schemas::Header;
 use sayzen_sim::experts::Task;
 use sayzen_sim::SimConfig;
 use sayzen_skills::data::{self, Colours, Paraphraser, Skill};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::features::{self, PROPRIO};
 use sayzen_skills::runner::SkillPolicy;
-
-fn keypoint(pol: &SkillPolicy, obs: &Observation, cond: &[f32]) -> candle_core::Result<[f32; 2]> {
-    let side = pol.config().side as u32;
-    let f =
-        features::frame(obs, (side, side)).map_err(|e| candle_core::Error::Msg(e.to_string()))?;
-    let mut img = Vec::new();
-    f.push_image(&mut img);
-    let s = side as usize;
-    let dev = Device::Cpu;
-    let image = Tensor::from_vec(img, (1, features::CHANNELS, s, s), &dev)?;
-    let proprio = Tensor::from_vec(f.proprio.to_vec(), (1, PROPRIO), &dev)?;
-    let c = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev)?;
-    let (_, kp) = pol.network().forward_with_keypoints(&image, &proprio, &c)?;
-    let v = kp.best().to_vec2::<f32>()?;
-    Ok([v[0][0], v[0][1]])
-}
 
 fn main() -> candle_core::Result<()> {
     let arg = |i: usize| std::env::args().nth(i);
@@ -77,7 +59,7 @@ fn main() -> candle_core::Result<()> {
     let px = |p: [f32; 2]| [(p[0] + 1.0) * half, (p[1] + 1.0) * half];
     for tick in 0..60 {
         let obs = world.observe(Header::new("trace"));
-        let k = px(keypoint(&pol, &obs, &cond)?);
+        let k = px(pol.keypoints(&obs, &cond)?.1);
         let t = data::target_in_image(&world, &task).map(px);
         let b = data::target_in_image(&world, &Task::Pick(bowl.clone())).map(px);
         let d =

@@ -4,38 +4,12 @@
 //!
 //! `cargo run --release -p sayzen-skills --example kperror -- WEIGHTS [EPISODES] [PNG_DIR|-] [training|held-out|distractor] [coarse]`
 //! (held-out and distractor scenes pick the block [`data::task_of`] would).
-use candle_core::{Device, Tensor};
 use sayzen_schemas::Header;
 use sayzen_sim::experts::{Expert, Step, Task};
 use sayzen_sim::{SimConfig, World};
 use sayzen_skills::data::{self, Colours, Paraphraser};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::features::{self, PROPRIO};
 use sayzen_skills::runner::SkillPolicy;
-
-fn keypoint(
-    pol: &SkillPolicy,
-    obs: &sayzen_schemas::Observation,
-    cond: &[f32],
-    coarse: bool,
-) -> [f32; 2] {
-    let side = pol.config().side as u32;
-    let f = features::frame(obs, (side, side)).unwrap();
-    let mut img = Vec::new();
-    f.push_image(&mut img);
-    let s = side as usize;
-    let dev = Device::Cpu;
-    let image = Tensor::from_vec(img, (1, features::CHANNELS, s, s), &dev).unwrap();
-    let proprio = Tensor::from_vec(f.proprio.to_vec(), (1, PROPRIO), &dev).unwrap();
-    let c = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev).unwrap();
-    let (_, kp) = pol
-        .network()
-        .forward_with_keypoints(&image, &proprio, &c)
-        .unwrap();
-    let v = if coarse { &kp.position } else { kp.best() };
-    let v = v.to_vec2::<f32>().unwrap();
-    [v[0][0], v[0][1]]
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -75,7 +49,8 @@ fn main() {
                 let Some(t) = data::target_in_image(&world, &task) else {
                     break;
                 };
-                let k = keypoint(&pol, &obs, &cond, coarse);
+                let (trunk, best) = pol.keypoints(&obs, &cond).unwrap();
+                let k = if coarse { trunk } else { best };
                 let e = ((k[0] - t[0]).powi(2) + (k[1] - t[1]).powi(2)).sqrt() * half;
                 let tool = world.world_from_tool().translation.vector;
                 let (_, pose) = world

@@ -252,18 +252,9 @@ impl SkillPolicy {
         cond: &[f32],
         given: Option<[f32; 2]>,
     ) -> Result<(Action, f32)> {
-        let side = self.policy.config().side as u32;
-        let frame = features::frame(obs, (side, side))
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
-        let dev = Device::Cpu;
-        let mut image = Vec::new();
-        frame.push_image(&mut image);
-        let s = side as usize;
-        let image = Tensor::from_vec(image, (1, features::CHANNELS, s, s), &dev)?;
-        let proprio = Tensor::from_vec(frame.proprio.to_vec(), (1, PROPRIO), &dev)?;
-        let cond = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev)?;
+        let (image, proprio, cond) = self.inputs(obs, cond)?;
         let given = given
-            .map(|g| Tensor::from_vec(g.to_vec(), (1, 2), &dev))
+            .map(|g| Tensor::from_vec(g.to_vec(), (1, 2), &Device::Cpu))
             .transpose()?;
         let (logits, _) = self
             .policy
@@ -284,6 +275,38 @@ impl SkillPolicy {
             suction: d.suction > 0.5,
         };
         Ok((action, d.terminate))
+    }
+
+    /// Where the network thinks the instruction's object is in `obs` (image position in
+    /// [-1, 1]): the trunk's keypoint, and the best estimate (the finer keypoint where
+    /// the network has one, else the trunk's). For diagnostics (`--example kperror`,
+    /// `hovertrace`).
+    pub fn keypoints(&self, obs: &Observation, cond: &[f32]) -> Result<([f32; 2], [f32; 2])> {
+        let (image, proprio, cond) = self.inputs(obs, cond)?;
+        let (_, estimate) = self
+            .policy
+            .forward_with_keypoints(&image, &proprio, &cond)?;
+        let row = |t: &Tensor| -> Result<[f32; 2]> {
+            let v = t.to_vec2::<f32>()?;
+            Ok([v[0][0], v[0][1]])
+        };
+        Ok((row(&estimate.position)?, row(estimate.best())?))
+    }
+
+    /// The network's inputs for one observation: image (1, 4, S, S), proprioception
+    /// (1, 7), conditioning (1, D).
+    fn inputs(&self, obs: &Observation, cond: &[f32]) -> Result<(Tensor, Tensor, Tensor)> {
+        let side = self.policy.config().side as u32;
+        let frame = features::frame(obs, (side, side))
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+        let dev = Device::Cpu;
+        let mut image = Vec::new();
+        frame.push_image(&mut image);
+        let s = side as usize;
+        let image = Tensor::from_vec(image, (1, features::CHANNELS, s, s), &dev)?;
+        let proprio = Tensor::from_vec(frame.proprio.to_vec(), (1, PROPRIO), &dev)?;
+        let cond = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev)?;
+        Ok((image, proprio, cond))
     }
 }
 

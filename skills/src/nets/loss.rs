@@ -127,9 +127,9 @@ pub fn loss_with_keypoints(
             map = scalar(&ce)?;
             total = (total + (kp * KEYPOINT_WEIGHT)? + ce)?;
             if let Some(r) = &e.refined {
-                if let Some((ce, err)) = super::refine::losses(r, &t.target, &t.target_mask)? {
+                if let Some((part, err)) = super::refine::losses(r, &t.target, &t.target_mask)? {
                     refined = scalar(&err)?;
-                    total = (total + (err * KEYPOINT_WEIGHT)? + ce)?;
+                    total = (total + part)?;
                 }
             }
             for (word_map, given) in &e.maps {

@@ -24,10 +24,12 @@
 //! the object is outside the window, or for a zone (no words), its losses are off, and
 //! for a zone its position is the trunk's keypoint.
 
-use candle_core::{DType, Module, Result, Tensor, D};
+use candle_core::{Module, Result, Tensor, D};
 
 use super::film::Film;
 use super::layers::conv;
+use super::loss::KEYPOINT_WEIGHT;
+use super::word_maps::word_given;
 use crate::conv::Conv;
 use crate::encoder::DIM;
 use crate::params::Params;
@@ -148,7 +150,7 @@ impl Refine {
         let coords = self.coords.broadcast_as((b, 2, CROP, CROP))?;
         let mut x = Tensor::cat(&[&Tensor::cat(&crops, 0)?, &coords], 1)?;
         let kind = words.narrow(1, 2 * DIM, DIM)?;
-        let given = kind.abs()?.sum(D::Minus1)?.gt(0f64)?.to_dtype(DType::F32)?;
+        let given = word_given(&kind)?;
         for (i, c) in self.convs.iter().enumerate() {
             x = c.forward(&x)?;
             if let Some(f) = self.films.get(i) {
@@ -173,10 +175,11 @@ impl Refine {
     }
 }
 
-/// The window's losses where the object's true position `target` (B, 2) is known
+/// The window's loss where the object's true position `target` (B, 2) is known
 /// (`known`, B) and inside the window: the cross-entropy of its map against a Gaussian
-/// of one pixel around the target, and the squared error of its position. Each is the
-/// mean over those rows; `None` where there are none.
+/// of one pixel around the target plus [`KEYPOINT_WEIGHT`] × the squared error of its
+/// position, each the mean over those rows; with that squared error alone. `None`
+/// where there are no such rows.
 pub fn losses(r: &Refined, target: &Tensor, known: &Tensor) -> Result<Option<(Tensor, Tensor)>> {
     let b = target.dim(0)?;
     let t = target.to_vec2::<f32>()?;
@@ -214,13 +217,13 @@ pub fn losses(r: &Refined, target: &Tensor, known: &Tensor) -> Result<Option<(Te
     let ce = ((ce * &mask)?.sum_all()? / n as f64)?;
     let err = (&r.found - target)?.sqr()?.sum(D::Minus1)?;
     let err = ((err * &mask)?.sum_all()? / n as f64)?;
-    Ok(Some((ce, err)))
+    Ok(Some(((ce + (&err * KEYPOINT_WEIGHT)?)?, err)))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::Device;
+    use candle_core::{DType, Device};
 
     fn stage() -> Refine {
         Refine::new(&mut Params::seeded(4)).unwrap()
@@ -271,12 +274,15 @@ mod tests {
         // Row 0's target is outside its window, row 1 is a zone.
         assert!(losses(&r, &far, &known).unwrap().is_none());
         let near = Tensor::from_vec(vec![0.05f32, -0.05, 0.0, 0.0], (2, 2), &dev).unwrap();
-        let (ce, err) = losses(&r, &near, &known).unwrap().expect("row 0 counts");
-        let (ce, err) = (
-            ce.to_scalar::<f32>().unwrap(),
+        let (total, err) = losses(&r, &near, &known).unwrap().expect("row 0 counts");
+        let (total, err) = (
+            total.to_scalar::<f32>().unwrap(),
             err.to_scalar::<f32>().unwrap(),
         );
-        assert!(ce.is_finite() && ce > 0.0 && err.is_finite(), "{ce} {err}");
+        assert!(
+            total.is_finite() && total > 0.0 && err.is_finite(),
+            "{total} {err}"
+        );
         let unknown = Tensor::from_vec(vec![0f32, 1.0], 2, &dev).unwrap();
         assert!(losses(&r, &near, &unknown).unwrap().is_none());
     }

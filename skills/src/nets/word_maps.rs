@@ -48,6 +48,12 @@ pub struct WordLogits {
     pub given: Tensor,
 }
 
+/// 1 where a word's slot of the conditioning (B, 384) holds an embedding, 0 where it
+/// is zeros (a zone has no object words) (B,).
+pub fn word_given(word: &Tensor) -> Result<Tensor> {
+    word.abs()?.sum(D::Minus1)?.gt(0f64)?.to_dtype(DType::F32)
+}
+
 impl WordMap {
     /// The colour map (`colour.*`).
     pub fn colour(p: &mut Params) -> Result<WordMap> {
@@ -111,7 +117,7 @@ impl WordMap {
     /// The map for images (B, 4, side, side) and a words conditioning (B, 3 × 384).
     pub fn forward(&self, image: &Tensor, cond: &Tensor) -> Result<WordLogits> {
         let word = cond.narrow(1, self.slot * DIM, DIM)?;
-        let given = word.abs()?.sum(D::Minus1)?.gt(0f64)?.to_dtype(DType::F32)?;
+        let given = word_given(&word)?;
         let mut x = image
             .narrow(1, self.channels.0, self.channels.1)?
             .contiguous()?;

@@ -10,7 +10,7 @@ use candle_core::Device;
 use super::{Progress, Result, TrainSpec};
 use crate::nets::refine;
 use crate::params::Params;
-use crate::policy::{Policy, PolicyConfig, KEYPOINT_WEIGHT};
+use crate::policy::{Policy, PolicyConfig};
 use crate::train::{fit, Dataset, TrainConfig};
 
 /// Salt of the refine stage's fresh parameters and of its batches.
@@ -57,7 +57,7 @@ pub fn run(
             .refined
             .as_ref()
             .ok_or_else(|| candle_core::Error::Msg("the network has no finer keypoint".into()))?;
-        let Some((ce, err)) = refine::losses(found, &b.targets.target, &b.targets.target_mask)?
+        let Some((loss, err)) = refine::losses(found, &b.targets.target, &b.targets.target_mask)?
         else {
             // No object inside any window of this batch: nothing to learn from it.
             return found.log_map.sum_all()? * 0.0;
@@ -70,7 +70,7 @@ pub fn run(
         if step % 10 == 0 {
             progress("refine", step as u64, steps);
         }
-        ce + (err * KEYPOINT_WEIGHT)?
+        Ok(loss)
     })?;
     progress("refine", steps, steps);
     Ok(Refined {
