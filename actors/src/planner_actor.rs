@@ -191,6 +191,7 @@ impl Io<'_> {
             Request::StartGoal(g) => return self.start(&g).await,
             Request::AwaitGoal(g) => return self.wait(&g).await,
             Request::CancelGoal(g) => return self.cancel_goal(&g).await,
+            Request::AwaitAnswer(_) => return Input::Answer(None),
             Request::Settle => self.settle().await.map(Input::FinalState),
             Request::Finished(_) => return Input::Failed("the plan has ended".into()),
         };

@@ -61,7 +61,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     for ep in sayzen_planner::suite::load(suite)? {
         let state = sayzen_planner::suite::scene_state(&ep.scene.objects);
-        let la = look_ahead_state(&skills, &state, absent, &cfg, |h, t| {
+        let la = look_ahead_state(&skills, &state, absent, &cfg, &[], |h, t| {
             scorer.step(&ep.scene.objects, &ep.instruction, h, t)
         })?;
         let chosen: Vec<String> = la.steps.iter().map(|s| s.text.clone()).collect();

@@ -7,6 +7,7 @@
 //! gold plans for teaching the model ([`corpus`]) and the adapter taught on it ([`tune`]). Pure: no network, no clock.
 
 pub mod book;
+pub mod conformal;
 pub mod corpus;
 pub mod kernels;
 pub mod llm;

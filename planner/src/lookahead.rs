@@ -14,11 +14,19 @@
 //!   "purple block", the table has red and blue ones);
 //! - the plan never reaches "done" within the step budget, or "done" comes first.
 //!
-//! No instruction is parsed: both signals come from the model's scores of the skills'
+//! With a calibration ([`LookaheadConfig::qhat`], [`crate::conformal`]) each step also
+//! has a prediction set: the candidates the model finds likely enough to cover a right
+//! step at the calibrated rate. The plan is refused when the first step's set holds
+//! "done", and the planner asks when a step's set holds two or more actions that, each
+//! played forward, end in different tables ([`Question`]); the answers given so far
+//! are the steps they chose ([`Answer`]).
+//!
+//! No instruction is parsed: every signal comes from the model's scores of the skills'
 //! own texts.
 
 use sayzen_schemas::{SkillSpec, WorldState};
 
+use crate::conformal;
 use crate::llm::CandidateLp;
 use crate::prompt::{candidates, Candidate};
 use crate::select::{candidate_inputs, score_table, Choose, Normalise, DONE};
@@ -39,6 +47,9 @@ pub struct LookaheadConfig {
     /// to candidates that name objects the robot knows of but the table lacks: the
     /// instruction names a purple block and the table has none.
     pub refuse_absent: f64,
+    /// The calibrated `q̂` of the prediction sets ([`crate::conformal`]); `None`: no
+    /// sets, no asking.
+    pub qhat: Option<f64>,
 }
 
 impl Default for LookaheadConfig {
@@ -48,8 +59,42 @@ impl Default for LookaheadConfig {
             choose: Choose::Descend,
             max_steps: 8,
             refuse_absent: 0.33,
+            qhat: None,
         }
     }
+}
+
+/// A question for the user: at step `step` (0-based, counting the steps that ran), which
+/// of `options` is meant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Question {
+    /// The step it is about.
+    pub step: usize,
+    /// The steps to choose from, likeliest first, each leading to another end.
+    pub options: Vec<String>,
+}
+
+impl Question {
+    /// In words: `which do you mean: 1. pick up the red block, 2. pick up the blue
+    /// block?`
+    pub fn text(&self) -> String {
+        let opts: Vec<String> = self
+            .options
+            .iter()
+            .enumerate()
+            .map(|(i, o)| format!("{}. {o}", i + 1))
+            .collect();
+        format!("which do you mean: {}?", opts.join(", "))
+    }
+}
+
+/// A user's answer: step `step` is `text`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Answer {
+    /// The step it is about (as [`Question::step`]).
+    pub step: usize,
+    /// The chosen option.
+    pub text: String,
 }
 
 /// The absent-object threshold for a tuned model (`scene-1` prompt), chosen on the
@@ -81,6 +126,8 @@ pub struct AheadStep {
     /// The share of the model's probability for steps of its template that went to
     /// candidates naming absent objects (0 when none were asked about).
     pub absent_share: f64,
+    /// Its prediction set, likeliest first (empty without a calibration).
+    pub set: Vec<String>,
 }
 
 /// The plan played forward, and the verdict.
@@ -90,36 +137,46 @@ pub struct Lookahead {
     pub steps: Vec<AheadStep>,
     /// Why the instruction is refused, or `None` to go ahead.
     pub refusal: Option<String>,
+    /// What to ask before going ahead (only when not refused).
+    pub question: Option<Question>,
 }
 
 /// Plays the plan forward from `table`. `candidates` are every candidate text (the
 /// state's), `absent` the same templates filled with objects the table lacks (may be
 /// empty); `score(history, texts)` is the language model's score of `texts` after the
-/// steps so far. Each step is chosen among `candidates` alone, as the closed loop chooses;
-/// with `absent` the step is scored a second time among both, for
-/// [`LookaheadConfig::refuse_absent`].
+/// steps so far. Each step is chosen among `candidates` alone, as the closed loop chooses
+/// (or is the user's `answers` for it); with `absent` the step is scored a second time
+/// among both, for [`LookaheadConfig::refuse_absent`].
 pub fn look_ahead<E>(
     table: &Symbolic,
     candidates: &[String],
     absent: &[String],
     cfg: &LookaheadConfig,
+    answers: &[Answer],
     mut score: impl FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
 ) -> Result<Lookahead, E> {
     let mut table = table.clone();
     let mut steps: Vec<AheadStep> = Vec::new();
     let mut history: Vec<String> = Vec::new();
+    let mut question = None;
     let refusal = loop {
         let lps = score(&history, candidates)?;
-        let feasible: Vec<f64> = candidates
+        let scored = feasible_table(&table, candidates, &lps, cfg.normalise);
+        let answered = answers
             .iter()
-            .map(|c| f64::from(u8::from(table.check(c).is_ok())))
-            .collect();
-        let inputs = candidate_inputs(candidates.to_vec(), &lps, &feasible);
-        let scored = score_table(&inputs, cfg.normalise);
-        let Some(b) = cfg.choose.pick(&scored).filter(|&b| scored[b].score > 0.0) else {
+            .find(|a| a.step == history.len())
+            .and_then(|a| candidates.iter().position(|c| *c == a.text))
+            .filter(|&i| scored[i].score > 0.0);
+        let chosen = answered.or_else(|| cfg.choose.pick(&scored));
+        let Some(b) = chosen.filter(|&b| scored[b].score > 0.0) else {
             break Some("no step the skills can do is left".to_string());
         };
         let text = candidates[b].clone();
+        let probs = conformal::step_probs(&scored);
+        let set = cfg
+            .qhat
+            .map(|q| conformal::set_of(&probs, q))
+            .unwrap_or_default();
         let (absent_share, missing) = if absent.is_empty() || text == DONE {
             (0.0, None)
         } else {
@@ -133,6 +190,7 @@ pub fn look_ahead<E>(
             lp: lps[b],
             prob: scored[b].llm_prob,
             absent_share,
+            set: set.iter().map(|&i| candidates[i].clone()).collect(),
         });
         if absent_share > cfg.refuse_absent {
             let what = missing.map_or_else(
@@ -146,6 +204,29 @@ pub fn look_ahead<E>(
                 100.0 * absent_share,
                 100.0 * cfg.refuse_absent
             ));
+        }
+        if let (Some(q), None) = (cfg.qhat, answered) {
+            let done = candidates.iter().position(|c| c == DONE);
+            if history.is_empty() && done.is_some_and(|d| set.contains(&d)) {
+                let p = done.map_or(0.0, |d| probs[d]);
+                break Some(format!(
+                    "refused: no skill seems to do this (\"done\" is a likely first step: \
+                     p {p:.2}, at least the calibrated {:.2})",
+                    1.0 - q
+                ));
+            }
+            let actions: Vec<usize> = set.into_iter().filter(|&i| Some(i) != done).collect();
+            if actions.len() >= 2 {
+                let options =
+                    distinct_ends(&table, &history, candidates, &actions, cfg, &mut score)?;
+                if options.len() >= 2 {
+                    question = Some(Question {
+                        step: history.len(),
+                        options,
+                    });
+                    break None;
+                }
+            }
         }
         if text == DONE {
             break if history.is_empty() {
@@ -164,7 +245,75 @@ pub fn look_ahead<E>(
         let _ = table.apply(&text);
         history.push(text);
     };
-    Ok(Lookahead { steps, refusal })
+    Ok(Lookahead {
+        steps,
+        refusal,
+        question,
+    })
+}
+
+/// A step's score table with the symbolic table's feasibility (0 or 1) as the
+/// affordance.
+fn feasible_table(
+    table: &Symbolic,
+    candidates: &[String],
+    lps: &[CandidateLp],
+    normalise: Normalise,
+) -> Vec<sayzen_schemas::ScoredCandidate> {
+    let feasible: Vec<f64> = candidates
+        .iter()
+        .map(|c| f64::from(u8::from(table.check(c).is_ok())))
+        .collect();
+    score_table(
+        &candidate_inputs(candidates.to_vec(), lps, &feasible),
+        normalise,
+    )
+}
+
+/// Of the `options` (indices into `candidates`, likeliest first), one for each end the
+/// plan reaches when it takes that option and plays on greedily to "done": the options
+/// worth asking about. An option whose plan does not end is left out.
+fn distinct_ends<E, F>(
+    table: &Symbolic,
+    history: &[String],
+    candidates: &[String],
+    options: &[usize],
+    cfg: &LookaheadConfig,
+    score: &mut F,
+) -> Result<Vec<String>, E>
+where
+    F: FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
+{
+    let mut ends: Vec<(Symbolic, String)> = Vec::new();
+    for &i in options {
+        let mut t = table.clone();
+        let mut h = history.to_vec();
+        if t.apply(&candidates[i]).is_err() {
+            continue;
+        }
+        h.push(candidates[i].clone());
+        let end = loop {
+            if h.len() > cfg.max_steps {
+                break None;
+            }
+            let lps = score(&h, candidates)?;
+            let scored = feasible_table(&t, candidates, &lps, cfg.normalise);
+            let Some(b) = cfg.choose.pick(&scored).filter(|&b| scored[b].score > 0.0) else {
+                break None;
+            };
+            if candidates[b] == DONE {
+                break Some(t);
+            }
+            let _ = t.apply(&candidates[b]);
+            h.push(candidates[b].clone());
+        };
+        if let Some(end) = end {
+            if !ends.iter().any(|(e, _)| *e == end) {
+                ends.push((end, candidates[i].clone()));
+            }
+        }
+    }
+    Ok(ends.into_iter().map(|(_, o)| o).collect())
 }
 
 /// [`look_ahead`] from a world state: its candidates (`skills` filled with its objects),
@@ -174,6 +323,7 @@ pub fn look_ahead_state<E>(
     state: &WorldState,
     with_absent: bool,
     cfg: &LookaheadConfig,
+    answers: &[Answer],
     score: impl FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
 ) -> Result<Lookahead, E> {
     let (present, absent): (Vec<Candidate>, Vec<Candidate>) =
@@ -182,7 +332,14 @@ pub fn look_ahead_state<E>(
             .partition(|c| c.present);
     let texts: Vec<String> = present.into_iter().map(|c| c.text).collect();
     let away: Vec<String> = absent.into_iter().map(|c| c.text).collect();
-    look_ahead(&Symbolic::from_state(state), &texts, &away, cfg, score)
+    look_ahead(
+        &Symbolic::from_state(state),
+        &texts,
+        &away,
+        cfg,
+        answers,
+        score,
+    )
 }
 
 /// Of the probability (decoding constrained to `all`) of the candidates made from the
@@ -287,7 +444,7 @@ mod tests {
             ("place it in the green bowl", 0.5),
             (DONE, 0.0),
         ];
-        let la = look_ahead(&table(), &texts(), &[], &cfg, scripted(plan)).unwrap();
+        let la = look_ahead(&table(), &texts(), &[], &cfg, &[], scripted(plan)).unwrap();
         assert_eq!(la.refusal, None);
         let chosen: Vec<&str> = la.steps.iter().map(|s| s.text.as_str()).collect();
         assert_eq!(
@@ -306,7 +463,7 @@ mod tests {
             (DONE, 0.0),
         ];
         let absent = vec!["place it in the purple bowl".to_string()];
-        let la = look_ahead(&table(), &texts(), &absent, &cfg, scripted(plan)).unwrap();
+        let la = look_ahead(&table(), &texts(), &absent, &cfg, &[], scripted(plan)).unwrap();
         let reason = la.refusal.unwrap_or_default();
         assert!(reason.contains("step 2"), "{reason}");
         // The refusal names what is missing.
@@ -351,11 +508,19 @@ mod tests {
     #[test]
     fn done_first_refuses_and_infeasible_steps_are_never_chosen() {
         let cfg = LookaheadConfig::default();
-        let la = look_ahead(&table(), &texts(), &[], &cfg, scripted(vec![(DONE, 0.0)])).unwrap();
+        let la = look_ahead(
+            &table(),
+            &texts(),
+            &[],
+            &cfg,
+            &[],
+            scripted(vec![(DONE, 0.0)]),
+        )
+        .unwrap();
         assert!(la.refusal.is_some());
         // The model wants to place first; the table cannot, so it picks.
         let plan = vec![("place it in the green bowl", 0.0)];
-        let la = look_ahead(&table(), &texts(), &[], &cfg, scripted(plan)).unwrap();
+        let la = look_ahead(&table(), &texts(), &[], &cfg, &[], scripted(plan)).unwrap();
         assert_eq!(la.steps[0].text, "pick up the red block");
     }
 
@@ -379,7 +544,7 @@ mod tests {
                 })
                 .collect())
         };
-        let la = look_ahead(&table(), &texts(), &[], &cfg, score).unwrap();
+        let la = look_ahead(&table(), &texts(), &[], &cfg, &[], score).unwrap();
         assert!(la.refusal.unwrap().contains("within 3 steps"));
     }
 }

@@ -18,7 +18,7 @@ use sayzen_schemas::{
 };
 
 use crate::llm::CandidateLp;
-use crate::lookahead::{look_ahead_state, Lookahead, LookaheadConfig};
+use crate::lookahead::{look_ahead_state, Answer, Lookahead, LookaheadConfig, Question};
 use crate::prompt::{self, Candidate};
 use crate::select::{self, candidate_inputs, rule_out_done, score_table, Plan, SelectConfig};
 
@@ -80,6 +80,8 @@ pub struct LookAheadJob {
     pub absent: bool,
     /// Its settings.
     pub config: LookaheadConfig,
+    /// The user's answers so far.
+    pub answers: Vec<Answer>,
 }
 
 impl LookAheadJob {
@@ -93,7 +95,14 @@ impl LookAheadJob {
         &self,
         score: impl FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
     ) -> Result<Lookahead, E> {
-        look_ahead_state(&self.skills, &self.state, self.absent, &self.config, score)
+        look_ahead_state(
+            &self.skills,
+            &self.state,
+            self.absent,
+            &self.config,
+            &self.answers,
+            score,
+        )
     }
 }
 
@@ -125,6 +134,10 @@ pub struct PlanLoop {
     affordance: Vec<f64>,
     /// The candidates of the last scored step (which skill runs each).
     last: Vec<Candidate>,
+    /// The user's answers to the look-ahead's questions: the step each pins.
+    answers: Vec<Answer>,
+    /// The look-ahead asked about, run again once answered.
+    asked: Option<LookAheadJob>,
     waiting: Request,
 }
 
@@ -156,6 +169,8 @@ impl PlanLoop {
             candidates: Vec::new(),
             affordance: Vec::new(),
             last: Vec::new(),
+            answers: Vec::new(),
+            asked: None,
             waiting: first.clone(),
         };
         (me, first)
@@ -211,13 +226,19 @@ impl PlanLoop {
                 Request::ReadState
             }
             (Input::State(state), Request::ReadState) => self.on_state(state),
-            (Input::LookedAhead(ahead), Request::LookAhead(_)) => match ahead.refusal {
-                Some(reason) => {
-                    let cmd = self.plan.handle(select::Event::Refuse(reason));
-                    self.follow(cmd, &mut notes)
+            (Input::LookedAhead(ahead), Request::LookAhead(job)) => {
+                match (ahead.refusal, ahead.question) {
+                    (Some(reason), _) => {
+                        let cmd = self.plan.handle(select::Event::Refuse(reason));
+                        self.follow(cmd, &mut notes)
+                    }
+                    (None, Some(q)) => self.ask_user(q, *job, &mut notes),
+                    (None, None) => self.ask_affordances(),
                 }
-                None => self.ask_affordances(),
-            },
+            }
+            (Input::Answer(choice), Request::AwaitAnswer(q)) => {
+                self.on_answer(choice, q, &mut notes)?
+            }
             (Input::Affordances(values), Request::Affordances(asks)) => {
                 match self.scatter(&asks, values) {
                     Ok(()) => self.ask_scores(),
@@ -302,10 +323,60 @@ impl PlanLoop {
                     state,
                     absent: la.refuse_absent < 1.0,
                     config: la.clone(),
+                    answers: self.answers.clone(),
                 }))
             }
             _ => self.ask_affordances(),
         }
+    }
+
+    /// The plan waits for the user to say which of the question's options is meant.
+    fn ask_user(&mut self, q: Question, job: LookAheadJob, notes: &mut Vec<Note>) -> Request {
+        let state = PlanState::Asking {
+            question: q.text(),
+            options: q.options.clone(),
+        };
+        notes.push(Note::Status(self.status(state)));
+        notes.push(Note::Event(PlanEventKind::Question {
+            step: q.step,
+            question: q.text(),
+            options: q.options.clone(),
+        }));
+        self.asked = Some(job);
+        Request::AwaitAnswer(q)
+    }
+
+    /// An answer pins its step and the look-ahead runs again with it (it may ask about
+    /// a later step); none of the options refuses the plan. An option the question does
+    /// not have changes nothing and is an error.
+    fn on_answer(
+        &mut self,
+        choice: Option<usize>,
+        q: Question,
+        notes: &mut Vec<Note>,
+    ) -> Result<Request, WrongInput> {
+        let Some(i) = choice else {
+            notes.push(Note::Event(PlanEventKind::Answered { option: None }));
+            let reason = format!(
+                "refused: none of the options was meant ({})",
+                q.options.join("; ")
+            );
+            let cmd = self.plan.handle(select::Event::Refuse(reason));
+            return Ok(self.follow(cmd, notes));
+        };
+        let (Some(text), Some(mut job)) = (q.options.get(i), self.asked.take()) else {
+            return Err(self.wrong("an answer out of range"));
+        };
+        notes.push(Note::Event(PlanEventKind::Answered {
+            option: Some(text.clone()),
+        }));
+        notes.push(Note::Status(self.status(PlanState::Planning)));
+        self.answers.push(Answer {
+            step: q.step,
+            text: text.clone(),
+        });
+        job.answers = self.answers.clone();
+        Ok(Request::LookAhead(Box::new(job)))
     }
 
     /// Each skill is asked about the candidates it would run ("done" is always 1).
@@ -386,6 +457,9 @@ impl PlanLoop {
             rule_out_done(&mut inputs);
         }
         self.scored_after = (self.history.clone(), done_ruled_out);
+        // A step the user chose is taken when the plan reaches it.
+        let answered = self.answers.iter().find(|a| a.step == self.history.len());
+        self.plan.prefer(answered.map(|a| a.text.clone()));
         self.last = std::mem::take(&mut self.candidates);
         let table: Vec<ScoredCandidate> = score_table(&inputs, self.cfg.select.normalise);
         let cmd = self.plan.handle(select::Event::Scored(table));

@@ -287,6 +287,8 @@ pub struct Plan {
     state: PlanState,
     steps: Vec<PlanStep>,
     failures: u32,
+    /// The text the next table's choice is, when it can be done (a user's answer).
+    preferred: Option<String>,
 }
 
 impl Plan {
@@ -297,6 +299,7 @@ impl Plan {
             state: PlanState::Planning,
             steps: Vec::new(),
             failures: 0,
+            preferred: None,
         };
         (plan, Command::Score)
     }
@@ -382,8 +385,18 @@ impl Plan {
         }
     }
 
+    /// Makes the next table's choice `text` (a user's answer) when it is there and
+    /// scores above 0; `None`: the table chooses.
+    pub fn prefer(&mut self, text: Option<String>) {
+        self.preferred = text;
+    }
+
     fn choose(&mut self, table: Vec<ScoredCandidate>) -> Command {
-        let Some(b) = self.cfg.choose.pick(&table) else {
+        let preferred = self
+            .preferred
+            .take()
+            .and_then(|p| table.iter().position(|c| c.text == p && c.score > 0.0));
+        let Some(b) = preferred.or_else(|| self.cfg.choose.pick(&table)) else {
             return self.finish(PlanState::Failed {
                 reason: "no candidates to choose from".into(),
             });

@@ -432,6 +432,13 @@ pub enum PlanState {
     Accepted,
     /// Scoring the next step.
     Planning,
+    /// Waiting for the user to say which option is meant (`planner/answer`).
+    Asking {
+        /// The question, in words.
+        question: String,
+        /// The options, in the order an answer counts them from 1.
+        options: Vec<String>,
+    },
     /// Running step `step` (0-based).
     Executing {
         /// Index of the running step.
@@ -455,6 +462,7 @@ impl std::fmt::Display for PlanState {
         match self {
             PlanState::Accepted => f.write_str("accepted"),
             PlanState::Planning => f.write_str("planning"),
+            PlanState::Asking { question, .. } => write!(f, "asking: {question}"),
             PlanState::Executing { step } => write!(f, "executing step {}", step + 1),
             PlanState::Succeeded => f.write_str("succeeded"),
             PlanState::Failed { reason } => write!(f, "failed: {reason}"),
@@ -525,6 +533,21 @@ pub enum PlanEventKind {
         /// refused, did not answer).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         reason: Option<String>,
+    },
+    /// The planner asks which option is meant; the plan waits (`planner/answer`).
+    Question {
+        /// The step the question is about (0-based, counting the steps that ran).
+        step: usize,
+        /// The question, in words.
+        question: String,
+        /// The options, in the order an answer counts them from 1.
+        options: Vec<String>,
+    },
+    /// The user answered: the option chosen (`None`: none of them).
+    Answered {
+        /// The option's text.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        option: Option<String>,
     },
     /// The plan ended.
     PlanDone {

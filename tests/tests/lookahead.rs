@@ -19,6 +19,7 @@ fn plan(
         &scene_state(&objects),
         true,
         &LookaheadConfig::default(),
+        &[],
         |h, t| scorer.step(&objects, instruction, h, t),
     )
     .expect("scoring");
@@ -147,6 +148,7 @@ fn the_tuned_planner_decomposes_and_refuses() {
             &scene_state(&objects),
             true,
             &tuned,
+            &[],
             |h, t| scorer.step(&objects, instruction, h, t),
         )
         .expect("scoring");

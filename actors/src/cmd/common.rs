@@ -216,6 +216,18 @@ pub fn print_event(ev: &PlanEvent) {
                 .map(|r| format!(" ({r})"))
                 .unwrap_or_default()
         ),
+        PlanEventKind::Question {
+            question, options, ..
+        } => {
+            eprintln!("the planner asks: {question}");
+            for (i, o) in options.iter().enumerate() {
+                eprintln!("    {}. {o}", i + 1);
+            }
+        }
+        PlanEventKind::Answered { option } => match option {
+            Some(o) => eprintln!("answered: {o}"),
+            None => eprintln!("answered: none of these"),
+        },
         PlanEventKind::PlanDone { state } => eprintln!("plan {}: {state}", ev.plan_id),
         PlanEventKind::StepStarted { .. } | PlanEventKind::PlanStarted { .. } => {}
     }

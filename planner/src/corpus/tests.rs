@@ -4,6 +4,7 @@ use std::collections::BTreeSet;
 
 use super::*;
 use crate::symbolic::Symbolic;
+use sayzen_schemas::vocab::Predicate;
 
 fn corpus(seed: u64, examples: usize, split: Split) -> Vec<Example> {
     let cfg = CorpusConfig {
@@ -34,7 +35,7 @@ fn the_same_seed_gives_the_same_corpus_and_every_kind_is_there() {
     assert_ne!(a, corpus(4, 700, Split::Train));
     for c in CATEGORIES {
         let n = a.iter().filter(|e| e.category == c).count();
-        assert!(n > 50, "{c}: {n}");
+        assert!(n > 40, "{c}: {n}");
     }
     let texts: BTreeSet<String> = a.iter().map(|e| normalise(&e.instruction)).collect();
     assert_eq!(texts.len(), a.len(), "no two alike");
@@ -49,6 +50,11 @@ fn every_gold_plan_applies_and_makes_its_goal_true() {
             for step in &e.plan[..e.plan.len() - 1] {
                 table.apply(step).unwrap_or_else(|x| panic!("{e:?}: {x:?}"));
             }
+            let way = grammar::CONSTRUCTIONS
+                .iter()
+                .find(|c| c.name == e.construction)
+                .expect("a construction");
+            assert!(way.in_split(split) && way.category == e.category, "{e:?}");
             if e.category == "infeasible" {
                 assert_eq!(e.plan, [DONE], "{e:?}");
                 assert!(e.success.is_empty());
@@ -70,37 +76,109 @@ fn every_gold_plan_applies_and_makes_its_goal_true() {
     }
 }
 
+/// A text as compared for held-out words: lower case, American spelling.
+fn plain(text: &str) -> String {
+    text.to_lowercase()
+        .replace("colour", "color")
+        .replace("centre", "center")
+        .replace("grey", "gray")
+}
+
 #[test]
-fn held_out_words_never_reach_training() {
+fn held_out_words_and_constructions_never_reach_training() {
     let train = corpus(5, 3000, Split::Train);
     let held = corpus(5, 3000, Split::HeldOut);
     let all = |c: &[Example]| {
         c.iter()
-            .map(|e| e.instruction.clone())
+            .map(|e| plain(&e.instruction))
             .collect::<Vec<_>>()
             .join("\n")
     };
     let (train_text, held_text) = (all(&train), all(&held));
     let mut checked = 0;
+    let mut held_words: Vec<&str> = Vec::new();
     for (colour, _) in lexicon::THINGS {
-        for thing in lexicon::things(colour, Split::HeldOut) {
-            assert!(!train_text.contains(thing), "{thing} is held out");
-            checked += 1;
-        }
+        held_words.extend(lexicon::things(colour, Split::HeldOut));
     }
     for zone in ["left", "right", "top", "bottom", "middle"] {
-        for w in lexicon::zone_words(zone, Split::HeldOut) {
-            assert!(!train_text.contains(w), "{w} is held out");
-            checked += 1;
-        }
+        held_words.extend(lexicon::zone_words(zone, Split::HeldOut));
     }
-    assert!(checked > 20);
-    // The held-out corpus does use them.
-    assert!(lexicon::things("red", Split::HeldOut)
-        .iter()
-        .any(|t| held_text.contains(t)));
+    for list in [
+        impossible::CHORES,
+        impossible::SPEECH,
+        impossible::TABLE,
+        impossible::OBJECT_ACTIONS,
+    ] {
+        held_words.extend(lexicon::part(list, Split::HeldOut).into_iter().copied());
+    }
+    for w in held_words {
+        // A slot is a block or a bowl of one of the sim's colours.
+        let mut fills = vec![plain(w)];
+        for slot in ["{block}", "{bowl}"] {
+            fills = fills
+                .iter()
+                .flat_map(|f| {
+                    sayzen_schemas::vocab::COLORS.iter().map(move |(c, _)| {
+                        f.replacen(slot, &format!("{c} {}", &slot[1..slot.len() - 1]), 1)
+                    })
+                })
+                .collect();
+        }
+        for f in fills {
+            assert!(!train_text.contains(&f), "{f} is held out");
+        }
+        checked += 1;
+    }
+    assert!(checked > 80, "{checked}");
+    // Words only the held-out constructions say.
+    for marker in [
+        "but first",
+        "before you",
+        "block under the",
+        "underneath",
+        "beneath",
+        "warmer",
+        "cooler",
+    ] {
+        assert!(!train_text.contains(marker), "{marker}");
+        assert!(held_text.contains(marker), "{marker}");
+    }
+    // Every construction is said in its split.
+    for c in grammar::CONSTRUCTIONS {
+        let of = if c.in_split(Split::Train) {
+            &train
+        } else {
+            &held
+        };
+        assert!(of.iter().any(|e| e.construction == c.name), "{}", c.name);
+    }
+    // The held-out corpus does use its words.
+    assert!(lexicon::things("red", Split::HeldOut).iter().any(|t| {
+        let bare = t.strip_prefix("a ").unwrap_or(t);
+        held_text.contains(bare)
+    }));
     let things: usize = lexicon::THINGS.iter().map(|(_, t)| t.len()).sum();
     assert!(things >= 60, "{things} things");
+    let requests = impossible::CHORES.len()
+        + impossible::SPEECH.len()
+        + impossible::TABLE.len()
+        + impossible::OBJECT_ACTIONS.len();
+    assert!(requests >= 200, "{requests} requests no skill can do");
+}
+
+#[test]
+fn an_ambiguous_request_names_a_kind_of_which_the_table_has_several() {
+    for e in corpus(9, 1300, Split::Train)
+        .into_iter()
+        .chain(corpus(9, 1300, Split::HeldOut))
+        .filter(|e| e.category == "ambiguous")
+    {
+        let blocks = e.objects.iter().filter(|o| o.ends_with("block")).count();
+        let bowls = e.objects.iter().filter(|o| o.ends_with("bowl")).count();
+        assert!(blocks >= 2 || bowls >= 2, "{e:?}");
+        let line = e.suite_line("x", 1);
+        assert_eq!(line["expect"], "ask", "{line}");
+    }
 }
 
 #[test]

@@ -5,7 +5,7 @@ use sayzen_schemas::{Outcome, PlanEventKind, PlanStatus, SkillSpec, WorldState};
 
 use super::LookAheadJob;
 use crate::llm::CandidateLp;
-use crate::lookahead::Lookahead;
+use crate::lookahead::{Lookahead, Question};
 
 /// One skill's affordance question: these texts, in this order.
 #[derive(Clone, Debug, PartialEq)]
@@ -56,6 +56,9 @@ pub enum Request {
     AwaitGoal(GoalOrder),
     /// Cancel the running goal, then [`Input::GoalEnded`] with [`Outcome::Cancelled`].
     CancelGoal(GoalOrder),
+    /// Ask the user which option is meant (the plan's status says so, `asking`):
+    /// [`Input::Answer`], or [`Input::Cancel`].
+    AwaitAnswer(Question),
     /// Let the last placed block settle, then read the world: [`Input::FinalState`].
     Settle,
     /// The plan has ended; nothing more to do.
@@ -89,6 +92,9 @@ pub enum Input {
     },
     /// The world after the plan's end.
     FinalState(WorldState),
+    /// The user's answer to the question: the index of the option meant, or `None`
+    /// for none of them (the plan is refused).
+    Answer(Option<usize>),
     /// A user cancelled the plan.
     Cancel,
     /// Something the plan cannot go on after (a bus error, the sim gone).
@@ -137,6 +143,7 @@ impl Request {
             Request::StartGoal(_) => "a goal to start",
             Request::AwaitGoal(_) => "a goal's result",
             Request::CancelGoal(_) => "a cancelled goal",
+            Request::AwaitAnswer(_) => "an answer",
             Request::Settle => "the final world state",
             Request::Finished(_) => "nothing (it has ended)",
         }
@@ -153,6 +160,7 @@ pub(super) fn input_name(i: &Input) -> &'static str {
         Input::GoalStarted { .. } => "a started goal",
         Input::GoalEnded { .. } => "a goal's end",
         Input::FinalState(_) => "a final world state",
+        Input::Answer(_) => "an answer",
         Input::Cancel => "a cancel",
         Input::Failed(_) => "a failure",
     }

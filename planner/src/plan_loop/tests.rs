@@ -111,6 +111,7 @@ impl Drive {
                 Request::LookAhead(_) => Input::LookedAhead(Lookahead {
                     steps: Vec::new(),
                     refusal: None,
+                    question: None,
                 }),
                 Request::Affordances(asks) => {
                     Input::Affordances(asks.iter().map(|a| vec![1.0; a.texts.len()]).collect())
@@ -214,6 +215,8 @@ fn a_plan_picks_places_ends_with_done_and_checks_its_predicates() {
             PlanEventKind::StepChosen { .. } => "chosen",
             PlanEventKind::StepStarted { .. } => "goal",
             PlanEventKind::StepFinished { .. } => "finished",
+            PlanEventKind::Question { .. } => "question",
+            PlanEventKind::Answered { .. } => "answered",
             PlanEventKind::PlanDone { .. } => "done",
         })
         .collect();
@@ -306,6 +309,7 @@ fn the_look_ahead_refuses_before_anything_moves() {
     d.feed(Input::LookedAhead(Lookahead {
         steps: Vec::new(),
         refusal: Some(reason.clone()),
+        question: None,
     }));
     let s = d.finished();
     assert_eq!(s.state, PlanState::Failed { reason });
@@ -399,6 +403,7 @@ fn inputs_that_answer_nothing_asked_change_nothing() {
     d.feed(Input::LookedAhead(Lookahead {
         steps: Vec::new(),
         refusal: None,
+        question: None,
     }));
     d.feed(Input::Affordances(vec![vec![], vec![]]));
     assert!(matches!(
