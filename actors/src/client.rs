@@ -6,8 +6,8 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Result};
 use sayzen_schemas::{
-    decode, CancelRequest, Header, InstructReply, Instruction, Keys, PlanEvent, PlanEventKind,
-    PlanStatus,
+    decode, AnswerRequest, CancelRequest, Header, InstructReply, Instruction, Keys, PlanEvent,
+    PlanEventKind, PlanStatus,
 };
 use zenoh::Session;
 
@@ -39,14 +39,72 @@ pub async fn instruct(
     }
 }
 
+/// Who answers a plan's question while it is followed.
+pub enum Answerer<'a> {
+    /// Nobody here: the plan waits for `sayzen instruct --answer` from elsewhere.
+    Elsewhere,
+    /// The person at this terminal (stdin), or, with no terminal, nobody: the plan is
+    /// refused with its question in the reason.
+    Terminal,
+    /// A function of the question's planned steps and options: the option meant
+    /// (0-based), or `None` for none of them.
+    With(Box<dyn FnMut(&[String], &[String]) -> Option<usize> + Send + 'a>),
+}
+
+/// Reads an answer to `options` from the terminal: a number from 1, or nothing / 0 /
+/// `none` for none of them. With no terminal, none of them.
+async fn ask_terminal(options: &[String]) -> Option<usize> {
+    use std::io::IsTerminal;
+    if !std::io::stdin().is_terminal() {
+        eprintln!("no terminal to ask on: the plan is refused");
+        return None;
+    }
+    let n = options.len();
+    tokio::task::spawn_blocking(move || loop {
+        eprint!("answer 1–{n} (0: none of these): ");
+        let mut line = String::new();
+        if std::io::stdin().read_line(&mut line).ok()? == 0 {
+            return None;
+        }
+        match line.trim() {
+            "" | "0" | "none" => return None,
+            s => match s.parse::<usize>() {
+                Ok(k) if (1..=n).contains(&k) => return Some(k - 1),
+                _ => eprintln!("`{s}` is not one of 1–{n}"),
+            },
+        }
+    })
+    .await
+    .ok()
+    .flatten()
+}
+
+/// Answers plan `plan_id`'s question: option `option` (0-based), or `None` for none of
+/// them.
+pub async fn answer(
+    session: &Session,
+    keys: &Keys,
+    plan_id: &str,
+    option: Option<usize>,
+) -> Result<()> {
+    let req = AnswerRequest {
+        header: Header::new("cli"),
+        plan_id: plan_id.to_string(),
+        option: option.map(|k| k + 1),
+    };
+    let _: AnswerRequest = bus::request(session, &keys.planner_answer(), &req, ASK).await?;
+    Ok(())
+}
+
 /// Sends an instruction and follows its events to the plan's end; `on_event` sees each
-/// of them. Returns the plan's final status.
+/// of them, and `answerer` answers its questions. Returns the plan's final status.
 pub async fn instruct_and_follow(
     session: &Session,
     keys: &Keys,
     text: &str,
     success: &[String],
     on_event: &mut (dyn FnMut(&PlanEvent) + Send),
+    answerer: &mut Answerer<'_>,
 ) -> Result<PlanStatus> {
     // Subscribe first, so that no event of the plan is missed.
     let events = session
@@ -72,6 +130,22 @@ pub async fn instruct_and_follow(
             continue;
         }
         on_event(&ev);
+        if let PlanEventKind::Question {
+            history, options, ..
+        } = &ev.kind
+        {
+            let choice = match answerer {
+                Answerer::Elsewhere => {
+                    eprintln!(
+                        "plan {plan_id} waits for an answer: sayzen instruct --answer {plan_id} N"
+                    );
+                    continue;
+                }
+                Answerer::Terminal => ask_terminal(options).await,
+                Answerer::With(f) => f(history, options),
+            };
+            answer(session, keys, &plan_id, choice).await?;
+        }
         if matches!(ev.kind, PlanEventKind::PlanDone { .. }) {
             return status(session, keys, &plan_id).await;
         }

@@ -15,13 +15,15 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 use sayzen_planner::book::{Cancelled, PlanBook, KEEP_PLANS};
 use sayzen_planner::llm::{CandidateLp, LlmError, StepScorer};
+use sayzen_planner::lookahead::Question;
 use sayzen_planner::plan_loop::{
     check_instruction, AffordanceAsk, GoalOrder, Input, Note, PlanConfig, PlanLoop, Request,
 };
 use sayzen_schemas::vocab::{Predicate, PLANNER};
 use sayzen_schemas::{
-    encode, AffordanceReply, AffordanceRequest, CancelRequest, Header, InstructReply, Instruction,
-    Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus, SkillSpec, Stamper, WorldState,
+    encode, AffordanceReply, AffordanceRequest, AnswerRequest, CancelRequest, Header,
+    InstructReply, Instruction, Keys, Outcome, PlanEvent, PlanEventKind, PlanState, PlanStatus,
+    SkillSpec, Stamper, WorldState,
 };
 use tokio::sync::{watch, Notify};
 use zenoh::query::Query;
@@ -45,6 +47,9 @@ pub struct PlannerConfig {
     /// Where plans are kept across restarts (`None`: in memory only).
     pub state: Option<std::path::PathBuf>,
 }
+
+/// Where a running plan's answers come from.
+pub type AnswerRx = tokio::sync::mpsc::UnboundedReceiver<Option<usize>>;
 
 /// The language model, shared with the blocking pool.
 pub type SharedScorer = Arc<Mutex<StepScorer>>;
@@ -74,6 +79,9 @@ pub struct PlanRequest<'a> {
     pub success: &'a [Predicate],
     /// Turns true when a user cancels it.
     pub cancel: watch::Receiver<bool>,
+    /// Answers to the plan's questions (the option, 0-based, or `None` for none of
+    /// them); `None`: nobody can answer, and a question refuses the plan.
+    pub answers: Option<AnswerRx>,
     /// Numbers the events on `planner/events`.
     pub stamper: &'a mut Stamper,
 }
@@ -86,6 +94,7 @@ struct Io<'a> {
     plan_id: &'a str,
     instruction: &'a str,
     cancel: watch::Receiver<bool>,
+    answers: Option<AnswerRx>,
     running: Option<RunningGoal>,
 }
 
@@ -115,6 +124,7 @@ pub async fn run_plan(
         plan_id: req.plan_id,
         instruction: req.instruction,
         cancel: req.cancel,
+        answers: req.answers,
         running: None,
     };
     loop {
@@ -191,11 +201,25 @@ impl Io<'_> {
             Request::StartGoal(g) => return self.start(&g).await,
             Request::AwaitGoal(g) => return self.wait(&g).await,
             Request::CancelGoal(g) => return self.cancel_goal(&g).await,
-            Request::AwaitAnswer(_) => return Input::Answer(None),
+            Request::AwaitAnswer(q) => return self.await_answer(&q).await,
             Request::Settle => self.settle().await.map(Input::FinalState),
             Request::Finished(_) => return Input::Failed("the plan has ended".into()),
         };
         r.unwrap_or_else(|e| Input::Failed(format!("{e:#}")))
+    }
+
+    /// Waits for the answer to `q` (or a cancel); with nobody to answer, none of the
+    /// options.
+    async fn await_answer(&mut self, q: &Question) -> Input {
+        tracing::info!("plan {}: asks {}", self.plan_id, q.text());
+        let Some(rx) = self.answers.as_mut() else {
+            return Input::Answer(None);
+        };
+        let mut cancel = self.cancel.clone();
+        tokio::select! {
+            a = rx.recv() => Input::Answer(a.flatten()),
+            _ = async { let _ = cancel.wait_for(|c| *c).await; } => Input::Cancel,
+        }
     }
 
     async fn describe(&self, names: &[String]) -> Result<Vec<SkillSpec>> {
@@ -319,6 +343,8 @@ struct Shelf {
     log: Option<PlanLog>,
     /// Stops the running plan.
     running: Option<watch::Sender<bool>>,
+    /// Passes answers to the running plan's questions.
+    answer: Option<tokio::sync::mpsc::UnboundedSender<Option<usize>>>,
 }
 
 impl Shelf {
@@ -349,6 +375,7 @@ fn open_shelf(cfg: &PlannerConfig, stem: &str) -> Result<Shelf> {
         book,
         log,
         running: None,
+        answer: None,
     })
 }
 
@@ -366,6 +393,7 @@ pub async fn serve(
     let instruct_q = bus::queryable(&session, keys.planner_instruct()).await?;
     let plans_q = bus::queryable(&session, keys.planner_plan("**")).await?;
     let cancel_q = bus::queryable(&session, keys.planner_cancel()).await?;
+    let answer_q = bus::queryable(&session, keys.planner_answer()).await?;
     let status_q = bus::queryable(&session, keys.actor_status(PLANNER)).await?;
     // Plan ids are unique across restarts of this planner: the session id, then a count.
     let stem: String = zid.chars().take(6).collect();
@@ -392,6 +420,7 @@ pub async fn serve(
             Ok(q) = instruct_q.recv_async() => on_instruct(&q, &shelf, &wake, &mut counters).await,
             Ok(q) = plans_q.recv_async() => on_plans(&q, &keys, &shelf, &mut counters).await,
             Ok(q) = cancel_q.recv_async() => on_cancel(&q, &shelf, &mut counters).await,
+            Ok(q) = answer_q.recv_async() => on_answer(&q, &shelf, &mut counters).await,
             Ok(q) = status_q.recv_async() => bus::reply(&q, &counters.status()).await,
         }
     }
@@ -419,9 +448,11 @@ async fn run_queue(
             let q = s.book.start_next()?;
             let (tx, rx) = watch::channel(false);
             s.running = Some(tx);
-            Some((q, rx))
+            let (atx, arx) = tokio::sync::mpsc::unbounded_channel();
+            s.answer = Some(atx);
+            Some((q, rx, arx))
         });
-        let Some((q, cancel)) = next else {
+        let Some((q, cancel, answers)) = next else {
             tokio::select! {
                 _ = wake.notified() => continue,
                 _ = shutdown.changed() => break,
@@ -437,6 +468,7 @@ async fn run_queue(
             instruction: &q.instruction,
             success: &q.success,
             cancel,
+            answers: Some(answers),
             stamper: &mut stamper,
         };
         let mut quiet = |_: &PlanEvent| {};
@@ -458,6 +490,7 @@ async fn run_queue(
         if let Ok(mut s) = shelf.lock() {
             s.book.finished();
             s.running = None;
+            s.answer = None;
         }
     }
 }
@@ -580,6 +613,47 @@ async fn on_cancel(q: &Query, shelf: &SharedShelf, counters: &mut Counters) {
         Err(e) => {
             counters.refused(q.key_expr().as_str(), &e);
             bus::reply_error(q, "unknown_plan", &e).await
+        }
+    }
+}
+
+/// `planner/answer`: passes an answer to the running plan's question. A plan that is
+/// not asking, or an option its question does not have, is an error and changes
+/// nothing.
+async fn on_answer(q: &Query, shelf: &SharedShelf, counters: &mut Counters) {
+    let Some(req) = bus::decode_query::<AnswerRequest>(q, counters).await else {
+        return;
+    };
+    let result = shelf
+        .lock()
+        .map_err(|_| ("internal", "the planner's book is poisoned".to_string()))
+        .and_then(|s| {
+            let status = s
+                .book
+                .get(&req.plan_id)
+                .ok_or_else(|| ("unknown_plan", format!("no plan `{}`", req.plan_id)))?;
+            let PlanState::Asking { options, .. } = &status.state else {
+                let why = format!("plan {} is {}, not asking", req.plan_id, status.state);
+                return Err(("not_asking", why));
+            };
+            let choice = match req.option {
+                None => None,
+                Some(k) if (1..=options.len()).contains(&k) => Some(k - 1),
+                Some(k) => {
+                    let why = format!("option {k}: the question has 1–{}", options.len());
+                    return Err(("bad_answer", why));
+                }
+            };
+            match &s.answer {
+                Some(tx) if tx.send(choice).is_ok() => Ok(()),
+                _ => Err(("not_asking", format!("plan {} is not running", req.plan_id))),
+            }
+        });
+    match result {
+        Ok(()) => bus::reply(q, &req).await,
+        Err((code, why)) => {
+            counters.refused(q.key_expr().as_str(), &why);
+            bus::reply_error(q, code, &why).await
         }
     }
 }

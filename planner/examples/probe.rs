@@ -3,13 +3,17 @@
 //! refusal threshold is chosen from.
 //!
 //! `cargo run --release -p sayzen-planner --example probe -- MODEL.gguf SUITE.jsonl [sum|mean|trie] [PREAMBLE.txt|-] [absent] [best|descend]`
-//! (with `SAYZEN_ADAPTER=FILE`: the model tuned by that adapter, in its prompt format)
+//! (with `SAYZEN_ADAPTER=FILE`: the model tuned by that adapter, in its prompt format;
+//! with `SAYZEN_CALIBRATION=FILE` as well: the calibrated prediction sets, which refuse
+//! and ask as the planner does, a user answering towards the episode's predicates)
 //!
 //! Each line gives the episode's largest share of probability on absent objects (with
-//! `absent`), whether the plan is right, and a tally per category (refusals: "done"
-//! first, or a share over the default threshold).
+//! `absent`), whether the plan is right, and a tally per category and per construction
+//! (refusals: "done" first, a share over the threshold, or "done" in the first step's
+//! set; asked: the look-ahead asked at least once).
+use sayzen_planner::conformal::Calibration;
 use sayzen_planner::llm::{Llm, StepScorer};
-use sayzen_planner::lookahead::{look_ahead_state, LookaheadConfig};
+use sayzen_planner::lookahead::{look_ahead_state, Answer, LookaheadConfig};
 use sayzen_planner::prompt::{self, Format};
 use sayzen_planner::select::Normalise;
 use sayzen_planner::tune::Adapter;
@@ -48,54 +52,103 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         _ => format.preamble().to_string(),
     };
     let mut scorer = StepScorer::with_preamble(llm, format, &preamble)?;
-    // Per category: right, episodes, feasible ones refused.
-    let mut tally = std::collections::BTreeMap::<String, (u32, u32, u32)>::new();
+    let qhat = match std::env::var("SAYZEN_CALIBRATION") {
+        Ok(path) => Some(Calibration::load(std::path::Path::new(&path))?.qhat),
+        Err(_) => None,
+    };
     // The skills' own templates, as the skill actors describe them.
     let skills = prompt::skill_specs(&["pick", "place"]);
+    let tuned = LookaheadConfig::default().for_format(format);
     let cfg = LookaheadConfig {
         normalise,
         choose,
         // Played to the end, so that the shares are seen whatever the threshold.
         refuse_absent: f64::INFINITY,
+        qhat,
         ..Default::default()
     };
-    for ep in sayzen_planner::suite::load(suite)? {
+    // The constructions of a generated suite's lines.
+    let text = std::fs::read_to_string(suite)?;
+    let constructions: Vec<String> = text
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l)
+                .ok()
+                .and_then(|v| v["construction"].as_str().map(str::to_string))
+                .unwrap_or_else(|| "-".into())
+        })
+        .collect();
+    // Per category and per construction: right, episodes, feasible refused, asked.
+    let mut tally = std::collections::BTreeMap::<String, [u32; 4]>::new();
+    let mut by_way = std::collections::BTreeMap::<String, [u32; 4]>::new();
+    for (ep, way) in sayzen_planner::suite::load(suite)?
+        .iter()
+        .zip(&constructions)
+    {
         let state = sayzen_planner::suite::scene_state(&ep.scene.objects);
-        let la = look_ahead_state(&skills, &state, absent, &cfg, &[], |h, t| {
-            scorer.step(&ep.scene.objects, &ep.instruction, h, t)
-        })?;
+        let mut answers: Vec<Answer> = Vec::new();
+        let la = loop {
+            let la = look_ahead_state(&skills, &state, absent, &cfg, &answers, |h, t| {
+                scorer.step(&ep.scene.objects, &ep.instruction, h, t)
+            })?;
+            match &la.question {
+                Some(q) if answers.len() < 4 => match ep.answer_for(&q.history, &q.options) {
+                    Some(k) => answers.push(Answer {
+                        step: q.step,
+                        text: q.options[k].clone(),
+                    }),
+                    None => break la,
+                },
+                _ => break la,
+            }
+        };
+        let asked = !answers.is_empty() || la.question.is_some();
         let chosen: Vec<String> = la.steps.iter().map(|s| s.text.clone()).collect();
         let worst = la.steps.iter().map(|s| s.lp.worst_gap).fold(0.0, f64::max);
         let absent_max = la.steps.iter().map(|s| s.absent_share).fold(0.0, f64::max);
         let refused = la.steps.first().is_none_or(|s| s.text == "done")
-            || absent_max > LookaheadConfig::default().refuse_absent;
-        let ok = ep.planning_success(&chosen, refused);
-        let t = tally.entry(ep.category.clone()).or_default();
-        t.1 += 1;
-        if ep.expects_refusal() {
-            t.0 += u32::from(refused);
-        } else {
-            t.0 += u32::from(ok && !refused);
-            t.2 += u32::from(refused);
+            || absent_max > tuned.refuse_absent
+            || la
+                .refusal
+                .as_ref()
+                .is_some_and(|r| r.contains("likely first step"))
+            || la.question.is_some();
+        let ok = ep.planning_success(&chosen, refused) && (asked || !ep.expects_question());
+        for t in [
+            tally.entry(ep.category.clone()).or_default(),
+            by_way
+                .entry(format!("{} / {way}", ep.category))
+                .or_default(),
+        ] {
+            t[1] += 1;
+            t[3] += u32::from(asked);
+            if ep.expects_refusal() {
+                t[0] += u32::from(refused);
+            } else {
+                t[0] += u32::from(ok && !refused);
+                t[2] += u32::from(refused);
+            }
         }
         println!(
-            "{:<22} {:<18} worst gap {worst:5.2} absent {absent_max:.3} plan ok {ok:<5} {:?}",
+            "{:<22} {:<18} worst gap {worst:5.2} absent {absent_max:.3} asked {asked:<5} plan ok {ok:<5} {:?}",
             ep.id, ep.category, ep.instruction
         );
         for s in &la.steps {
             println!(
-                "      {:<30} lp {:7.2} mean {:6.2} gap {:5.2} p {:.2} absent {:.2}",
+                "      {:<30} lp {:7.2} mean {:6.2} gap {:5.2} p {:.2} absent {:.2} set {:?}",
                 s.text,
                 s.lp.logprob,
                 s.lp.logprob / s.lp.tokens as f64,
                 s.lp.worst_gap,
                 s.prob,
-                s.absent_share
+                s.absent_share,
+                s.set
             );
         }
     }
-    for (c, (ok, n, false_refusals)) in &tally {
-        println!("{c:<18} {ok}/{n} right, {false_refusals} feasible refused");
+    for (c, [ok, n, false_refusals, asked]) in by_way.iter().chain(&tally) {
+        println!("{c:<40} {ok}/{n} right, {false_refusals} feasible refused, {asked} asked");
     }
     Ok(())
 }

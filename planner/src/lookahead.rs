@@ -70,6 +70,8 @@ impl Default for LookaheadConfig {
 pub struct Question {
     /// The step it is about.
     pub step: usize,
+    /// The steps the look-ahead plans before it.
+    pub history: Vec<String>,
     /// The steps to choose from, likeliest first, each leading to another end.
     pub options: Vec<String>,
 }
@@ -222,6 +224,7 @@ pub fn look_ahead<E>(
                 if options.len() >= 2 {
                     question = Some(Question {
                         step: history.len(),
+                        history: history.clone(),
                         options,
                     });
                     break None;
@@ -546,5 +549,127 @@ mod tests {
         };
         let la = look_ahead(&table(), &texts(), &[], &cfg, &[], score).unwrap();
         assert!(la.refusal.unwrap().contains("within 3 steps"));
+    }
+
+    /// Red and blue blocks beside a green bowl, and their candidates.
+    fn two() -> (Symbolic, Vec<String>) {
+        let table = Symbolic::new(&["red block".into(), "blue block".into(), "green bowl".into()]);
+        let texts = [
+            "pick up the red block",
+            "pick up the blue block",
+            "place it in the green bowl",
+            DONE,
+        ]
+        .map(String::from)
+        .to_vec();
+        (table, texts)
+    }
+
+    /// First a pick, the model split between the blocks as `first` says (red, blue,
+    /// done); then the place; then "done" once `picks` picks have been placed.
+    fn split(
+        first: [f64; 3],
+        picks: usize,
+    ) -> impl FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, ()> {
+        move |h, texts| {
+            let placed = h.iter().filter(|s| s.starts_with("place")).count();
+            let holding = h.last().is_some_and(|s| s.starts_with("pick"));
+            let want: Vec<f64> = if holding {
+                vec![0.01, 0.01, 0.97, 0.01]
+            } else if placed >= picks {
+                vec![0.01, 0.01, 0.01, 0.97]
+            } else if placed == 0 {
+                vec![first[0], first[1], 0.001, first[2]]
+            } else {
+                // The block not yet placed.
+                let red_done = h.iter().any(|s| s.contains("red"));
+                if red_done {
+                    vec![0.01, 0.97, 0.01, 0.01]
+                } else {
+                    vec![0.97, 0.01, 0.01, 0.01]
+                }
+            };
+            Ok(texts
+                .iter()
+                .zip(want)
+                .map(|(_, p)| lp(p.ln(), 0.0))
+                .collect())
+        }
+    }
+
+    #[test]
+    fn a_set_of_actions_with_different_ends_asks_and_an_answer_pins_its_step() {
+        let (table, texts) = two();
+        let cfg = LookaheadConfig {
+            qhat: Some(0.7),
+            ..Default::default()
+        };
+        let la = look_ahead(&table, &texts, &[], &cfg, &[], split([0.45, 0.45, 0.1], 1)).unwrap();
+        assert_eq!(la.refusal, None);
+        let q = la.question.expect("a question");
+        assert_eq!(q.step, 0);
+        assert_eq!(
+            q.options,
+            ["pick up the red block", "pick up the blue block"]
+        );
+        assert_eq!(la.steps[0].set, q.options);
+        assert!(q
+            .text()
+            .contains("1. pick up the red block, 2. pick up the blue block"));
+        let answer = Answer {
+            step: 0,
+            text: "pick up the blue block".into(),
+        };
+        let la = look_ahead(
+            &table,
+            &texts,
+            &[],
+            &cfg,
+            &[answer],
+            split([0.45, 0.45, 0.1], 1),
+        )
+        .unwrap();
+        assert_eq!((la.refusal, la.question), (None, None));
+        let chosen: Vec<&str> = la.steps.iter().map(|s| s.text.as_str()).collect();
+        assert_eq!(
+            chosen,
+            ["pick up the blue block", "place it in the green bowl", DONE]
+        );
+        // Without a calibration the same scores never ask.
+        let la = look_ahead(
+            &table,
+            &texts,
+            &[],
+            &LookaheadConfig::default(),
+            &[],
+            split([0.45, 0.45, 0.1], 1),
+        )
+        .unwrap();
+        assert_eq!(la.question, None);
+    }
+
+    #[test]
+    fn two_orders_of_one_end_are_no_question_and_done_in_the_first_set_refuses() {
+        let (table, texts) = two();
+        let cfg = LookaheadConfig {
+            qhat: Some(0.7),
+            ..Default::default()
+        };
+        // Both blocks into the bowl, in either order: the same end.
+        let la = look_ahead(&table, &texts, &[], &cfg, &[], split([0.5, 0.49, 0.01], 2)).unwrap();
+        assert_eq!(
+            (la.refusal.clone(), la.question.clone()),
+            (None, None),
+            "{la:?}"
+        );
+        assert_eq!(la.steps.len(), 5);
+        // "done" likely enough to be in the first step's set: refused.
+        let la = look_ahead(&table, &texts, &[], &cfg, &[], split([0.6, 0.0, 0.4], 1)).unwrap();
+        assert!(
+            la.refusal
+                .as_deref()
+                .is_some_and(|r| r.contains("likely first step")),
+            "{la:?}"
+        );
     }
 }

@@ -339,6 +339,7 @@ impl PlanLoop {
         notes.push(Note::Status(self.status(state)));
         notes.push(Note::Event(PlanEventKind::Question {
             step: q.step,
+            history: q.history.clone(),
             question: q.text(),
             options: q.options.clone(),
         }));
@@ -357,15 +358,15 @@ impl PlanLoop {
     ) -> Result<Request, WrongInput> {
         let Some(i) = choice else {
             notes.push(Note::Event(PlanEventKind::Answered { option: None }));
-            let reason = format!(
-                "refused: none of the options was meant ({})",
-                q.options.join("; ")
-            );
+            let reason = format!("refused: no option was chosen for \"{}\"", q.text());
             let cmd = self.plan.handle(select::Event::Refuse(reason));
             return Ok(self.follow(cmd, notes));
         };
-        let (Some(text), Some(mut job)) = (q.options.get(i), self.asked.take()) else {
+        let Some(text) = q.options.get(i) else {
             return Err(self.wrong("an answer out of range"));
+        };
+        let Some(mut job) = self.asked.take() else {
+            return Err(self.wrong("an answer to no question"));
         };
         notes.push(Note::Event(PlanEventKind::Answered {
             option: Some(text.clone()),

@@ -396,6 +396,7 @@ impl Plan {
             .preferred
             .take()
             .and_then(|p| table.iter().position(|c| c.text == p && c.score > 0.0));
+        let user_chose = preferred.is_some();
         let Some(b) = preferred.or_else(|| self.cfg.choose.pick(&table)) else {
             return self.finish(PlanState::Failed {
                 reason: "no candidates to choose from".into(),
@@ -419,7 +420,13 @@ impl Plan {
                 self.finish(PlanState::Succeeded)
             };
         }
-        if chosen.score < self.cfg.refuse_below {
+        // A step the user chose is held to its affordance alone: the language model
+        // asked because it could not tell.
+        let low = match user_chose {
+            true => chosen.affordance < self.cfg.refuse_below,
+            false => chosen.score < self.cfg.refuse_below,
+        };
+        if low {
             let reason = if first {
                 format!(
                     "refused: the best first step, \"{}\", scores {:.3} (below {:.3})",

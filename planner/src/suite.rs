@@ -23,15 +23,44 @@ pub struct Episode {
     /// Predicates that must hold when the plan ends.
     #[serde(default)]
     pub success: Vec<String>,
-    /// `refuse` when the right answer is to refuse.
+    /// `refuse` when the right answer is to refuse, `ask` when it is to ask which is
+    /// meant (an ambiguous instruction).
     #[serde(default)]
     pub expect: Option<String>,
+    /// For an ambiguous instruction, the option a user answers (from 1, as the question
+    /// lists them); without it the user answers the option that brings the success
+    /// predicates one step nearer.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub answer: Option<usize>,
 }
 
 impl Episode {
     /// Whether the right answer is to refuse.
     pub fn expects_refusal(&self) -> bool {
         self.expect.as_deref() == Some("refuse")
+    }
+
+    /// Whether the right answer is to ask which is meant.
+    pub fn expects_question(&self) -> bool {
+        self.expect.as_deref() == Some("ask")
+    }
+
+    /// What a user who wants this episode's predicates answers to a question about the
+    /// step after `history` (the planned steps before it): the episode's `answer`, else
+    /// the first option that leaves one step fewer to the predicates; `None` (none of
+    /// these) when no option does.
+    pub fn answer_for(&self, history: &[String], options: &[String]) -> Option<usize> {
+        if let Some(n) = self.answer {
+            return n.checked_sub(1).filter(|&k| k < options.len());
+        }
+        let goals = self.predicates().ok()?;
+        let mut table = Symbolic::new(&self.scene.objects);
+        for s in history {
+            table.apply(s).ok()?;
+        }
+        crate::corpus::solve::right_steps(&table, &goals, options)
+            .iter()
+            .position(|&r| r)
     }
 
     /// Its predicates, parsed.
@@ -42,8 +71,16 @@ impl Episode {
             .collect()
     }
 
-    /// How the episode went, from its plan's final status and the world at the end.
-    pub fn judge(&self, status: &PlanStatus, world: &WorldState, seconds: f64) -> EpisodeResult {
+    /// How the episode went, from its plan's final status, the world at the end and
+    /// whether the planner asked a question on the way. An ambiguous episode succeeds
+    /// only if the planner asked.
+    pub fn judge(
+        &self,
+        status: &PlanStatus,
+        world: &WorldState,
+        seconds: f64,
+        asked: bool,
+    ) -> EpisodeResult {
         let planned = planned_steps(status);
         let ran = status.steps.iter().filter(|s| s.goal_id.is_some()).count();
         let refused = ran == 0
@@ -56,13 +93,15 @@ impl Episode {
         } else {
             status.state == PlanState::Succeeded && preds.iter().all(|p| p.holds(world))
         };
+        let must_ask = self.expects_question();
         EpisodeResult {
             id: self.id.clone(),
             category: self.category.clone(),
-            planning_success: self.planning_success(&planned, refused),
+            planning_success: self.planning_success(&planned, refused) && (asked || !must_ask),
+            execution_success: execution_success && (asked || !must_ask),
+            asked,
             planned,
             refused,
-            execution_success,
             refusal_correct: refused == self.expects_refusal(),
             steps: ran,
             seconds,
@@ -221,6 +260,9 @@ pub struct EpisodeResult {
     pub execution_success: bool,
     /// Whether refusing (or not) was right.
     pub refusal_correct: bool,
+    /// Whether the planner asked which option was meant.
+    #[serde(default)]
+    pub asked: bool,
     /// Skill steps run, failed ones included.
     pub steps: usize,
     /// Wall time of the episode.
@@ -247,6 +289,9 @@ pub struct Summary {
     pub execution_success: f64,
     /// Share whose refusal decision was right.
     pub refusal_accuracy: f64,
+    /// Share in which the planner asked which option was meant (KnowNo's help rate).
+    #[serde(default)]
+    pub help_rate: f64,
     /// Mean skill steps run.
     pub mean_steps: f64,
     /// Mean wall time.
@@ -276,6 +321,7 @@ pub fn summarise<'a>(results: impl IntoIterator<Item = &'a EpisodeResult>) -> Su
         planning_success: share(&|e| e.planning_success),
         execution_success: share(&|e| e.execution_success),
         refusal_accuracy: share(&|e| e.refusal_correct),
+        help_rate: share(&|e| e.asked),
         mean_steps: mean(&|e| e.steps as f64),
         mean_seconds: mean(&|e| e.seconds),
     }
@@ -283,7 +329,7 @@ pub fn summarise<'a>(results: impl IntoIterator<Item = &'a EpisodeResult>) -> Su
 
 /// The categories of `results` in the generalisation ladder's order, others after.
 pub fn categories(results: &[EpisodeResult]) -> Vec<String> {
-    const LADDER: [&str; 7] = [
+    const LADDER: [&str; 8] = [
         "seen",
         "paraphrase",
         "novel-combination",
@@ -291,6 +337,7 @@ pub fn categories(results: &[EpisodeResult]) -> Vec<String> {
         "multi-step",
         "spatial",
         "infeasible",
+        "ambiguous",
     ];
     let mut out: Vec<String> = LADDER
         .iter()
@@ -319,15 +366,16 @@ pub fn by_category(results: &[EpisodeResult]) -> Vec<(String, Summary)> {
 /// A markdown table: one row per category, then overall.
 pub fn markdown(results: &[EpisodeResult]) -> String {
     let mut md = String::from(
-        "| category | episodes | planning success | execution success | refusal accuracy | mean steps | mean s |\n|---|---|---|---|---|---|---|\n",
+        "| category | episodes | planning success | execution success | refusal accuracy | asked | mean steps | mean s |\n|---|---|---|---|---|---|---|---|\n",
     );
     let row = |name: &str, s: &Summary| {
         format!(
-            "| {name} | {} | {:.0}% | {:.0}% | {:.0}% | {:.1} | {:.1} |\n",
+            "| {name} | {} | {:.0}% | {:.0}% | {:.0}% | {:.0}% | {:.1} | {:.1} |\n",
             s.episodes,
             100.0 * s.planning_success,
             100.0 * s.execution_success,
             100.0 * s.refusal_accuracy,
+            100.0 * s.help_rate,
             s.mean_steps,
             s.mean_seconds
         )
@@ -366,6 +414,41 @@ mod tests {
     }
 
     #[test]
+    fn an_ambiguous_episode_needs_a_question_and_its_user_answers_towards_its_goal() {
+        let line = r#"{"id": "a", "category": "ambiguous", "instruction": "put the block in the green bowl", "scene": {"objects": ["red block", "blue block", "green bowl"], "seed": 1}, "success": ["in(blue block, green bowl)"], "expect": "ask"}"#;
+        let ep = &parse("s", line).unwrap()[0];
+        assert!(ep.expects_question() && !ep.expects_refusal());
+        let options = steps(&["pick up the red block", "pick up the blue block"]);
+        assert_eq!(ep.answer_for(&[], &options), Some(1));
+        // After the pick, a question about the bowl; none fits: none of these.
+        let held = steps(&["pick up the blue block"]);
+        let bowls = steps(&["place it in the green bowl"]);
+        assert_eq!(ep.answer_for(&held, &bowls), Some(0));
+        assert_eq!(ep.answer_for(&[], &steps(&["pick up the red block"])), None);
+        // A fixed answer wins; out of range is none.
+        let fixed = line.replace(r#""expect": "ask""#, r#""expect": "ask", "answer": 1"#);
+        let ep2 = &parse("s", &fixed).unwrap()[0];
+        assert_eq!(ep2.answer_for(&[], &options), Some(0));
+        assert_eq!(ep2.answer_for(&[], &[]), None);
+        let done = PlanStatus {
+            state: PlanState::Succeeded,
+            steps: ["pick up the blue block", "place it in the green bowl", DONE]
+                .iter()
+                .map(|s| sayzen_schemas::PlanStep {
+                    text: s.to_string(),
+                    outcome: (*s != DONE).then_some(Outcome::Succeeded),
+                    goal_id: (*s != DONE).then(|| "g".to_string()),
+                    candidates: Vec::new(),
+                })
+                .collect(),
+            ..Default::default()
+        };
+        let world = WorldState::default();
+        assert!(ep.judge(&done, &world, 1.0, true).planning_success);
+        assert!(!ep.judge(&done, &world, 1.0, false).planning_success);
+    }
+
+    #[test]
     fn a_refusal_episode_succeeds_only_when_the_planner_refused() {
         let line = LINE.replace(
             r#""success": ["in(red block, green bowl)"]"#,
@@ -386,6 +469,7 @@ mod tests {
             &ended("refused: there is no teal bowl on the table"),
             &world,
             1.0,
+            false,
         );
         assert!(
             r.refused && r.planning_success && r.execution_success,
@@ -396,7 +480,7 @@ mod tests {
             "no answer on sayzen/bot/sim/state within 10s: is the actor running?",
             "no step the skills can do is left",
         ] {
-            let r = ep.judge(&ended(reason), &world, 1.0);
+            let r = ep.judge(&ended(reason), &world, 1.0, false);
             assert!(!r.refused, "{reason}");
             assert!(!r.planning_success && !r.execution_success, "{reason}");
             assert_eq!(r.end, format!("failed: {reason}"));
@@ -412,6 +496,7 @@ mod tests {
             planning_success: planned,
             execution_success: executed,
             refusal_correct: true,
+            asked: false,
             steps: 2,
             seconds: 1.0,
             end: String::new(),

@@ -149,6 +149,11 @@ fn planner_samples() -> Vec<(&'static str, Vec<u8>)> {
             header: h(),
             id: "p1".into()
         },
+        AnswerRequest {
+            header: h(),
+            plan_id: "p1".into(),
+            option: Some(2)
+        },
         Instruction {
             header: h(),
             text: "put the blue block in the green bowl".into(),
@@ -276,6 +281,7 @@ pub fn decode_all(bytes: &[u8], as_name: &str) -> bool {
         SkillFeedback,
         SkillResult,
         CancelRequest,
+        AnswerRequest,
         Instruction,
         InstructReply,
         PlanStatus,

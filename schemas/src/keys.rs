@@ -135,6 +135,10 @@ impl Keys {
     pub fn planner_cancel(&self) -> String {
         self.key("planner/cancel")
     }
+    /// `planner/answer`: an [`crate::AnswerRequest`] in, the same back (or an error).
+    pub fn planner_answer(&self) -> String {
+        self.key("planner/answer")
+    }
     /// `viz/scene`: `foxglove.SceneUpdate`.
     pub fn viz_scene(&self) -> String {
         self.key("viz/scene")

@@ -34,6 +34,7 @@ message! {
     SkillFeedback => "sayzen.SkillFeedback",
     SkillResult => "sayzen.SkillResult",
     CancelRequest => "sayzen.CancelRequest",
+    AnswerRequest => "sayzen.AnswerRequest",
     Instruction => "sayzen.Instruction",
     InstructReply => "sayzen.InstructReply",
     PlanStatus => "sayzen.PlanStatus",
@@ -372,6 +373,19 @@ pub struct CancelRequest {
     pub id: String,
 }
 
+/// `planner/answer` request: which option of a plan's question is meant.
+#[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq, Default)]
+pub struct AnswerRequest {
+    /// Common header.
+    pub header: Header,
+    /// The plan that asks.
+    pub plan_id: String,
+    /// The option meant, counted from 1 as the question lists them; `None`: none of
+    /// them (the plan is refused).
+    #[serde(default)]
+    pub option: Option<usize>,
+}
+
 /// `planner/instruct` request.
 #[derive(Serialize, Deserialize, JsonSchema, Clone, Debug, PartialEq, Default)]
 pub struct Instruction {
@@ -538,6 +552,9 @@ pub enum PlanEventKind {
     Question {
         /// The step the question is about (0-based, counting the steps that ran).
         step: usize,
+        /// The steps planned before it.
+        #[serde(default)]
+        history: Vec<String>,
         /// The question, in words.
         question: String,
         /// The options, in the order an answer counts them from 1.
@@ -587,6 +604,10 @@ pub struct ScoringInfo {
     /// the same scores). Recordings made before this field ran `f32`.
     #[serde(default = "f32_kernel")]
     pub kernel: String,
+    /// The calibrated `q̂` of the look-ahead's prediction sets (KnowNo): the planner
+    /// asks and refuses by them. `None`: no sets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conformal_qhat: Option<f64>,
 }
 
 fn few_shot() -> String {

@@ -94,6 +94,7 @@ proptest! {
         round_trip(SkillFeedback { header: h.clone(), goal_id: a.clone(), ticks: n, phase: b.clone() });
         round_trip(SkillResult { header: h.clone(), goal_id: a.clone(), outcome: Outcome::Cancelled, ticks: n, reason: b.clone() });
         round_trip(CancelRequest { header: h.clone(), id: a.clone() });
+        round_trip(AnswerRequest { header: h.clone(), plan_id: a.clone(), option: ok.then_some(n as usize) });
         round_trip(ErrorReply { header: h, code: a, message: b });
     }
 
@@ -105,7 +106,7 @@ proptest! {
         round_trip(InstructReply { header: h.clone(), plan_id: Some(a.clone()), reason: None });
         round_trip(PlanStatus { header: h.clone(), plan_id: a.clone(), instruction: b.clone(),
             state: PlanState::Executing { step: k }, steps: vec![step.clone()] });
-        for kind in [PlanEventKind::StepChosen { step, history: vec![a.clone()], scene: vec![a.clone()], done_ruled_out: k % 2 == 0 }, PlanEventKind::PlanStarted { instruction: a.clone(), scoring: ScoringInfo { model: a.clone(), model_sha256: "00".into(), normalise: "trie".into(), affordances: true, choose: "descend".into(), adapter: a.clone(), adapter_sha256: "01".into(), format: "scene-1".into(), kernel: "f32".into() } }, PlanEventKind::StepStarted { index: k, goal_id: a.clone(), instance: Some(a.clone()) },
+        for kind in [PlanEventKind::StepChosen { step, history: vec![a.clone()], scene: vec![a.clone()], done_ruled_out: k % 2 == 0 }, PlanEventKind::PlanStarted { instruction: a.clone(), scoring: ScoringInfo { model: a.clone(), model_sha256: "00".into(), normalise: "trie".into(), affordances: true, choose: "descend".into(), adapter: a.clone(), adapter_sha256: "01".into(), format: "scene-1".into(), kernel: "f32".into(), conformal_qhat: Some(0.5) } }, PlanEventKind::Question { step: k, history: vec![a.clone()], question: b.clone(), options: vec![a.clone(), b.clone()] }, PlanEventKind::Answered { option: Some(a.clone()) }, PlanEventKind::StepStarted { index: k, goal_id: a.clone(), instance: Some(a.clone()) },
                      PlanEventKind::StepFinished { index: k, outcome: Outcome::Succeeded, reason: None },
                      PlanEventKind::PlanDone { state: PlanState::Failed { reason: b.clone() } }] {
             round_trip(PlanEvent { header: h.clone(), plan_id: a.clone(), kind });
@@ -124,7 +125,7 @@ proptest! {
     fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
         macro_rules! all { ($($t:ty),*) => { $( let _ = decode::<$t>("fuzz", &bytes); )* } }
         all!(Observation, Action, WorldState, EpisodeSpec, SkillSpec, AffordanceRequest, AffordanceReply,
-             SkillGoal, GoalReply, SkillFeedback, SkillResult, CancelRequest, Instruction, InstructReply,
+             SkillGoal, GoalReply, SkillFeedback, SkillResult, CancelRequest, AnswerRequest, Instruction, InstructReply,
              PlanStatus, PlanEvent, RecorderStatus, ActorStatus, ErrorReply);
     }
 

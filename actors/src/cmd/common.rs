@@ -255,6 +255,7 @@ pub async fn judge(
     ep: &suite::Episode,
     status: &PlanStatus,
     started: Instant,
+    asked: bool,
 ) -> Result<suite::EpisodeResult> {
     let world: WorldState = bus::get(
         session,
@@ -262,7 +263,7 @@ pub async fn judge(
         std::time::Duration::from_secs(5),
     )
     .await?;
-    let r = ep.judge(status, &world, started.elapsed().as_secs_f64());
+    let r = ep.judge(status, &world, started.elapsed().as_secs_f64(), asked);
     eprintln!(
         "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
         r.id,

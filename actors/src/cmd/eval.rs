@@ -166,15 +166,24 @@ impl EvalArgs {
             for ep in episodes {
                 reset(&session, keys, &self.scene_of(ep)).await?;
                 let t = Instant::now();
+                // The user who gave the instruction answers its questions.
+                let asked = std::sync::atomic::AtomicBool::new(false);
+                let mut user = client::Answerer::With(Box::new(|history, options| {
+                    asked.store(true, std::sync::atomic::Ordering::Relaxed);
+                    ep.answer_for(history, options)
+                }));
                 let status = client::instruct_and_follow(
                     &session,
                     keys,
                     &ep.instruction,
                     &ep.success,
                     &mut |_| {},
+                    &mut user,
                 )
                 .await?;
-                results.push(judge(&session, keys, ep, &status, t).await?);
+                drop(user);
+                let asked = asked.into_inner();
+                results.push(judge(&session, keys, ep, &status, t, asked).await?);
             }
             anyhow::Ok(results)
         }

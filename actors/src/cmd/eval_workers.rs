@@ -11,7 +11,7 @@ use anyhow::{anyhow, Result};
 use sayzen_planner::plan_loop::PlanConfig;
 use sayzen_planner::suite::{Episode, EpisodeResult};
 use sayzen_schemas::vocab::{self, Predicate, SIM, SKILLS};
-use sayzen_schemas::{Keys, PlanStatus, SceneSpec, Stamper};
+use sayzen_schemas::{Keys, PlanEvent, PlanEventKind, PlanStatus, SceneSpec, Stamper};
 use tokio::sync::watch;
 use zenoh::Session;
 
@@ -89,6 +89,7 @@ pub async fn run(
                     .map(|p| Predicate::parse(p).map_err(|e| anyhow!("{}: {e}", ep.id)))
                     .collect::<Result<_>>()?;
                 let (_tx, cancel) = watch::channel(false);
+                let (atx, answers) = tokio::sync::mpsc::unbounded_channel();
                 let plan_id = format!("e{robot}-{i}");
                 let t = Instant::now();
                 let req = PlanRequest {
@@ -96,19 +97,23 @@ pub async fn run(
                     instruction: ep.instruction.trim(),
                     success: &success,
                     cancel,
+                    answers: Some(answers),
                     stamper: &mut stamper,
                 };
-                let status: PlanStatus = run_plan(
-                    &session,
-                    &keys,
-                    &scorer,
-                    &cfg,
-                    req,
-                    &mut |_| {},
-                    &mut |_| {},
-                )
-                .await?;
-                out.push((i, judge(&session, &keys, &ep, &status, t).await?));
+                // The user who gave the instruction answers its questions.
+                let mut asked = false;
+                let mut user = |ev: &PlanEvent| {
+                    if let PlanEventKind::Question {
+                        history, options, ..
+                    } = &ev.kind
+                    {
+                        asked = true;
+                        let _ = atx.send(ep.answer_for(history, options));
+                    }
+                };
+                let status: PlanStatus =
+                    run_plan(&session, &keys, &scorer, &cfg, req, &mut |_| {}, &mut user).await?;
+                out.push((i, judge(&session, &keys, &ep, &status, t, asked).await?));
             }
             anyhow::Ok(out)
         });

@@ -4,6 +4,7 @@
 use std::sync::{Arc, Mutex};
 
 use anyhow::{anyhow, Result};
+use sayzen_planner::conformal::Calibration;
 use sayzen_planner::kernels::Kernel;
 use sayzen_planner::llm::{Llm, StepScorer};
 use sayzen_planner::lookahead::LookaheadConfig;
@@ -50,6 +51,11 @@ pub struct PlannerArgs {
     /// No look-ahead before the first step (refuse only when "done" comes first).
     #[arg(long)]
     pub no_lookahead: bool,
+    /// No calibrated prediction sets: never ask which option is meant, and refuse only
+    /// on the look-ahead's other signals (default: the sets of the calibration beside
+    /// the adapter, `<adapter>.conformal.json`, when it was made for that adapter).
+    #[arg(long)]
+    pub no_ask: bool,
     /// Keep the plans in this file across restarts (`sayzen planner`'s default:
     /// `~/.local/state/sayzen/planner-<robot>.jsonl`; `none`: in memory only).
     #[arg(long)]
@@ -71,6 +77,7 @@ impl Default for PlannerArgs {
             retries: SelectConfig::default().retries,
             llm_only: false,
             no_lookahead: false,
+            no_ask: false,
             state: None,
             kernel: None,
         }
@@ -163,11 +170,47 @@ impl PlannerArgs {
                 sayzen_skills::models::sha256_file(&file).map_err(|e| anyhow!("{e}"))?;
         }
         cfg.plan.scoring.format = format.name().into();
+        let qhat = match self.no_ask {
+            true => None,
+            false => self.calibration(&cfg.plan.scoring)?,
+        };
         if let Some(la) = cfg.plan.lookahead.as_mut() {
             *la = la.clone().for_format(format);
+            la.qhat = qhat;
         }
+        cfg.plan.scoring.conformal_qhat = qhat.filter(|_| cfg.plan.lookahead.is_some());
         let scorer = StepScorer::new(llm, format).map_err(|e| anyhow!("{e}"))?;
         Ok((Arc::new(Mutex::new(scorer)), cfg))
+    }
+
+    /// The calibrated `q̂` for the adapter `scoring` names: from the file beside it
+    /// (`<adapter>.conformal.json`), when it was made for that adapter and
+    /// normalisation; `None` (no asking) without one.
+    fn calibration(&self, scoring: &ScoringInfo) -> Result<Option<f64>> {
+        if scoring.adapter.is_empty() {
+            return Ok(None);
+        }
+        let adapter = match self.llm_adapter.as_deref() {
+            Some(f) => std::path::PathBuf::from(f),
+            None => super::common::policy_dir(None).join(PLANNER_ADAPTER),
+        };
+        let file = adapter.with_extension("conformal.json");
+        if !file.exists() {
+            tracing::info!(
+                "no calibration at {}: the planner does not ask",
+                file.display()
+            );
+            return Ok(None);
+        }
+        let cal = Calibration::load(&file).map_err(|e| anyhow!("{e}"))?;
+        if cal.adapter_sha256 != scoring.adapter_sha256 || cal.normalise != scoring.normalise {
+            tracing::warn!(
+                "{} was calibrated for another adapter or normalisation: the planner does not ask",
+                file.display()
+            );
+            return Ok(None);
+        }
+        Ok(Some(cal.qhat))
     }
 
     /// The adapter these flags name, read, for the model whose file has sha256

@@ -11,11 +11,16 @@ use super::exit::{unknown_plan_is_usage, usage, EXIT_FAILED, EXIT_OK};
 use crate::client;
 use crate::net::{Role, ZenohArgs};
 
-/// `sayzen instruct "<instruction>" [--wait]`.
+/// `sayzen instruct "<instruction>" [--wait]`, or `sayzen instruct --answer PLAN N`.
 #[derive(clap::Args, Debug)]
 pub struct InstructArgs {
     /// The instruction.
-    instruction: String,
+    #[arg(required_unless_present = "answer")]
+    instruction: Option<String>,
+    /// Answer a plan's question instead: the plan id and the option meant (from 1;
+    /// 0 or `none`: none of them, which refuses the plan).
+    #[arg(long, num_args = 2, value_names = ["PLAN", "N"], conflicts_with_all = ["instruction", "wait", "success"])]
+    answer: Option<Vec<String>>,
     /// A success predicate that must hold at the end (repeatable).
     #[arg(long)]
     success: Vec<String>,
@@ -30,7 +35,10 @@ pub struct InstructArgs {
 impl InstructArgs {
     /// Sends the instruction; prints the plan id, or follows the plan to its end.
     pub async fn run(self, z: &ZenohArgs) -> Result<u8> {
-        let text = check_text(&self.instruction)?.to_string();
+        if let Some(a) = &self.answer {
+            return answer(z, a, self.json).await;
+        }
+        let text = check_text(self.instruction.as_deref().unwrap_or_default())?.to_string();
         check_predicates(&self.success)?;
         let keys = keys_of(z)?;
         let session = z.open(Role::Client).await?;
@@ -50,8 +58,15 @@ impl InstructArgs {
                     print_event(ev)
                 }
             };
-            let s = client::instruct_and_follow(&session, &keys, &text, &self.success, &mut print)
-                .await?;
+            let s = client::instruct_and_follow(
+                &session,
+                &keys,
+                &text,
+                &self.success,
+                &mut print,
+                &mut client::Answerer::Elsewhere,
+            )
+            .await?;
             if self.json {
                 println!("{}", serde_json::to_string(&s)?);
             } else {
@@ -67,6 +82,52 @@ impl InstructArgs {
         let _ = session.close().await;
         r
     }
+}
+
+/// `sayzen instruct --answer PLAN N`: answers plan PLAN's question with option N.
+async fn answer(z: &ZenohArgs, a: &[String], json: bool) -> Result<u8> {
+    let (plan, n) = match a {
+        [p, n] => (p.as_str(), n.as_str()),
+        _ => return Err(usage("--answer takes a plan id and an option")),
+    };
+    sayzen_schemas::keys::check_chunk(plan).map_err(|e| usage(format!("plan id: {e}")))?;
+    let option = match n {
+        "0" | "none" => None,
+        n => match n.parse::<usize>() {
+            Ok(k) if k >= 1 => Some(k - 1),
+            _ => return Err(usage(format!("option `{n}`: a number from 1, or 0 / none"))),
+        },
+    };
+    let keys = keys_of(z)?;
+    let session = z.open(Role::Client).await?;
+    // A plan that is not asking, or an option its question lacks: bad input.
+    let r = client::answer(&session, &keys, plan, option)
+        .await
+        .map_err(|e| {
+            let s = e.to_string();
+            if ["(unknown_plan)", "(not_asking)", "(bad_answer)"]
+                .iter()
+                .any(|c| s.contains(c))
+            {
+                usage(s)
+            } else {
+                e
+            }
+        });
+    let _ = session.close().await;
+    r?;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "plan_id": plan, "option": option.map(|k| k + 1) })
+        );
+    } else {
+        println!(
+            "plan {plan}: answered {}",
+            option.map_or("none of these".to_string(), |k| (k + 1).to_string())
+        );
+    }
+    Ok(EXIT_OK)
 }
 
 /// `sayzen status [PLAN_ID]`.

@@ -110,9 +110,15 @@ impl RunArgs {
                     print_event(ev)
                 }
             };
-            let status =
-                client::instruct_and_follow(&session, &keys, &text, &self.success, &mut print)
-                    .await?;
+            let status = client::instruct_and_follow(
+                &session,
+                &keys,
+                &text,
+                &self.success,
+                &mut print,
+                &mut client::Answerer::Terminal,
+            )
+            .await?;
             let state: WorldState =
                 bus::get(&session, &keys.sim_state(), Duration::from_secs(5)).await?;
             anyhow::Ok((status, state))

@@ -424,3 +424,113 @@ fn the_language_model_alone_asks_no_affordances() {
     d.feed(Input::State(world(false)));
     assert!(matches!(d.next, Request::Score { .. }), "{:?}", d.next);
 }
+
+/// A red and a blue block beside a green bowl.
+fn two_blocks() -> WorldState {
+    let mut w = world(false);
+    w.objects
+        .push(obj("blue block", ObjectKind::Block, [0.1, -0.1, 0.02]));
+    w
+}
+
+#[test]
+fn a_question_waits_for_its_answer_which_pins_the_step() {
+    let mut d = Drive::new(PlanConfig::default(), &["in(blue block, green bowl)"]);
+    d.feed(Input::Described(skill_specs(&SKILLS)));
+    d.feed(Input::State(two_blocks()));
+    let options = vec![
+        "pick up the red block".to_string(),
+        "pick up the blue block".into(),
+    ];
+    let q = Question {
+        step: 0,
+        history: Vec::new(),
+        options: options.clone(),
+    };
+    d.feed(Input::LookedAhead(Lookahead {
+        steps: Vec::new(),
+        refusal: None,
+        question: Some(q.clone()),
+    }));
+    assert_eq!(d.next, Request::AwaitAnswer(q.clone()));
+    let Some(Note::Status(s)) = d.notes.iter().rev().find(|n| matches!(n, Note::Status(_))) else {
+        panic!("no status")
+    };
+    assert_eq!(
+        s.state,
+        PlanState::Asking {
+            question: q.text(),
+            options: options.clone()
+        }
+    );
+    assert!(d
+        .events()
+        .iter()
+        .any(|e| matches!(e, PlanEventKind::Question { .. })));
+    // An option the question does not have changes nothing.
+    let before = d.next.clone();
+    assert!(d.plan.handle(Input::Answer(Some(2))).is_err());
+    assert_eq!(d.next, before);
+    // The answer runs the look-ahead again with the step pinned.
+    d.feed(Input::Answer(Some(1)));
+    let Request::LookAhead(job) = &d.next else {
+        panic!("{:?}", d.next)
+    };
+    assert_eq!(
+        job.answers,
+        [Answer {
+            step: 0,
+            text: options[1].clone()
+        }]
+    );
+    d.feed(Input::LookedAhead(Lookahead {
+        steps: Vec::new(),
+        refusal: None,
+        question: None,
+    }));
+    d.feed(Input::Affordances(match &d.next {
+        Request::Affordances(a) => a.iter().map(|a| vec![1.0; a.texts.len()]).collect(),
+        other => panic!("{other:?}"),
+    }));
+    let Request::Score { texts, .. } = d.next.clone() else {
+        panic!("{:?}", d.next)
+    };
+    // The model prefers the red block; the user's answer wins.
+    d.feed(Input::Scores(scores_for(&texts, &[PICK])));
+    assert_eq!(d.goal().text, "pick up the blue block");
+}
+
+#[test]
+fn none_of_the_options_refuses_and_a_cancel_while_asking_cancels() {
+    for input in [Input::Answer(None), Input::Cancel] {
+        let mut d = Drive::new(PlanConfig::default(), &[]);
+        d.feed(Input::Described(skill_specs(&SKILLS)));
+        d.feed(Input::State(two_blocks()));
+        let q = Question {
+            step: 0,
+            history: Vec::new(),
+            options: vec![
+                "pick up the red block".into(),
+                "pick up the blue block".into(),
+            ],
+        };
+        d.feed(Input::LookedAhead(Lookahead {
+            steps: Vec::new(),
+            refusal: None,
+            question: Some(q),
+        }));
+        let cancel = input == Input::Cancel;
+        d.feed(input);
+        let s = d.finished();
+        if cancel {
+            assert_eq!(s.state, PlanState::Cancelled);
+        } else {
+            assert!(
+                matches!(&s.state, PlanState::Failed { reason } if reason.starts_with("refused: no option was chosen")),
+                "{:?}",
+                s.state
+            );
+        }
+        assert!(s.steps.is_empty());
+    }
+}
