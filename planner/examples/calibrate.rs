@@ -132,8 +132,13 @@ fn main() -> Result<(), Error> {
         all.len()
     );
     report("calibration", &cal_s, qhat);
-    report("validation", &scores(&mut scorer, &val)?, qhat);
-    report("held-out constructions", &scores(&mut scorer, &held)?, qhat);
+    let val_s = scores(&mut scorer, &val)?;
+    report("validation", &val_s, qhat);
+    let held_s = scores(&mut scorer, &held)?;
+    report("held-out constructions", &held_s, qhat);
+    // Every score, to see other coverages without scoring again.
+    let dump = serde_json::json!({"calibration": cal_s, "validation": val_s, "held_out": held_s});
+    std::fs::write(format!("{out}.scores.json"), dump.to_string())?;
     let sha = |p: &str| -> Result<String, Error> {
         use sha2::Digest;
         Ok(format!("{:x}", sha2::Sha256::digest(std::fs::read(p)?)))

@@ -13,8 +13,9 @@
 //! on new examples drawn like the calibration ones every step's set holds a right step
 //! with probability at least `1 − ε`.
 //!
-//! The planner refuses when the first step's set holds "done", and asks when a step's
-//! set holds two or more actions that lead to different ends ([`crate::lookahead`]).
+//! The planner asks when a step's set holds two or more actions that lead to different
+//! ends, or "done" beside the first step it would take ([`crate::lookahead`]); "none of
+//! these" refuses.
 //! Pure: the model's scores come in through a closure.
 
 use sayzen_schemas::vocab::Predicate;

@@ -16,10 +16,11 @@
 //!
 //! With a calibration ([`LookaheadConfig::qhat`], [`crate::conformal`]) each step also
 //! has a prediction set: the candidates the model finds likely enough to cover a right
-//! step at the calibrated rate. The plan is refused when the first step's set holds
-//! "done", and the planner asks when a step's set holds two or more actions that, each
-//! played forward, end in different tables ([`Question`]); the answers given so far
-//! are the steps they chose ([`Answer`]).
+//! step at the calibrated rate. The planner asks ([`Question`]) when a step's set holds
+//! two or more actions that, each played forward, end in different tables, and when the
+//! first step's set holds "done" beside the action the model would take (is anything
+//! meant at all?); "none of these" refuses. The answers given so far are the steps they
+//! chose ([`Answer`]).
 //!
 //! No instruction is parsed: every signal comes from the model's scores of the skills'
 //! own texts.
@@ -78,15 +79,19 @@ pub struct Question {
 
 impl Question {
     /// In words: `which do you mean: 1. pick up the red block, 2. pick up the blue
-    /// block?`
+    /// block?`, or with one option `do you mean: 1. pick up the red block?`.
     pub fn text(&self) -> String {
+        let ask = match self.options.len() {
+            1 => "do you mean",
+            _ => "which do you mean",
+        };
         let opts: Vec<String> = self
             .options
             .iter()
             .enumerate()
             .map(|(i, o)| format!("{}. {o}", i + 1))
             .collect();
-        format!("which do you mean: {}?", opts.join(", "))
+        format!("{ask}: {}?", opts.join(", "))
     }
 }
 
@@ -207,21 +212,19 @@ pub fn look_ahead<E>(
                 100.0 * cfg.refuse_absent
             ));
         }
-        if let (Some(q), None) = (cfg.qhat, answered) {
+        if let (Some(_), None) = (cfg.qhat, answered) {
             let done = candidates.iter().position(|c| c == DONE);
-            if history.is_empty() && done.is_some_and(|d| set.contains(&d)) {
-                let p = done.map_or(0.0, |d| probs[d]);
-                break Some(format!(
-                    "refused: no skill seems to do this (\"done\" is a likely first step: \
-                     p {p:.2}, at least the calibrated {:.2})",
-                    1.0 - q
-                ));
-            }
+            // "done" likely enough to be in the first step's set, but not the likeliest:
+            // the model cannot tell whether anything is to be done, so it asks whether
+            // the action it has in mind is meant ("none of these" refuses). ("done" the
+            // likeliest refuses below.)
+            let unsure =
+                history.is_empty() && text != DONE && done.is_some_and(|d| set.contains(&d));
             let actions: Vec<usize> = set.into_iter().filter(|&i| Some(i) != done).collect();
-            if actions.len() >= 2 {
+            if actions.len() >= 2 || unsure {
                 let options =
                     distinct_ends(&table, &history, candidates, &actions, cfg, &mut score)?;
-                if options.len() >= 2 {
+                if options.len() >= 2 || (unsure && !options.is_empty()) {
                     question = Some(Question {
                         step: history.len(),
                         history: history.clone(),
@@ -649,7 +652,7 @@ mod tests {
     }
 
     #[test]
-    fn two_orders_of_one_end_are_no_question_and_done_in_the_first_set_refuses() {
+    fn two_orders_of_one_end_are_no_question_and_done_in_the_first_set_asks_or_refuses() {
         let (table, texts) = two();
         let cfg = LookaheadConfig {
             qhat: Some(0.7),
@@ -663,12 +666,18 @@ mod tests {
             "{la:?}"
         );
         assert_eq!(la.steps.len(), 5);
-        // "done" likely enough to be in the first step's set: refused.
+        // "done" likely enough to be in the first step's set beside a pick: is the pick
+        // meant at all?
         let la = look_ahead(&table, &texts, &[], &cfg, &[], split([0.6, 0.0, 0.4], 1)).unwrap();
+        let q = la.question.expect("a question");
+        assert_eq!(q.options, ["pick up the red block"]);
+        assert_eq!(q.text(), "do you mean: 1. pick up the red block?");
+        // "done" the likeliest: refused.
+        let la = look_ahead(&table, &texts, &[], &cfg, &[], split([0.3, 0.0, 0.7], 1)).unwrap();
         assert!(
             la.refusal
                 .as_deref()
-                .is_some_and(|r| r.contains("likely first step")),
+                .is_some_and(|r| r.contains("\"done\"")),
             "{la:?}"
         );
     }

@@ -265,11 +265,12 @@ pub async fn judge(
     .await?;
     let r = ep.judge(status, &world, started.elapsed().as_secs_f64(), asked);
     eprintln!(
-        "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {} — {}",
+        "{:<24} plan {:<5} exec {:<5} {:>5.1} s  {}{} — {}",
         r.id,
         r.planning_success,
         r.execution_success,
         r.seconds,
+        if r.asked { "(asked) " } else { "" },
         r.planned.join(", "),
         r.end
     );
