@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::corpus::{solve, Example};
 use crate::llm::CandidateLp;
-use crate::select::{candidate_inputs, score_table, Normalise, DONE};
+use crate::select::{Normalise, DONE};
 use crate::symbolic::Symbolic;
 
 /// A calibration: what `q̂` is, for which model, and how it was found.
@@ -175,14 +175,7 @@ pub fn example_score<E>(
     for (k, gold) in ex.plan.iter().enumerate() {
         let history = &ex.plan[..k];
         let lps = score(history, candidates)?;
-        let feasible: Vec<f64> = candidates
-            .iter()
-            .map(|c| f64::from(u8::from(table.check(c).is_ok())))
-            .collect();
-        let scored = score_table(
-            &candidate_inputs(candidates.to_vec(), &lps, &feasible),
-            normalise,
-        );
+        let scored = crate::lookahead::feasible_table(&table, history, candidates, &lps, normalise);
         let right = solve::right_steps(&table, &goals, candidates);
         worst = worst.max(step_score(&step_probs(&scored), &right));
         if gold == DONE || table.apply(gold).is_err() {
@@ -258,8 +251,8 @@ mod tests {
                 .collect())
         };
         let s = example_score(&ex, &texts, Normalise::Trie, score).unwrap();
-        // The last step is the worst: "done" 0.6 beside two feasible picks of 0.133
-        // ("place" is infeasible with nothing held).
-        assert!((s - (1.0 - 0.6 / (0.6 + 0.8 / 3.0))).abs() < 1e-9, "{s}");
+        // The last step is the worst: "done" 0.6 beside the blue block's pick, 0.133
+        // ("place" is infeasible with nothing held, the red block was moved once).
+        assert!((s - (1.0 - 0.6 / (0.6 + 0.4 / 3.0))).abs() < 1e-9, "{s}");
     }
 }

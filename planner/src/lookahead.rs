@@ -30,7 +30,7 @@ use sayzen_schemas::{SkillSpec, WorldState};
 use crate::conformal;
 use crate::llm::CandidateLp;
 use crate::prompt::{candidates, Candidate};
-use crate::select::{candidate_inputs, score_table, Choose, Normalise, DONE};
+use crate::select::{candidate_inputs, rule_out_moved, score_table, Choose, Normalise, DONE};
 use crate::symbolic::Symbolic;
 use sayzen_schemas::vocab::Task;
 
@@ -168,7 +168,7 @@ pub fn look_ahead<E>(
     let mut question = None;
     let refusal = loop {
         let lps = score(&history, candidates)?;
-        let scored = feasible_table(&table, candidates, &lps, cfg.normalise);
+        let scored = feasible_table(&table, &history, candidates, &lps, cfg.normalise);
         let answered = answers
             .iter()
             .find(|a| a.step == history.len())
@@ -259,9 +259,10 @@ pub fn look_ahead<E>(
 }
 
 /// A step's score table with the symbolic table's feasibility (0 or 1) as the
-/// affordance.
-fn feasible_table(
+/// affordance, and no block moved twice ([`rule_out_moved`]).
+pub fn feasible_table(
     table: &Symbolic,
+    history: &[String],
     candidates: &[String],
     lps: &[CandidateLp],
     normalise: Normalise,
@@ -270,10 +271,9 @@ fn feasible_table(
         .iter()
         .map(|c| f64::from(u8::from(table.check(c).is_ok())))
         .collect();
-    score_table(
-        &candidate_inputs(candidates.to_vec(), lps, &feasible),
-        normalise,
-    )
+    let mut inputs = candidate_inputs(candidates.to_vec(), lps, &feasible);
+    rule_out_moved(&mut inputs, history);
+    score_table(&inputs, normalise)
 }
 
 /// Of the `options` (indices into `candidates`, likeliest first), one for each end the
@@ -303,7 +303,7 @@ where
                 break None;
             }
             let lps = score(&h, candidates)?;
-            let scored = feasible_table(&t, candidates, &lps, cfg.normalise);
+            let scored = feasible_table(&t, &h, candidates, &lps, cfg.normalise);
             let Some(b) = cfg.choose.pick(&scored).filter(|&b| scored[b].score > 0.0) else {
                 break None;
             };
@@ -532,11 +532,12 @@ mod tests {
 
     #[test]
     fn a_plan_that_never_ends_is_refused() {
+        // One block, moved once: a budget of one step cannot hold pick and place.
         let cfg = LookaheadConfig {
-            max_steps: 3,
+            max_steps: 1,
             ..Default::default()
         };
-        // Pick and place forever.
+        // Never "done".
         let mut k = 0;
         let score = |_: &[String], t: &[String]| -> Result<Vec<CandidateLp>, ()> {
             k += 1;
@@ -551,7 +552,7 @@ mod tests {
                 .collect())
         };
         let la = look_ahead(&table(), &texts(), &[], &cfg, &[], score).unwrap();
-        assert!(la.refusal.unwrap().contains("within 3 steps"));
+        assert!(la.refusal.unwrap().contains("within 1 steps"));
     }
 
     /// Red and blue blocks beside a green bowl, and their candidates.

@@ -20,7 +20,9 @@ use sayzen_schemas::{
 use crate::llm::CandidateLp;
 use crate::lookahead::{look_ahead_state, Answer, Lookahead, LookaheadConfig, Question};
 use crate::prompt::{self, Candidate};
-use crate::select::{self, candidate_inputs, rule_out_done, score_table, Plan, SelectConfig};
+use crate::select::{
+    self, candidate_inputs, rule_out_done, rule_out_moved, score_table, Plan, SelectConfig,
+};
 
 mod messages;
 use messages::input_name;
@@ -457,6 +459,7 @@ impl PlanLoop {
         if done_ruled_out {
             rule_out_done(&mut inputs);
         }
+        rule_out_moved(&mut inputs, &self.history);
         self.scored_after = (self.history.clone(), done_ruled_out);
         // A step the user chose is taken when the plan reaches it.
         let answered = self.answers.iter().find(|a| a.step == self.history.len());

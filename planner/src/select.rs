@@ -144,6 +144,37 @@ pub fn rule_out_done(inputs: &mut [CandidateInput]) {
     }
 }
 
+/// Rules out (affordance 0) picking up a block that this plan has already put somewhere:
+/// a plan moves each block once. (Without it a tuned model that did not see the verb
+/// of "gather all the blocks in the bowl" went on picking blocks out of the bowl after
+/// the last one was in; no gold plan of the corpus moves a block twice.)
+pub fn rule_out_moved(inputs: &mut [CandidateInput], history: &[String]) {
+    let placed = placed_by(history);
+    for c in inputs.iter_mut() {
+        if c.text
+            .strip_prefix("pick up the ")
+            .is_some_and(|b| placed.iter().any(|p| p == b))
+        {
+            c.affordance = 0.0;
+        }
+    }
+}
+
+/// The blocks that `history`'s steps picked up and then put down.
+pub fn placed_by(history: &[String]) -> Vec<String> {
+    let (mut held, mut placed): (Option<&str>, Vec<String>) = (None, Vec::new());
+    for s in history {
+        if let Some(b) = s.strip_prefix("pick up the ") {
+            held = Some(b);
+        } else if s.starts_with("place ") {
+            if let Some(b) = held.take() {
+                placed.push(b.to_string());
+            }
+        }
+    }
+    placed
+}
+
 /// The score table of one step, in candidate order.
 pub fn score_table(inputs: &[CandidateInput], normalise: Normalise) -> Vec<ScoredCandidate> {
     let logits: Vec<f64> = inputs

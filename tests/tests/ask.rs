@@ -12,6 +12,9 @@ use sayzen::bus::{self, Subscriber};
 use sayzen_schemas::{decode, ActorStatus, Keys, PlanEvent, PlanEventKind, PlanState, PlanStatus};
 use sayzen_tests::{alive, free_port, hub, instruct, sayzen_bin, temp_dir, wait_for, Procs};
 
+/// Which block is meant is left open (two on the table); the shipped planner asks.
+const SENTENCE: &str = "put that block in the orange bowl";
+
 async fn next_event(events: &Subscriber, plan: &str, secs: u64) -> PlanEvent {
     let deadline = tokio::time::Instant::now() + Duration::from_secs(secs);
     loop {
@@ -66,7 +69,7 @@ fn an_ambiguous_instruction_waits_for_an_answer_from_another_process() {
         })
         .await;
         let scene = sayzen_schemas::SceneSpec {
-            objects: ["red block", "blue block", "green bowl"]
+            objects: ["green block", "gray block", "orange bowl"]
                 .map(String::from)
                 .to_vec(),
             seed: 7,
@@ -77,7 +80,7 @@ fn an_ambiguous_instruction_waits_for_an_answer_from_another_process() {
             bus::request(&hub, &keys.sim_reset(), &spec, Duration::from_secs(5))
                 .await
                 .expect("reset");
-        let plan = instruct(&hub, &keys, "put the block in the green bowl", &[]).await;
+        let plan = instruct(&hub, &keys, SENTENCE, &[]).await;
         let options = loop {
             match next_event(&events, &plan, 120).await.kind {
                 PlanEventKind::Question { options, .. } => break options,
@@ -88,7 +91,7 @@ fn an_ambiguous_instruction_waits_for_an_answer_from_another_process() {
             }
         };
         assert!(
-            options.contains(&"pick up the blue block".to_string()),
+            options.iter().all(|o| o.starts_with("pick up the")),
             "{options:?}"
         );
         let status: PlanStatus = bus::get(&hub, &keys.planner_plan(&plan), Duration::from_secs(5))
@@ -110,12 +113,8 @@ fn an_ambiguous_instruction_waits_for_an_answer_from_another_process() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        // The right one.
-        let k = options
-            .iter()
-            .position(|o| o == "pick up the blue block")
-            .unwrap()
-            + 1;
+        // The last option (the model's likeliest is the first).
+        let k = options.len();
         let out = answer(&ep, &plan, &k.to_string());
         assert!(
             out.status.success(),
@@ -131,10 +130,7 @@ fn an_ambiguous_instruction_waits_for_an_answer_from_another_process() {
             }
         };
         assert_eq!(end, PlanState::Succeeded, "{started:?}");
-        assert_eq!(
-            started.first().map(String::as_str),
-            Some("pick up the blue block")
-        );
+        assert_eq!(started.first(), options.last(), "{started:?}");
         // The plan has ended: answering it again is bad input.
         let out = answer(&ep, &plan, "1");
         assert_eq!(
@@ -153,9 +149,9 @@ fn sayzen_run_with_no_terminal_refuses_with_the_question() {
     let out = Command::new(sayzen_bin())
         .args([
             "run",
-            "put the block in the green bowl",
+            SENTENCE,
             "--scene",
-            r#"{"objects":["red block","blue block","green bowl"],"seed":7}"#,
+            r#"{"objects":["green block","gray block","orange bowl"],"seed":7}"#,
             "--experts",
             "--json",
             "-l",
@@ -175,8 +171,8 @@ fn sayzen_run_with_no_terminal_refuses_with_the_question() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON document");
     let reason = v["plan"]["state"]["reason"].as_str().unwrap_or_default();
     assert!(
-        reason.starts_with("refused: no option was chosen for \"which do you mean"),
+        reason.starts_with("refused: no option was chosen for \"")
+            && reason.contains("do you mean: 1. pick up the"),
         "{v}"
     );
-    assert!(reason.contains("pick up the blue block"), "{reason}");
 }

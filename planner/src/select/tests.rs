@@ -253,3 +253,28 @@ fn an_empty_table_fails_the_plan() {
     let cmd = plan.handle(Event::Scored(Vec::new())).unwrap();
     assert!(matches!(cmd, Command::Finish(PlanState::Failed { .. })));
 }
+
+#[test]
+fn a_block_the_plan_has_put_down_is_not_picked_again() {
+    let history: Vec<String> = [
+        "pick up the red block",
+        "place it in the green bowl",
+        "pick up the blue block",
+    ]
+    .map(String::from)
+    .to_vec();
+    assert_eq!(placed_by(&history), ["red block"]);
+    let lp = CandidateLp {
+        logprob: -1.0,
+        tokens: 1,
+        worst_gap: 0.0,
+        constrained: -1.0,
+    };
+    let texts: Vec<String> = ["pick up the red block", "pick up the blue block", DONE]
+        .map(String::from)
+        .to_vec();
+    let mut inputs = candidate_inputs(texts, &[lp; 3], &[1.0, 1.0, 1.0]);
+    rule_out_moved(&mut inputs, &history);
+    let a: Vec<f64> = inputs.iter().map(|c| c.affordance).collect();
+    assert_eq!(a, [0.0, 1.0, 1.0]);
+}
