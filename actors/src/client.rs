@@ -39,6 +39,10 @@ pub async fn instruct(
     }
 }
 
+/// Answers a question from its planned steps and options: the option meant (0-based),
+/// or `None` for none of them.
+pub type AnswerFn<'a> = Box<dyn FnMut(&[String], &[String]) -> Option<usize> + Send + 'a>;
+
 /// Who answers a plan's question while it is followed.
 pub enum Answerer<'a> {
     /// Nobody here: the plan waits for `sayzen instruct --answer` from elsewhere.
@@ -48,7 +52,7 @@ pub enum Answerer<'a> {
     Terminal,
     /// A function of the question's planned steps and options: the option meant
     /// (0-based), or `None` for none of them.
-    With(Box<dyn FnMut(&[String], &[String]) -> Option<usize> + Send + 'a>),
+    With(AnswerFn<'a>),
 }
 
 /// Reads an answer to `options` from the terminal: a number from 1, or nothing / 0 /

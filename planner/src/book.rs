@@ -31,7 +31,7 @@ pub enum Cancelled {
     /// The plan is running: the runner must stop it (it ends as cancelled).
     Running,
     /// The plan was waiting: it is out of the queue, cancelled (keep this status).
-    Dequeued(PlanStatus),
+    Dequeued(Box<PlanStatus>),
 }
 
 /// Whether a plan's state is an end.
@@ -167,7 +167,7 @@ impl PlanBook {
                 .ok_or_else(|| format!("no plan `{plan_id}`"))?;
             s.state = PlanState::Cancelled;
             self.remember(s.clone());
-            return Ok(Cancelled::Dequeued(s));
+            return Ok(Cancelled::Dequeued(Box::new(s)));
         }
         match self.plans.get(plan_id) {
             Some(p) => Err(format!("plan `{plan_id}` has already ended ({})", p.state)),
