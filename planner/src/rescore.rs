@@ -44,8 +44,14 @@ pub fn rescore_step(
 }
 
 /// Compares a recorded step with its recomputed table: same candidates, log-likelihoods
-/// and scores within [`TOLERANCE`], and the recorded choice still the one `choose` makes.
-pub fn compare(step: &PlanStep, recomputed: &[ScoredCandidate], choose: Choose) -> StepCheck {
+/// and scores within [`TOLERANCE`], and the recorded choice still the one `choose` makes
+/// (or the one a user's answer pinned, `answered`, when it is a candidate that scores).
+pub fn compare(
+    step: &PlanStep,
+    recomputed: &[ScoredCandidate],
+    choose: Choose,
+    answered: Option<&str>,
+) -> StepCheck {
     let mut check = StepCheck::default();
     if step.candidates.len() != recomputed.len() {
         check.mismatch = Some(format!(
@@ -67,7 +73,12 @@ pub fn compare(step: &PlanStep, recomputed: &[ScoredCandidate], choose: Choose) 
             ));
         }
     }
-    let best = choose.pick(recomputed).map(|i| recomputed[i].text.as_str());
+    let pinned = answered.filter(|a| {
+        recomputed
+            .iter()
+            .any(|c| c.text == *a && c.affordance > 0.0)
+    });
+    let best = pinned.or_else(|| choose.pick(recomputed).map(|i| recomputed[i].text.as_str()));
     if check.mismatch.is_none() && best != Some(step.text.as_str()) {
         check.mismatch = Some(format!(
             "recorded choice `{}`, recomputed choice `{}`",
@@ -146,7 +157,21 @@ pub fn check_plans(
     mut score: impl FnMut(&str, &[String], &[String], &[String]) -> Result<Vec<CandidateLp>, LlmError>,
 ) -> Result<Vec<PlanCheck>, String> {
     let mut checks: BTreeMap<String, PlanCheck> = BTreeMap::new();
+    // The users' answers by plan: the step each pins (its count of steps done before it).
+    let mut asked: BTreeMap<&str, usize> = BTreeMap::new();
+    let mut answers: BTreeMap<&str, Vec<(usize, &str)>> = BTreeMap::new();
     for e in events {
+        match &e.kind {
+            PlanEventKind::Question { step, .. } => {
+                asked.insert(&e.plan_id, *step);
+            }
+            PlanEventKind::Answered { option: Some(text) } => {
+                if let Some(k) = asked.remove(e.plan_id.as_str()) {
+                    answers.entry(&e.plan_id).or_default().push((k, text));
+                }
+            }
+            _ => {}
+        }
         let PlanEventKind::StepChosen {
             step,
             history,
@@ -179,7 +204,11 @@ pub fn check_plans(
             max_logprob_diff,
             max_score_diff,
             mismatch,
-        } = compare(step, &table, choose);
+        } = compare(step, &table, choose, {
+            let pins = answers.get(e.plan_id.as_str());
+            pins.and_then(|p| p.iter().find(|(k, _)| *k == history.len()))
+                .map(|(_, t)| *t)
+        });
         let c = checks
             .entry(e.plan_id.clone())
             .or_insert_with(|| PlanCheck {
@@ -233,20 +262,27 @@ mod tests {
             ..blank.clone()
         };
         let again = rescore_step(&recorded, true, Normalise::Trie, scores).unwrap();
-        let ok = compare(&recorded, &again, Choose::Best);
+        let ok = compare(&recorded, &again, Choose::Best, None);
         assert_eq!(ok.mismatch, None);
         assert_eq!(ok.max_logprob_diff, 0.0);
 
         let mut tampered = recorded.clone();
         tampered.candidates[1].llm_logprob += 0.01;
-        assert!(compare(&tampered, &again, Choose::Best).mismatch.is_some());
+        assert!(compare(&tampered, &again, Choose::Best, None)
+            .mismatch
+            .is_some());
         let wrong_choice = PlanStep {
             text: "pick up the blue block".into(),
             ..recorded
         };
-        assert!(compare(&wrong_choice, &again, Choose::Best)
+        assert!(compare(&wrong_choice, &again, Choose::Best, None)
             .mismatch
             .unwrap()
             .contains("recorded choice"));
+        // A user's answer pinned it: the recorded choice stands.
+        let pinned = Some("pick up the blue block");
+        assert!(compare(&wrong_choice, &again, Choose::Best, pinned)
+            .mismatch
+            .is_none());
     }
 }
