@@ -153,6 +153,32 @@ impl PlanBook {
         Some(s)
     }
 
+    /// The option (0-based; `None`: none of them) that answer `option` (counted from 1;
+    /// `None`: none of them) picks of plan `plan_id`'s question: an unknown plan, one
+    /// that is not asking, or an option its question lacks is refused, with the reason's
+    /// code (`unknown_plan`, `not_asking`, `bad_answer`) and words.
+    pub fn answer(
+        &self,
+        plan_id: &str,
+        option: Option<usize>,
+    ) -> Result<Option<usize>, (&'static str, String)> {
+        let status = self
+            .get(plan_id)
+            .ok_or_else(|| ("unknown_plan", format!("no plan `{plan_id}`")))?;
+        let PlanState::Asking { options, .. } = &status.state else {
+            let why = format!("plan {plan_id} is {}, not asking", status.state);
+            return Err(("not_asking", why));
+        };
+        match option {
+            None => Ok(None),
+            Some(k) if (1..=options.len()).contains(&k) => Ok(Some(k - 1)),
+            Some(k) => Err((
+                "bad_answer",
+                format!("option {k}: the question has 1–{}", options.len()),
+            )),
+        }
+    }
+
     /// Cancels a running or waiting plan; an ended or unknown one is an error in words.
     pub fn cancel(&mut self, plan_id: &str) -> Result<Cancelled, String> {
         if self.running.as_deref() == Some(plan_id) {
@@ -274,5 +300,26 @@ mod tests {
         );
         assert!(b.fail("px-1", "again").is_none());
         assert!(b.fail("nope", "x").is_none());
+    }
+
+    #[test]
+    fn an_answer_needs_a_plan_that_asks_and_one_of_its_options() {
+        let mut b = PlanBook::new("px");
+        let id = b
+            .accept("put the block in the bowl", Vec::new())
+            .unwrap()
+            .plan_id;
+        assert_eq!(b.answer("nope", Some(1)).unwrap_err().0, "unknown_plan");
+        assert_eq!(b.answer(&id, Some(1)).unwrap_err().0, "not_asking");
+        let mut s = b.get(&id).unwrap().clone();
+        s.state = PlanState::Asking {
+            question: "which do you mean: 1. a, 2. b?".into(),
+            options: vec!["a".into(), "b".into()],
+        };
+        b.remember(s);
+        assert_eq!(b.answer(&id, Some(2)), Ok(Some(1)));
+        assert_eq!(b.answer(&id, None), Ok(None));
+        assert_eq!(b.answer(&id, Some(3)).unwrap_err().0, "bad_answer");
+        assert_eq!(b.answer(&id, Some(0)).unwrap_err().0, "bad_answer");
     }
 }

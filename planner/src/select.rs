@@ -11,6 +11,7 @@
 //! No clock, no network, no randomness: the actor feeds it events and carries out its
 //! commands.
 
+use sayzen_schemas::vocab::Task;
 use sayzen_schemas::{Outcome, PlanState, PlanStep, ScoredCandidate};
 
 use crate::llm::CandidateLp;
@@ -151,10 +152,7 @@ pub fn rule_out_done(inputs: &mut [CandidateInput]) {
 pub fn rule_out_moved(inputs: &mut [CandidateInput], history: &[String]) {
     let placed = placed_by(history);
     for c in inputs.iter_mut() {
-        if c.text
-            .strip_prefix("pick up the ")
-            .is_some_and(|b| placed.iter().any(|p| p == b))
-        {
+        if matches!(Task::parse(&c.text), Some(Task::Pick(b)) if placed.contains(&b)) {
             c.affordance = 0.0;
         }
     }
@@ -162,14 +160,11 @@ pub fn rule_out_moved(inputs: &mut [CandidateInput], history: &[String]) {
 
 /// The blocks that `history`'s steps picked up and then put down.
 pub fn placed_by(history: &[String]) -> Vec<String> {
-    let (mut held, mut placed): (Option<&str>, Vec<String>) = (None, Vec::new());
-    for s in history {
-        if let Some(b) = s.strip_prefix("pick up the ") {
-            held = Some(b);
-        } else if s.starts_with("place ") {
-            if let Some(b) = held.take() {
-                placed.push(b.to_string());
-            }
+    let (mut held, mut placed): (Option<String>, Vec<String>) = (None, Vec::new());
+    for task in history.iter().filter_map(|s| Task::parse(s)) {
+        match task {
+            Task::Pick(b) => held = Some(b),
+            _ => placed.extend(held.take()),
         }
     }
     placed

@@ -5,8 +5,7 @@ use sayzen_planner::book::Cancelled;
 use sayzen_planner::plan_loop::check_instruction;
 use sayzen_schemas::vocab::PLANNER;
 use sayzen_schemas::{
-    encode, AnswerRequest, CancelRequest, Header, InstructReply, Instruction, Keys, PlanState,
-    PlanStatus,
+    encode, AnswerRequest, CancelRequest, Header, InstructReply, Instruction, Keys, PlanStatus,
 };
 use tokio::sync::Notify;
 use zenoh::query::Query;
@@ -125,22 +124,7 @@ pub(super) async fn on_answer(q: &Query, shelf: &SharedShelf, counters: &mut Cou
         .lock()
         .map_err(|_| ("internal", "the planner's book is poisoned".to_string()))
         .and_then(|s| {
-            let status = s
-                .book
-                .get(&req.plan_id)
-                .ok_or_else(|| ("unknown_plan", format!("no plan `{}`", req.plan_id)))?;
-            let PlanState::Asking { options, .. } = &status.state else {
-                let why = format!("plan {} is {}, not asking", req.plan_id, status.state);
-                return Err(("not_asking", why));
-            };
-            let choice = match req.option {
-                None => None,
-                Some(k) if (1..=options.len()).contains(&k) => Some(k - 1),
-                Some(k) => {
-                    let why = format!("option {k}: the question has 1–{}", options.len());
-                    return Err(("bad_answer", why));
-                }
-            };
+            let choice = s.book.answer(&req.plan_id, req.option)?;
             match &s.answer {
                 Some(tx) if tx.send(choice).is_ok() => Ok(()),
                 _ => Err(("not_asking", format!("plan {} is not running", req.plan_id))),
