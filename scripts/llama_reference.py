@@ -47,7 +47,9 @@ def main():
     ref = json.load(open(path))
     llm = Llama(model_path=model, n_ctx=2048, n_batch=512, logits_all=True, verbose=False)
     # 1. Token ids.
-    ids = llm.tokenize(ref["prompt"].encode(), add_bos=False, special=True)
+    # A BOS where the model wants one (Gemma 3; SmolLM2 adds none), as sayzen does.
+    add_bos = str(llm.metadata.get("tokenizer.ggml.add_bos_token", "false")).lower() == "true"
+    ids = llm.tokenize(ref["prompt"].encode(), add_bos=add_bos, special=True)
     same_prompt = ids == ref["prompt_tokens"]
     cand_ids = [llm.tokenize(c.encode(), add_bos=False, special=True) for c in ref["candidates"]]
     same_cands = sum(a == b for a, b in zip(cand_ids, ref["candidate_tokens"]))

@@ -10,4 +10,6 @@ cd "$(dirname "$0")/.."
 python3 -m pip install --quiet --disable-pip-version-check -r scripts/requirements-test.txt
 cargo build --locked --workspace --all-targets
 "${CARGO_TARGET_DIR:-target}/debug/sayzen" models fetch
+# Gemma 3 270M, the optional planner model (tests/tests/gemma.rs).
+"${CARGO_TARGET_DIR:-target}/debug/sayzen" models fetch gemma-3-270m
 cargo test --locked --workspace

@@ -41,7 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let instruction = "put the blue block in the green bowl";
     let history = vec!["pick up the blue block".to_string()];
     let prefix = step_prompt(instruction, &history);
-    let pre_toks = llm.tokenize(PREAMBLE)?;
+    let pre_toks = llm.tokenize_start(PREAMBLE)?;
     let prefix_toks = llm.tokenize(&prefix)?;
     println!(
         "{} candidates ({} tokens), preamble {} tokens, step prefix {} tokens",
@@ -151,7 +151,7 @@ fn scene_prompt(
     .map(|s| s.to_string())
     .collect();
     let scene_prefix = llm.tokenize(&Format::Scene.step_prompt(&scene, instruction, history))?;
-    let scene_base = llm.prime(&llm.tokenize(Format::Scene.preamble())?)?;
+    let scene_base = llm.prime(&llm.tokenize_start(Format::Scene.preamble())?)?;
     let (scene_secs, _) = score_batched(llm, &scene_base, &scene_prefix, toks, reps, true)?;
     let sc = p50(scene_secs);
     println!(
@@ -178,7 +178,12 @@ fn compare_kernels(
     let fast = Kernel::detect();
     let mut runs = Vec::new();
     for kernel in [Kernel::F32, fast] {
-        llm.set_kernel(kernel);
+        // The kernel that runs: f32 where the file's weights are of types the integer
+        // kernels do not read (Gemma 3's Q4_K_M), with why.
+        let kernel = llm.set_kernel(kernel);
+        if let Some(why) = llm.kernel_note() {
+            println!("({why})");
+        }
         let mut prefill = Vec::new();
         let mut base = None;
         for _ in 0..reps.min(3) {

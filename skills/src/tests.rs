@@ -1,6 +1,6 @@
 use std::path::PathBuf;
 
-use crate::models::{self, ModelError, ModelFile, ModelPackage};
+use crate::models::{self, ModelError, ModelFile, ModelPackage, Wheel};
 
 /// sha256 of "hello\n".
 const HELLO: &str = "5891b5b522d5df086d0ff0b110fbd9d21bb4fc7163af34d08286a2e846f6be03";
@@ -8,11 +8,14 @@ const HELLO: &str = "5891b5b522d5df086d0ff0b110fbd9d21bb4fc7163af34d08286a2e846f
 const TOY: ModelPackage = ModelPackage {
     name: "toy",
     role: "test",
-    requirement: "toy==0",
-    wheel: "toy.whl",
-    wheel_sha256: HELLO,
+    wheels: &[Wheel {
+        requirement: "toy==0",
+        file: "toy.whl",
+        sha256: HELLO,
+    }],
+    default: true,
     files: &[ModelFile {
-        member: "toy/hello.txt",
+        members: &["toy/hello.txt"],
         name: "hello.txt",
         sha256: HELLO,
     }],

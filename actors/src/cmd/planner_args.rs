@@ -17,19 +17,42 @@ use sayzen_schemas::ScoringInfo;
 use super::exit::usage;
 use crate::planner_actor::{PlannerConfig, SharedScorer};
 
-/// The shipped planner adapter's file name, in the models folder.
+/// The shipped planner adapter's file name, in the models folder (SmolLM2's).
 pub const PLANNER_ADAPTER: &str = "planner-smollm2-lora.safetensors";
+
+/// The file name of the adapter for the model whose file is `model` with sha256 `sha`,
+/// in the models folder: SmolLM2's and Gemma 3's by name, any other model's after its
+/// file's stem.
+pub fn adapter_file_name(sha: &str, model: &str) -> String {
+    use sayzen_skills::models::{GEMMA3, SMOLLM2};
+    if SMOLLM2.files.iter().any(|f| f.sha256 == sha) {
+        return PLANNER_ADAPTER.into();
+    }
+    if GEMMA3.files.iter().any(|f| f.sha256 == sha) {
+        return "planner-gemma3-lora.safetensors".into();
+    }
+    let stem: String = model
+        .trim_end_matches(".gguf")
+        .chars()
+        .map(|c| match c.is_ascii_alphanumeric() {
+            true => c.to_ascii_lowercase(),
+            false => '-',
+        })
+        .collect();
+    format!("planner-{stem}-lora.safetensors")
+}
 
 /// The planner's flags, shared by `run`, `eval` and `planner`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct PlannerArgs {
-    /// The language model, a llama GGUF (default: SmolLM2-135M-Instruct, fetched).
+    /// The language model, a llama or Gemma 3 GGUF (default: SmolLM2-135M-Instruct,
+    /// fetched; `gemma`: Gemma 3 270M, fetched).
     #[arg(long)]
     pub llm: Option<String>,
     /// The adapter merged into the language model (a file written by `sayzen train
     /// --planner`), or `none` for the base model with the few-shot prompt (default: the
-    /// shipped `models/planner-smollm2-lora.safetensors` when it was trained on this
-    /// model).
+    /// shipped one for the model, `models/planner-smollm2-lora.safetensors` or
+    /// `models/planner-gemma3-lora.safetensors`, when it was trained on this model).
     #[arg(long)]
     pub llm_adapter: Option<String>,
     /// How the language model's log-likelihoods become a distribution over candidates:
@@ -128,12 +151,17 @@ impl PlannerArgs {
 
     /// The language model file these flags name.
     pub fn model_path(&self) -> Result<std::path::PathBuf> {
-        Ok(match &self.llm {
-            Some(p) => std::path::PathBuf::from(p),
-            None => sayzen_skills::models::resolve(sayzen_skills::models::SMOLLM2.name)
+        use sayzen_skills::models::{resolve, GEMMA3, SMOLLM2};
+        let cached = |pkg: &sayzen_skills::models::ModelPackage| -> Result<std::path::PathBuf> {
+            Ok(resolve(pkg.name)
                 .map_err(|e| anyhow!("{e}"))?
-                .join("SmolLM2-135M-Instruct.Q4_1.gguf"),
-        })
+                .join(pkg.files[0].name))
+        };
+        match self.llm.as_deref() {
+            None | Some("smollm2") => cached(&SMOLLM2),
+            Some("gemma") => cached(&GEMMA3),
+            Some(p) => Ok(std::path::PathBuf::from(p)),
+        }
     }
 
     /// Loads the language model, runs the preamble, and returns it with the planner
@@ -192,7 +220,8 @@ impl PlannerArgs {
         }
         let adapter = match self.llm_adapter.as_deref() {
             Some(f) => std::path::PathBuf::from(f),
-            None => super::common::policy_dir(None).join(PLANNER_ADAPTER),
+            None => super::common::policy_dir(None)
+                .join(adapter_file_name(&scoring.model_sha256, &scoring.model)),
         };
         let file = adapter.with_extension("conformal.json");
         if !file.exists() {
@@ -221,7 +250,9 @@ impl PlannerArgs {
             Some("none") => return Ok(None),
             Some(p) => (std::path::PathBuf::from(p), true),
             None => {
-                let f = super::common::policy_dir(None).join(PLANNER_ADAPTER);
+                let name = self.model_path()?;
+                let name = name.file_name().unwrap_or_default().to_string_lossy();
+                let f = super::common::policy_dir(None).join(adapter_file_name(model_sha, &name));
                 if !f.exists() {
                     tracing::warn!(
                         "no planner adapter at {} (train one with `sayzen train --planner`): the base model plans with the few-shot prompt",

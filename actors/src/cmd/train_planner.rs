@@ -14,7 +14,7 @@ use sayzen_planner::tune::{self, Sequence, TuneConfig};
 use sayzen_skills::plot::{self, Series};
 
 use super::exit::usage;
-use super::planner_args::{PlannerArgs, PLANNER_ADAPTER};
+use super::planner_args::{adapter_file_name, PlannerArgs};
 use super::train::Progress;
 
 /// What `sayzen train --planner` was asked for.
@@ -67,7 +67,8 @@ fn draw(seed: u64, examples: usize, split: Split, exclude: &BTreeSet<String>) ->
     )
 }
 
-/// Trains, writes `planner-smollm2-lora.safetensors`, its report and loss plot.
+/// Trains, writes the adapter (`planner-smollm2-lora.safetensors` for SmolLM2,
+/// `planner-gemma3-lora.safetensors` for Gemma 3), its report and loss plot.
 pub fn run(t: PlannerTrain, json: bool) -> Result<u8> {
     if t.examples == 0 || t.tune.steps == 0 || t.tune.rank == 0 {
         return Err(usage("--examples, --steps and --rank must be at least 1"));
@@ -118,9 +119,10 @@ pub fn run(t: PlannerTrain, json: bool) -> Result<u8> {
     let after = (loss(&llm, &valid_s)?, loss(&llm, &held_s)?);
     std::fs::create_dir_all(t.out).map_err(|e| anyhow!("{}: {e}", t.out))?;
     let out = Path::new(t.out);
-    let file = out.join(PLANNER_ADAPTER);
+    let name = adapter_file_name(&sha, &llm.name);
+    let file = out.join(&name);
     adapter.save(&file).map_err(|e| anyhow!("{e}"))?;
-    let stem = PLANNER_ADAPTER.trim_end_matches(".safetensors");
+    let stem = name.trim_end_matches(".safetensors");
     write_plot(&out.join(format!("{stem}.loss.png")), &curve)?;
     let report = serde_json::json!({
         "base_model": llm.name,

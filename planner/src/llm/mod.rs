@@ -16,14 +16,15 @@ use candle_core::quantized::gguf_file;
 
 use crate::kernels::Kernel;
 use crate::model::{Cache, Weights};
-use tokenizers::Tokenizer;
 
 mod scorer;
+mod spm;
 mod tokenizer;
 mod trie;
 
 pub use scorer::StepScorer;
-pub use tokenizer::tokenizer_from_gguf;
+pub use spm::Spm;
+pub use tokenizer::{tokenizer_from_gguf, TextTokenizer};
 use trie::Trie;
 
 /// Why a model cannot be loaded or run.
@@ -115,7 +116,9 @@ impl Primed {
 /// A loaded language model with its tokenizer.
 pub struct Llm {
     weights: Weights,
-    tokenizer: Tokenizer,
+    tokenizer: TextTokenizer,
+    /// The token a sequence starts with, where the model wants one (Gemma 3's `<bos>`).
+    bos: Option<u32>,
     context: usize,
     /// Why the integer kernels do not run, where the CPU has them but the file's weights
     /// are of a type they do not read.
@@ -130,7 +133,8 @@ pub struct Llm {
 pub const MAX_BATCH_NODES: usize = 768;
 
 impl Llm {
-    /// Loads a llama-architecture GGUF; its tokenizer comes from its own metadata.
+    /// Loads a llama- or Gemma 3-architecture GGUF; its tokenizer comes from its own
+    /// metadata.
     pub fn load(path: &Path) -> Result<Llm, LlmError> {
         let p = path.display().to_string();
         let mut file = std::fs::File::open(path).map_err(|source| LlmError::Io {
@@ -149,31 +153,49 @@ impl Llm {
             .and_then(|v| v.to_string().ok())
             .cloned()
             .unwrap_or_default();
-        if arch != "llama" {
+        if arch != "llama" && arch != "gemma3" {
             return Err(format(format!(
-                "architecture `{arch}` is not supported (llama is)"
+                "architecture `{arch}` is not supported (llama and gemma3 are)"
             )));
         }
         let context = content
             .metadata
-            .get("llama.context_length")
+            .get(&format!("{arch}.context_length"))
             .and_then(|v| v.to_u32().ok())
             .unwrap_or(2048) as usize;
         let tokenizer = tokenizer_from_gguf(&content).map_err(&format)?;
+        let add_bos = content
+            .metadata
+            .get("tokenizer.ggml.add_bos_token")
+            .and_then(|v| v.to_bool().ok())
+            .unwrap_or(false);
+        let bos = match add_bos {
+            true => Some(
+                content
+                    .metadata
+                    .get("tokenizer.ggml.bos_token_id")
+                    .and_then(|v| v.to_u32().ok())
+                    .ok_or_else(|| format("adds a BOS token but names none".into()))?,
+            ),
+            false => None,
+        };
         let context = context.clamp(1, 8192);
         let mut weights = Weights::from_gguf(&content, &mut file, context)
             .map_err(|e| format(format!("weights: {e}")))?;
         let (_, kernel_note) = weights.set_kernel(Kernel::from_env());
-        if weights.vocab != tokenizer.get_vocab_size(true) {
+        if weights.vocab != tokenizer.vocab_size()
+            || bos.is_some_and(|b| b as usize >= weights.vocab)
+        {
             return Err(format(format!(
                 "{} embeddings for {} tokens",
                 weights.vocab,
-                tokenizer.get_vocab_size(true)
+                tokenizer.vocab_size()
             )));
         }
         Ok(Llm {
             weights,
             tokenizer,
+            bos,
             context,
             kernel_note,
             forwards: 0,
@@ -223,20 +245,22 @@ impl Llm {
         self.weights.kernel()
     }
 
-    /// The tokens of `text` (no BOS: the model adds none).
+    /// The tokens of `text`, with no BOS (a continuation).
     pub fn tokenize(&self, text: &str) -> Result<Tokens, LlmError> {
-        let enc = self
-            .tokenizer
-            .encode(text, false)
-            .map_err(|e| LlmError::Tokenize(e.to_string()))?;
-        Ok(enc.get_ids().to_vec())
+        self.tokenizer.encode(text).map_err(LlmError::Tokenize)
+    }
+
+    /// The tokens of `text` at the start of a sequence: after the model's BOS where it
+    /// wants one (Gemma 3; SmolLM2 adds none).
+    pub fn tokenize_start(&self, text: &str) -> Result<Tokens, LlmError> {
+        let mut tokens: Tokens = self.bos.into_iter().collect();
+        tokens.extend(self.tokenize(text)?);
+        Ok(tokens)
     }
 
     /// The text of `tokens`.
     pub fn detokenize(&self, tokens: &[u32]) -> Result<String, LlmError> {
-        self.tokenizer
-            .decode(tokens, false)
-            .map_err(|e| LlmError::Tokenize(e.to_string()))
+        self.tokenizer.decode(tokens).map_err(LlmError::Tokenize)
     }
 
     fn run(&mut self, cache: &Cache, tokens: &[u32]) -> Result<(Cache, Vec<f32>), LlmError> {
@@ -407,6 +431,27 @@ impl Llm {
             }
         }
         Ok(trie.walk(candidates, |n| &dists[n]))
+    }
+
+    /// The log-probability of each token of `tokens` after the ones before it, from an
+    /// empty cache in one causal forward (the first token's is 0): to compare the
+    /// forward with another implementation's.
+    pub fn token_logprobs(&mut self, tokens: &[u32]) -> Result<Vec<f32>, LlmError> {
+        if tokens.len() > self.context {
+            return Err(LlmError::TooLong {
+                tokens: tokens.len(),
+                context: self.context,
+            });
+        }
+        let parent: Vec<Option<usize>> = (0..tokens.len()).map(|i| i.checked_sub(1)).collect();
+        let wanted: Vec<usize> = (0..tokens.len().saturating_sub(1)).collect();
+        let dists = self
+            .weights
+            .tree(&self.weights.empty(), tokens, &parent, &wanted)?;
+        self.forwards += 1;
+        let mut out = vec![0.0];
+        out.extend(dists.iter().zip(&tokens[1..]).map(|(d, &t)| d[t as usize]));
+        Ok(out)
     }
 
     /// Scores `candidates` (texts) after `prefix` text on `base`.

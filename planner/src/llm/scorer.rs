@@ -31,7 +31,7 @@ impl StepScorer {
         format: Format,
         preamble: &str,
     ) -> Result<StepScorer, LlmError> {
-        let tokens = llm.tokenize(preamble)?;
+        let tokens = llm.tokenize_start(preamble)?;
         let base = llm.prime(&tokens)?;
         Ok(StepScorer {
             llm,

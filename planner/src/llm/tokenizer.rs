@@ -1,4 +1,6 @@
-//! The tokenizer of a GGUF model, built from its own `tokenizer.ggml.*` metadata.
+//! The tokenizer of a GGUF model, built from its own `tokenizer.ggml.*` metadata:
+//! byte-level BPE (`gpt2`: SmolLM2) or SentencePiece-style score merging (`llama`:
+//! Gemma 3, [`super::spm`]).
 
 use candle_core::quantized::gguf_file;
 use tokenizers::decoders::byte_level::ByteLevel as ByteLevelDecoder;
@@ -9,31 +11,116 @@ use tokenizers::pre_tokenizers::sequence::Sequence;
 use tokenizers::pre_tokenizers::PreTokenizerWrapper;
 use tokenizers::{AddedToken, Tokenizer};
 
-/// A byte-level BPE tokenizer from a GGUF's `tokenizer.ggml.*` metadata (`gpt2` model;
-/// the `smollm` pre-tokenizer: digits one by one, then GPT-2's split).
-pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, String> {
-    let md = |k: &str| {
-        content
-            .metadata
-            .get(k)
-            .ok_or_else(|| format!("no `{k}` in the metadata"))
-    };
-    let model = md("tokenizer.ggml.model")?
-        .to_string()
-        .map_err(|e| e.to_string())?;
-    if model != "gpt2" {
-        return Err(format!(
-            "tokenizer model `{model}` is not supported (byte-level BPE, `gpt2`, is)"
-        ));
+use super::spm::Spm;
+
+/// A GGUF model's tokenizer.
+#[derive(Clone, Debug)]
+pub enum TextTokenizer {
+    /// Byte-level BPE.
+    Bpe(Box<Tokenizer>),
+    /// SentencePiece-style score merging.
+    Spm(Spm),
+}
+
+impl TextTokenizer {
+    /// The tokens of `text` (no BOS).
+    pub fn encode(&self, text: &str) -> Result<Vec<u32>, String> {
+        match self {
+            TextTokenizer::Bpe(t) => Ok(t
+                .encode(text, false)
+                .map_err(|e| e.to_string())?
+                .get_ids()
+                .to_vec()),
+            TextTokenizer::Spm(t) => t.encode(text),
+        }
     }
-    let strings = |k: &str| -> Result<Vec<String>, String> {
-        md(k)?
+
+    /// The text of `tokens`.
+    pub fn decode(&self, tokens: &[u32]) -> Result<String, String> {
+        match self {
+            TextTokenizer::Bpe(t) => t.decode(tokens, false).map_err(|e| e.to_string()),
+            TextTokenizer::Spm(t) => t.decode(tokens),
+        }
+    }
+
+    /// How many tokens the vocabulary has.
+    pub fn vocab_size(&self) -> usize {
+        match self {
+            TextTokenizer::Bpe(t) => t.get_vocab_size(true),
+            TextTokenizer::Spm(t) => t.vocab_size(),
+        }
+    }
+}
+
+fn strings(content: &gguf_file::Content, k: &str) -> Result<Vec<String>, String> {
+    md(content, k)?
+        .to_vec()
+        .map_err(|e| e.to_string())?
+        .iter()
+        .map(|v| v.to_string().cloned().map_err(|e| e.to_string()))
+        .collect()
+}
+
+fn md<'a>(content: &'a gguf_file::Content, k: &str) -> Result<&'a gguf_file::Value, String> {
+    content
+        .metadata
+        .get(k)
+        .ok_or_else(|| format!("no `{k}` in the metadata"))
+}
+
+fn types(content: &gguf_file::Content) -> Result<Vec<i32>, String> {
+    match content.metadata.get("tokenizer.ggml.token_type") {
+        Some(v) => v
             .to_vec()
             .map_err(|e| e.to_string())?
             .iter()
-            .map(|v| v.to_string().cloned().map_err(|e| e.to_string()))
-            .collect()
-    };
+            .map(|t| t.to_i32().map_err(|e| e.to_string()))
+            .collect(),
+        None => Ok(Vec::new()),
+    }
+}
+
+/// The tokenizer a GGUF's `tokenizer.ggml.*` metadata describes: `gpt2` (byte-level
+/// BPE; the `smollm` pre-tokenizer: digits one by one, then GPT-2's split) or `llama`
+/// (score merging with byte fallback, no space prefix: Gemma 3's).
+pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<TextTokenizer, String> {
+    let model = md(content, "tokenizer.ggml.model")?
+        .to_string()
+        .map_err(|e| e.to_string())?;
+    match model.as_str() {
+        "gpt2" => Ok(TextTokenizer::Bpe(Box::new(bpe_from_gguf(content)?))),
+        "llama" => {
+            let prefix = content
+                .metadata
+                .get("tokenizer.ggml.add_space_prefix")
+                .and_then(|v| v.to_bool().ok())
+                .unwrap_or(true);
+            if prefix {
+                return Err(
+                    "a `llama` tokenizer that adds a space prefix is not supported (Gemma 3's adds none)"
+                        .into(),
+                );
+            }
+            let scores = md(content, "tokenizer.ggml.scores")?
+                .to_vec()
+                .map_err(|e| e.to_string())?
+                .iter()
+                .map(|v| v.to_f32().map_err(|e| e.to_string()))
+                .collect::<Result<Vec<f32>, String>>()?;
+            Ok(TextTokenizer::Spm(Spm::new(
+                strings(content, "tokenizer.ggml.tokens")?,
+                scores,
+                types(content)?,
+            )?))
+        }
+        _ => Err(format!(
+            "tokenizer model `{model}` is not supported (byte-level BPE `gpt2` and SentencePiece `llama` are)"
+        )),
+    }
+}
+
+fn bpe_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, String> {
+    let strings = |k: &str| strings(content, k);
     let tokens = strings("tokenizer.ggml.tokens")?;
     let merges: Vec<(String, String)> = strings("tokenizer.ggml.merges")?
         .into_iter()
@@ -42,15 +129,7 @@ pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, St
             None => Err(format!("merge `{m}` is not two symbols")),
         })
         .collect::<Result<_, _>>()?;
-    let types: Vec<i32> = match content.metadata.get("tokenizer.ggml.token_type") {
-        Some(v) => v
-            .to_vec()
-            .map_err(|e| e.to_string())?
-            .iter()
-            .map(|t| t.to_i32().map_err(|e| e.to_string()))
-            .collect::<Result<_, _>>()?,
-        None => Vec::new(),
-    };
+    let types = types(content)?;
     let vocab: ahash::AHashMap<String, u32> = tokens
         .iter()
         .enumerate()

@@ -46,13 +46,52 @@ impl Weights {
         let m = tokens.len();
         let ids = Tensor::new(tokens, &dev)?;
         let pos = Tensor::new(positions, &dev)?;
-        let x = self.embed.index_select(&ids, 0)?;
+        let mut x = self.embed.index_select(&ids, 0)?;
         let rep = self.n_head / self.n_kv;
         let (cos, sin) = (
             self.cos.index_select(&pos, 0)?,
             self.sin.index_select(&pos, 0)?,
         );
         let int = self.kernel.is_int8();
+        let mut local = None;
+        if let Some(g) = &self.gemma {
+            x = (x * g.embed_scale)?;
+            let tables = (
+                g.cos_local.index_select(&pos, 0)?,
+                g.sin_local.index_select(&pos, 0)?,
+            );
+            // The local layers' mask: the forward's, with keys `window` or more
+            // positions behind the query masked too (cache row j is at position j).
+            let t = cache.len + m;
+            let far = |q: u32, k: usize| q as usize >= k + g.window;
+            let window_mask = match positions.iter().any(|&p| p as usize >= g.window) {
+                false => mask.clone(),
+                true => {
+                    let mut w = mask.flatten_all()?.to_vec1::<f32>()?;
+                    for (i, &q) in positions.iter().enumerate() {
+                        for j in 0..t {
+                            let k = match j < cache.len {
+                                true => j,
+                                false => positions[j - cache.len] as usize,
+                            };
+                            if far(q, k) {
+                                w[i * t + j] = f32::NEG_INFINITY;
+                            }
+                        }
+                    }
+                    Tensor::from_vec(w, (m, t), &dev)?
+                }
+            };
+            let window_mask = match rep {
+                1 => window_mask,
+                _ => Tensor::cat(&vec![&window_mask; rep], 0)?,
+            };
+            local = Some(Local {
+                cos: tables.0,
+                sin: tables.1,
+                mask: window_mask,
+            });
+        }
         let at = At {
             cache,
             // Grouped-query attention without copying keys and values per query head:
@@ -77,6 +116,7 @@ impl Weights {
             },
             cos,
             sin,
+            local,
             m,
         };
         let (mut ks, mut vs) = (Vec::new(), Vec::new());
@@ -111,14 +151,24 @@ impl Weights {
     ) -> candle_core::Result<Tensor> {
         let (m, hd, rep) = (at.m, self.head_dim, self.n_head / self.n_kv);
         let (nq, nkv) = (self.n_head * hd, self.n_kv * hd);
-        let q = qkv
-            .narrow(1, 0, nq)?
-            .reshape((1, m, self.n_head, hd))?
-            .transpose(1, 2)?;
-        let k = qkv
-            .narrow(1, nq, nkv)?
-            .reshape((1, m, self.n_kv, hd))?
-            .transpose(1, 2)?;
+        let mut q = qkv.narrow(1, 0, nq)?;
+        let mut k = qkv.narrow(1, nq, nkv)?;
+        let gemma = self.layers[i].gemma.as_ref();
+        if let Some(g) = gemma {
+            // Each head's own RMS norm (the query's times 1/√head_dim).
+            let per_head = |x: &Tensor, w: &Tensor, heads: usize| {
+                candle_nn::ops::rms_norm(&x.contiguous()?.reshape((m * heads, hd))?, w, self.eps)?
+                    .reshape((m, heads * hd))
+            };
+            q = per_head(&q, &g.q_norm, self.n_head)?;
+            k = per_head(&k, &g.k_norm, self.n_kv)?;
+        }
+        let q = q.reshape((1, m, self.n_head, hd))?.transpose(1, 2)?;
+        let k = k.reshape((1, m, self.n_kv, hd))?.transpose(1, 2)?;
+        let (cos, sin, mask) = match (gemma, &at.local) {
+            (Some(g), Some(l)) if g.local => (&l.cos, &l.sin, Some(&l.mask)),
+            _ => (&at.cos, &at.sin, at.mask.as_ref()),
+        };
         let v = qkv
             .narrow(1, nq + nkv, nkv)?
             .reshape((1, m, self.n_kv, hd))?
@@ -127,19 +177,16 @@ impl Weights {
         // (1, n_head, m, hd) contiguous: heads h = g·rep + r, so this is
         // (1, n_kv, rep·m, hd) with no copy.
         let q = self
-            .rope(&q, &at.cos, &at.sin)?
+            .rope(&q, cos, sin)?
             .reshape((1, self.n_kv, rep * m, hd))?;
-        let k = self.rope(&k, &at.cos, &at.sin)?;
+        let k = self.rope(&k, cos, sin)?;
         let (k_all, v_all) = match (at.cache.k.get(i), at.cache.v.get(i)) {
             (Some(kc), Some(vc)) => (Tensor::cat(&[kc, &k], 2)?, Tensor::cat(&[vc, &v], 2)?),
             _ => (k.clone(), v.clone()),
         };
         ks.push(k);
         vs.push(v);
-        let mask = at
-            .mask
-            .as_ref()
-            .ok_or_else(|| candle_core::Error::Msg("no stacked mask".into()))?;
+        let mask = mask.ok_or_else(|| candle_core::Error::Msg("no stacked mask".into()))?;
         let att = q.matmul(&k_all.t()?)?.broadcast_add(mask)?;
         let att = candle_nn::ops::softmax_last_dim(&att)?;
         att.matmul(&v_all)?
@@ -232,14 +279,27 @@ impl Weights {
         at: &At,
         kv: (&mut Vec<Tensor>, &mut Vec<Tensor>),
     ) -> candle_core::Result<Tensor> {
-        let h = candle_nn::ops::rms_norm(x, &l.attn_norm, self.eps)?;
+        let rms = |x: &Tensor, w: &Tensor| candle_nn::ops::rms_norm(x, w, self.eps);
+        let h = rms(x, &l.attn_norm)?;
         let y = self.attention(&h.matmul(&l.wqkv)?, i, at, kv)?;
-        let x = (x + y.matmul(&l.wo)?)?;
-        let h = candle_nn::ops::rms_norm(&x, &l.ffn_norm, self.eps)?;
+        let mut y = y.matmul(&l.wo)?;
+        if let Some(g) = &l.gemma {
+            y = rms(&y, &g.post_attn)?;
+        }
+        let x = (x + y)?;
+        let h = rms(&x, &l.ffn_norm)?;
         let gu = h.matmul(&l.gate_up)?;
-        let g = candle_nn::ops::silu(&gu.narrow(1, 0, l.ffn)?)?;
+        let gate = gu.narrow(1, 0, l.ffn)?;
+        let g = match l.gemma {
+            Some(_) => gate.gelu()?,
+            None => candle_nn::ops::silu(&gate)?,
+        };
         let u = gu.narrow(1, l.ffn, l.ffn)?;
-        x + (g * u)?.matmul(&l.down)?
+        let mut f = (g * u)?.matmul(&l.down)?;
+        if let Some(g) = &l.gemma {
+            f = rms(&f, &g.post_ffn)?;
+        }
+        x + f
     }
 
     /// Layer `i` on plain vectors with the integer kernels' products `q` (and an
@@ -319,11 +379,20 @@ pub(super) struct At<'a> {
     cache: &'a Cache,
     cos: Tensor,
     sin: Tensor,
+    /// Gemma's local layers' rotary tables and sliding-window mask (stacked).
+    local: Option<Local>,
     /// The mask stacked once per query head of a key/value head (the f32 path).
     mask: Option<Tensor>,
     /// The integer path's plain vectors.
     plain: Option<Plain>,
     m: usize,
+}
+
+/// Gemma 3's local layers' share of [`At`].
+struct Local {
+    cos: Tensor,
+    sin: Tensor,
+    mask: Tensor,
 }
 
 /// The integer path's share of [`At`], made once per forward.

@@ -1,4 +1,4 @@
-//! A llama-architecture transformer for scoring: its products run on the GGUF's own
+//! A llama- or Gemma 3-architecture transformer for scoring: its products run on the GGUF's own
 //! quantised blocks with the integer kernels where the CPU has them ([`crate::kernels`]),
 //! else on the weights dequantised once to f32 (SmolLM2-135M: 540 MB) through candle's
 //! f32 matrix products; two forwards:
@@ -47,7 +47,37 @@ pub(crate) struct Layer {
     /// kernels, which run the GGUF's weights as they are and add `x · A · (scale · B)`
     /// (the f32 products are updated in place).
     pub(crate) lora: [Option<(Tensor, Tensor)>; 4],
+    /// Gemma 3's parts of the block.
+    pub(crate) gemma: Option<GemmaLayer>,
 }
+
+/// What a Gemma 3 block has beyond a llama one.
+#[derive(Clone, Debug)]
+pub(crate) struct GemmaLayer {
+    /// RMS norms of each query head (times the attention's 1/√head_dim) and key head,
+    /// before the rotary embedding.
+    pub(crate) q_norm: Tensor,
+    pub(crate) k_norm: Tensor,
+    /// RMS norms of the attention's and the feed-forward's outputs, before the residual.
+    pub(crate) post_attn: Tensor,
+    pub(crate) post_ffn: Tensor,
+    /// A sliding-window layer (five in six), with the local rotary tables; else global.
+    pub(crate) local: bool,
+}
+
+/// What a Gemma 3 model has beyond a llama one: the embeddings scaled by √d, local
+/// layers that see only the last `window` positions with their own rotary base
+/// (10 000; the global layers' is the GGUF's), GELU (tanh) in the feed-forward.
+#[derive(Clone, Debug)]
+pub(crate) struct Gemma {
+    pub(crate) embed_scale: f64,
+    pub(crate) window: usize,
+    pub(crate) cos_local: Tensor,
+    pub(crate) sin_local: Tensor,
+}
+
+/// Gemma 3 layer `i` is global every sixth (llama.cpp's pattern for gemma3).
+const GEMMA_GLOBAL_EVERY: usize = 6;
 
 /// A GGUF matrix as stored, `n` rows of `k` (the outputs and inputs), its values
 /// times `factor`.
@@ -102,6 +132,8 @@ pub struct Weights {
     pub(crate) neox: bool,
     pub(crate) cos: Tensor,
     pub(crate) sin: Tensor,
+    /// Gemma 3's parts (none: llama).
+    pub(crate) gemma: Option<Gemma>,
     /// Positions the rotary tables cover.
     pub max_positions: usize,
     /// Vocabulary size.
@@ -135,6 +167,22 @@ struct Shape {
     n_head: usize,
     n_kv: usize,
     head_dim: usize,
+    gemma: bool,
+}
+
+/// Rotary tables `(positions, head_dim / 2)` for `base`.
+fn rotary(base: f32, head_dim: usize, positions: usize) -> candle_core::Result<(Tensor, Tensor)> {
+    let dev = Device::Cpu;
+    let theta: Vec<f32> = (0..head_dim)
+        .step_by(2)
+        .map(|i| 1.0 / base.powf(i as f32 / head_dim as f32))
+        .collect();
+    let theta = Tensor::new(theta.as_slice(), &dev)?.reshape((1, head_dim / 2))?;
+    let pos = Tensor::arange(0u32, positions as u32, &dev)?
+        .to_dtype(DType::F32)?
+        .reshape((positions, 1))?;
+    let angles = pos.broadcast_mul(&theta)?;
+    Ok((angles.cos()?, angles.sin()?))
 }
 
 /// Matrices multiplied are stored (in, out): GGUF's (out, in) transposed.
@@ -151,8 +199,9 @@ fn read_layer(
     let p = |name: &str| format!("blk.{i}.{name}.weight");
     // The attention's 1/√head_dim folded into the query weights (the rotary embedding is
     // linear, so scaling before it is scaling after; for SmolLM2's 64 it is 1/8, exact in
-    // floating point).
-    let scale = 1.0 / (s.head_dim as f64).sqrt();
+    // floating point); Gemma's into its query norm, which follows the product.
+    let head_scale = 1.0 / (s.head_dim as f64).sqrt();
+    let scale = if s.gemma { 1.0 } else { head_scale };
     let ((wq, mut rq), (wk, rk), (wv, rv)) = (
         read(&p("attn_q"))?,
         read(&p("attn_k"))?,
@@ -170,6 +219,21 @@ fn read_layer(
         candle_core::bail!("layer {i}: projection shapes do not fit the metadata");
     }
     let ((wo, ro), (down, rd)) = (read(&p("attn_output"))?, read(&p("ffn_down"))?);
+    let gemma = match s.gemma {
+        true => Some(GemmaLayer {
+            q_norm: (read(&p("attn_q_norm"))?.0 * head_scale)?,
+            k_norm: read(&p("attn_k_norm"))?.0,
+            post_attn: read(&p("post_attention_norm"))?.0,
+            post_ffn: read(&p("post_ffw_norm"))?.0,
+            local: i % GEMMA_GLOBAL_EVERY != GEMMA_GLOBAL_EVERY - 1,
+        }),
+        false => None,
+    };
+    if let Some(g) = &gemma {
+        if g.q_norm.dims() != [s.head_dim] || g.k_norm.dims() != [s.head_dim] {
+            candle_core::bail!("layer {i}: query and key norms do not fit the head size");
+        }
+    }
     Ok(Layer {
         attn_norm: read(&p("attn_norm"))?.0,
         wqkv,
@@ -181,30 +245,50 @@ fn read_layer(
         raw: [vec![rq, rk, rv], vec![ro], vec![rg, ru], vec![rd]],
         q: None,
         lora: Default::default(),
+        gemma,
     })
 }
 
 impl Weights {
-    /// Reads and dequantises a llama GGUF's weights.
+    /// Reads and dequantises a llama or Gemma 3 GGUF's weights.
     pub fn from_gguf<R: std::io::Read + std::io::Seek>(
         content: &gguf_file::Content,
         reader: &mut R,
         max_positions: usize,
     ) -> candle_core::Result<Weights> {
         let dev = Device::Cpu;
-        let n_head = md(content, "llama.attention.head_count")?.to_u32()? as usize;
-        let n_kv = md(content, "llama.attention.head_count_kv")?.to_u32()? as usize;
-        let n_layer = md(content, "llama.block_count")?.to_u32()? as usize;
-        let d = md(content, "llama.embedding_length")?.to_u32()? as usize;
-        let rope_dim = md(content, "llama.rope.dimension_count")?.to_u32()? as usize;
-        let eps = md(content, "llama.attention.layer_norm_rms_epsilon")?.to_f32()?;
-        let base = md(content, "llama.rope.freq_base")
+        let arch = md(content, "general.architecture")
+            .and_then(|v| v.to_string().cloned())
+            .unwrap_or_else(|_| "llama".into());
+        let gemma = match arch.as_str() {
+            "llama" => false,
+            "gemma3" => true,
+            a => candle_core::bail!("architecture `{a}` is not supported (llama and gemma3 are)"),
+        };
+        let key = |k: &str| format!("{arch}.{k}");
+        let n_head = md(content, &key("attention.head_count"))?.to_u32()? as usize;
+        let n_kv = md(content, &key("attention.head_count_kv"))?.to_u32()? as usize;
+        let n_layer = md(content, &key("block_count"))?.to_u32()? as usize;
+        let d = md(content, &key("embedding_length"))?.to_u32()? as usize;
+        let eps = md(content, &key("attention.layer_norm_rms_epsilon"))?.to_f32()?;
+        let base = md(content, &key("rope.freq_base"))
             .and_then(|v| v.to_f32())
             .unwrap_or(10_000.0);
         if n_head == 0 || n_kv == 0 || !n_head.is_multiple_of(n_kv) || !d.is_multiple_of(n_head) {
             candle_core::bail!("unusable head counts: {n_head} heads, {n_kv} key/value heads");
         }
-        let head_dim = d / n_head;
+        // Gemma's heads are wider than d / n_head (270M: 4 of 256 in 640).
+        let head_dim = match md(content, &key("attention.key_length")) {
+            Ok(v) => v.to_u32()? as usize,
+            Err(_) => d / n_head,
+        };
+        let rope_dim = match md(content, &key("rope.dimension_count")) {
+            Ok(v) => v.to_u32()? as usize,
+            Err(_) => head_dim,
+        };
+        if head_dim == 0 || !head_dim.is_multiple_of(2) {
+            candle_core::bail!("unusable head size {head_dim}");
+        }
         if rope_dim != head_dim {
             candle_core::bail!(
                 "partial rotary embeddings ({rope_dim} of {head_dim}) are not supported"
@@ -242,20 +326,26 @@ impl Weights {
             n_head,
             n_kv,
             head_dim,
+            gemma,
         };
         let layers = (0..n_layer)
             .map(|i| read_layer(&mut read, i, &shape))
             .collect::<candle_core::Result<Vec<Layer>>>()?;
         let vocab = embed.dim(0)?;
-        let theta: Vec<f32> = (0..head_dim)
-            .step_by(2)
-            .map(|i| 1.0 / base.powf(i as f32 / head_dim as f32))
-            .collect();
-        let theta = Tensor::new(theta.as_slice(), &dev)?.reshape((1, head_dim / 2))?;
-        let pos = Tensor::arange(0u32, max_positions as u32, &dev)?
-            .to_dtype(DType::F32)?
-            .reshape((max_positions, 1))?;
-        let angles = pos.broadcast_mul(&theta)?;
+        let (cos, sin) = rotary(base, head_dim, max_positions)?;
+        let gemma = match gemma {
+            true => {
+                let window = md(content, &key("attention.sliding_window"))?.to_u32()? as usize;
+                let (cos_local, sin_local) = rotary(10_000.0, head_dim, max_positions)?;
+                Some(Gemma {
+                    embed_scale: (d as f64).sqrt(),
+                    window: window.max(1),
+                    cos_local,
+                    sin_local,
+                })
+            }
+            false => None,
+        };
         Ok(Weights {
             embed,
             output,
@@ -265,10 +355,12 @@ impl Weights {
             n_kv,
             head_dim,
             eps: eps as f32,
-            // llama GGUFs store Q and K permuted for interleaved pairs.
-            neox: false,
-            cos: angles.cos()?,
-            sin: angles.sin()?,
+            // llama GGUFs store Q and K permuted for interleaved pairs; Gemma's rotate
+            // the halves.
+            neox: gemma.is_some(),
+            cos,
+            sin,
+            gemma,
             max_positions,
             vocab,
             kernel: Kernel::F32,
@@ -288,6 +380,10 @@ impl Weights {
         }
         if !kernel.is_int8() {
             return (Kernel::F32, None);
+        }
+        if self.gemma.is_some() {
+            let why = "Gemma 3 runs the f32 products (the integer layer is llama's)";
+            return (Kernel::F32, Some(why.into()));
         }
         let built = (|| -> Result<_, String> {
             let layers: Vec<[QMatrix; 4]> = (self.layers.iter())

@@ -93,6 +93,19 @@ fn rope(x: &Tensor, cos: &Tensor, sin: &Tensor) -> candle_core::Result<Tensor> {
     Tensor::cat(&[r0, r1], 4)?.reshape((b, h, m, hd))
 }
 
+/// The rotary embedding that turns halves (pairs `i`, `i + hd/2`), as candle's `rope`:
+/// Gemma's.
+fn rope_neox(x: &Tensor, cos: &Tensor, sin: &Tensor) -> candle_core::Result<Tensor> {
+    let (_, _, m, hd) = x.dims4()?;
+    let x0 = x.narrow(3, 0, hd / 2)?;
+    let x1 = x.narrow(3, hd / 2, hd / 2)?;
+    let c = cos.reshape((1, 1, m, hd / 2))?;
+    let s = sin.reshape((1, 1, m, hd / 2))?;
+    let r0 = (x0.broadcast_mul(&c)? - x1.broadcast_mul(&s)?)?;
+    let r1 = (x0.broadcast_mul(&s)? + x1.broadcast_mul(&c)?)?;
+    Tensor::cat(&[r0, r1], 3)
+}
+
 /// `x · W`, plus `scale · (x · A) · B` when there is an adapter.
 fn lin(x: &Tensor, w: &Tensor, lora: Option<&Lora>, scale: f64) -> candle_core::Result<Tensor> {
     let y = frozen(x, w)?;
@@ -124,19 +137,40 @@ pub(crate) fn hidden(w: &Weights, ad: Adapted, batch: &Packed) -> candle_core::R
     let sin = w.sin.index_select(&pos, 0)?;
     let rep = w.n_head / w.n_kv;
     let (hd, nq, nkv) = (w.head_dim, w.n_head * w.head_dim, w.n_kv * w.head_dim);
-    let mask = Tensor::from_vec(batch.mask.clone(), (m, m), &dev)?;
-    let mask = Tensor::cat(&vec![&mask; rep], 0)?;
+    let stack = |mask: Vec<f32>| Tensor::cat(&vec![&Tensor::from_vec(mask, (m, m), &dev)?; rep], 0);
+    let mask = stack(batch.mask.clone())?;
+    // Gemma: the embeddings times √d; the local layers' rotary tables and window.
+    let mut local = None;
+    if let Some(g) = &w.gemma {
+        x = (x * g.embed_scale)?;
+        let mut windowed = batch.mask.clone();
+        for (i, &q) in batch.positions.iter().enumerate() {
+            for (j, &k) in batch.positions.iter().enumerate() {
+                if q as usize >= k as usize + g.window {
+                    windowed[i * m + j] = f32::NEG_INFINITY;
+                }
+            }
+        }
+        local = Some((
+            g.cos_local.index_select(&pos, 0)?,
+            g.sin_local.index_select(&pos, 0)?,
+            stack(windowed)?,
+        ));
+    }
     for (i, l) in w.layers.iter().enumerate() {
         let a = i.checked_sub(ad.first).and_then(|j| ad.layers.get(j));
         let h = rms(&x, &l.attn_norm, w.eps)?;
         let qkv = lin(&h, &l.wqkv, a.map(|a| &a[0]), scale)?;
-        let q = qkv
-            .narrow(1, 0, nq)?
+        let (mut q, mut k) = (qkv.narrow(1, 0, nq)?, qkv.narrow(1, nq, nkv)?);
+        if let Some(g) = &l.gemma {
+            q = rms(&q.reshape((m * w.n_head, hd))?, &g.q_norm, w.eps)?.reshape((m, nq))?;
+            k = rms(&k.reshape((m * w.n_kv, hd))?, &g.k_norm, w.eps)?.reshape((m, nkv))?;
+        }
+        let q = q
             .reshape((1, m, w.n_head, hd))?
             .transpose(1, 2)?
             .contiguous()?;
-        let k = qkv
-            .narrow(1, nq, nkv)?
+        let k = k
             .reshape((1, m, w.n_kv, hd))?
             .transpose(1, 2)?
             .contiguous()?;
@@ -145,21 +179,38 @@ pub(crate) fn hidden(w: &Weights, ad: Adapted, batch: &Packed) -> candle_core::R
             .reshape((1, m, w.n_kv, hd))?
             .transpose(1, 2)?
             .contiguous()?;
-        let q = rope(&q, &cos, &sin)?.reshape((1, w.n_kv, rep * m, hd))?;
-        let k = rope(&k, &cos, &sin)?;
-        let att = q.matmul(&k.t()?)?.broadcast_add(&mask)?;
+        let (cos, sin, mask) = match (&l.gemma, &local) {
+            (Some(g), Some((c, s, lm))) if g.local => (c, s, lm),
+            _ => (&cos, &sin, &mask),
+        };
+        let turn = if w.neox { rope_neox } else { rope };
+        let q = turn(&q, cos, sin)?.reshape((1, w.n_kv, rep * m, hd))?;
+        let k = turn(&k, cos, sin)?;
+        let att = q.matmul(&k.t()?)?.broadcast_add(mask)?;
         let att = candle_nn::ops::softmax(&att, D::Minus1)?;
         let y = att
             .matmul(&v)?
             .reshape((1, w.n_head, m, hd))?
             .transpose(1, 2)?
             .reshape((m, nq))?;
-        x = (x + lin(&y, &l.wo, a.map(|a| &a[1]), scale)?)?;
+        let mut y = lin(&y, &l.wo, a.map(|a| &a[1]), scale)?;
+        if let Some(g) = &l.gemma {
+            y = rms(&y, &g.post_attn, w.eps)?;
+        }
+        x = (x + y)?;
         let h = rms(&x, &l.ffn_norm, w.eps)?;
         let gu = lin(&h, &l.gate_up, a.map(|a| &a[2]), scale)?;
-        let g = gu.narrow(1, 0, l.ffn)?.silu()?;
+        let gate = gu.narrow(1, 0, l.ffn)?;
+        let g = match l.gemma {
+            Some(_) => gate.gelu()?,
+            None => gate.silu()?,
+        };
         let u = gu.narrow(1, l.ffn, l.ffn)?;
-        x = (x + lin(&(g * u)?, &l.down, a.map(|a| &a[3]), scale)?)?;
+        let mut f = lin(&(g * u)?, &l.down, a.map(|a| &a[3]), scale)?;
+        if let Some(g) = &l.gemma {
+            f = rms(&f, &g.post_ffn, w.eps)?;
+        }
+        x = (x + f)?;
     }
     rms(&x, &w.norm, w.eps)
 }

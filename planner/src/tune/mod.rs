@@ -235,7 +235,7 @@ pub fn train(
         first,
         scale,
     };
-    let head = llm.tokenize(format.preamble())?;
+    let head = llm.tokenize_start(format.preamble())?;
     let vars: Vec<Var> = adapters
         .iter()
         .flat_map(|l| l.iter().flat_map(|x| [x.a.clone(), x.b.clone()]))
@@ -302,7 +302,7 @@ pub fn mean_loss(
     batch_tokens: usize,
 ) -> Result<f64, LlmError> {
     let w = llm.weights();
-    let head = llm.tokenize(format.preamble())?;
+    let head = llm.tokenize_start(format.preamble())?;
     let base = forward::Adapted {
         layers: &[],
         first: 0,
