@@ -279,6 +279,14 @@ fn rescore_plans(
     if started.is_empty() {
         return Ok(Vec::new());
     }
+    // Without --llm, the known model the recording names (SmolLM2 or Gemma 3).
+    let mut planner = planner.clone();
+    if planner.llm.is_none() {
+        let gemma = &sayzen_skills::models::GEMMA3.files[0].sha256;
+        if started.values().any(|(_, s)| s.model_sha256 == *gemma) {
+            planner.llm = Some("gemma".into());
+        }
+    }
     let path = planner.model_path()?;
     let sha = sayzen_skills::models::sha256_file(&path).map_err(|e| anyhow!("{e}"))?;
     for (plan, (_, s)) in &started {
@@ -291,7 +299,6 @@ fn rescore_plans(
             )));
         }
     }
-    let mut planner = planner.clone();
     planner.kernel = Some(rescore::recorded_kernel(&started).map_err(usage)?);
     let (scorer, cfg) = planner.load()?;
     for (plan, (_, s)) in &started {
