@@ -163,20 +163,17 @@ impl Spm {
     /// SentencePiece merging of a text with no special tokens in it.
     fn encode_raw(&self, raw: &str, out: &mut Vec<u32>) -> Result<(), String> {
         let text = raw.replace(' ', "\u{2581}");
+        let n = text.chars().count();
         let mut pieces: Vec<Piece> = text
             .char_indices()
-            .map(|(at, c)| Piece {
+            .enumerate()
+            .map(|(i, (at, c))| Piece {
                 at,
                 len: c.len_utf8(),
-                prev: None,
-                next: None,
+                prev: i.checked_sub(1),
+                next: (i + 1 < n).then_some(i + 1),
             })
             .collect();
-        let n = pieces.len();
-        for i in 0..n {
-            pieces[i].prev = i.checked_sub(1);
-            pieces[i].next = (i + 1 < n).then_some(i + 1);
-        }
         let mut queue = BinaryHeap::new();
         let bigram = |pieces: &[Piece], l: Option<usize>, r: Option<usize>| {
             let (l, r) = (l?, r?);

@@ -19,7 +19,7 @@ pub enum TextTokenizer {
     /// Byte-level BPE.
     Bpe(Box<Tokenizer>),
     /// SentencePiece-style score merging.
-    Spm(Spm),
+    Spm(Box<Spm>),
 }
 
 impl TextTokenizer {
@@ -107,11 +107,11 @@ pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<TextTokenizer
                 .iter()
                 .map(|v| v.to_f32().map_err(|e| e.to_string()))
                 .collect::<Result<Vec<f32>, String>>()?;
-            Ok(TextTokenizer::Spm(Spm::new(
+            Ok(TextTokenizer::Spm(Box::new(Spm::new(
                 strings(content, "tokenizer.ggml.tokens")?,
                 scores,
                 types(content)?,
-            )?))
+            )?)))
         }
         _ => Err(format!(
             "tokenizer model `{model}` is not supported (byte-level BPE `gpt2` and SentencePiece `llama` are)"
