@@ -523,11 +523,17 @@ fn list(json: bool) -> Result<u8> {
         return Ok(EXIT_OK);
     }
     println!("model cache: {}", m::cache_dir().display());
-    for r in &rows {
+    for (r, p) in rows.iter().zip(m::PACKAGES) {
+        // A model in chunk wheels: the first, and how many more.
+        let package = match p.wheels {
+            [one] => one.requirement.to_string(),
+            [first, rest @ ..] => format!("{} (+{} chunks)", first.requirement, rest.len()),
+            [] => String::new(),
+        };
         println!(
             "  {:<24} {:<28} {}",
             r["name"].as_str().unwrap_or(""),
-            r["package"].as_str().unwrap_or(""),
+            package,
             r["state"].as_str().unwrap_or("")
         );
     }
