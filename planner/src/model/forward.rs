@@ -60,26 +60,13 @@ impl Weights {
                 g.cos_local.index_select(&pos, 0)?,
                 g.sin_local.index_select(&pos, 0)?,
             );
-            // The local layers' mask: the forward's, with keys `window` or more
-            // positions behind the query masked too (cache row j is at position j).
-            let t = cache.len + m;
-            let far = |q: u32, k: usize| q as usize >= k + g.window;
+            // The local layers' mask: the forward's, with keys out of the window masked.
             let window_mask = match positions.iter().any(|&p| p as usize >= g.window) {
                 false => mask.clone(),
                 true => {
                     let mut w = mask.flatten_all()?.to_vec1::<f32>()?;
-                    for (i, &q) in positions.iter().enumerate() {
-                        for j in 0..t {
-                            let k = match j < cache.len {
-                                true => j,
-                                false => positions[j - cache.len] as usize,
-                            };
-                            if far(q, k) {
-                                w[i * t + j] = f32::NEG_INFINITY;
-                            }
-                        }
-                    }
-                    Tensor::from_vec(w, (m, t), &dev)?
+                    g.windowed(&mut w, cache.len, positions);
+                    Tensor::from_vec(w, (m, cache.len + m), &dev)?
                 }
             };
             let window_mask = match rep {

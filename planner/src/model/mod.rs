@@ -76,6 +76,26 @@ pub(crate) struct Gemma {
     pub(crate) sin_local: Tensor,
 }
 
+impl Gemma {
+    /// `mask` `(m, cache_len + m)` (row-major) with every key `window` or more positions
+    /// behind its query masked too: cache row `j` is at position `j`, new token `j` at
+    /// `positions[j]`.
+    pub(crate) fn windowed(&self, mask: &mut [f32], cache_len: usize, positions: &[u32]) {
+        let t = cache_len + positions.len();
+        for (i, &q) in positions.iter().enumerate() {
+            for j in 0..t {
+                let k = match j < cache_len {
+                    true => j,
+                    false => positions[j - cache_len] as usize,
+                };
+                if q as usize >= k + self.window {
+                    mask[i * t + j] = f32::NEG_INFINITY;
+                }
+            }
+        }
+    }
+}
+
 /// Gemma 3 layer `i` is global every sixth (llama.cpp's pattern for gemma3).
 const GEMMA_GLOBAL_EVERY: usize = 6;
 

@@ -144,13 +144,7 @@ pub(crate) fn hidden(w: &Weights, ad: Adapted, batch: &Packed) -> candle_core::R
     if let Some(g) = &w.gemma {
         x = (x * g.embed_scale)?;
         let mut windowed = batch.mask.clone();
-        for (i, &q) in batch.positions.iter().enumerate() {
-            for (j, &k) in batch.positions.iter().enumerate() {
-                if q as usize >= k as usize + g.window {
-                    windowed[i * m + j] = f32::NEG_INFINITY;
-                }
-            }
-        }
+        g.windowed(&mut windowed, 0, &batch.positions);
         local = Some((
             g.cos_local.index_select(&pos, 0)?,
             g.sin_local.index_select(&pos, 0)?,
