@@ -12,6 +12,7 @@
 //! them.
 
 use super::softmax::{exp, lanes_sum, LANES};
+use super::Lanes;
 
 /// Keys per chunk (one vector of f32 lanes).
 pub const CHUNK: usize = 16;
@@ -67,10 +68,15 @@ pub fn live_chunks(mask: &[f32], t: usize) -> Vec<bool> {
 }
 
 /// The attention's output `(m, n_kv · rep · hd)`: row `r`, query head `h` at `h · hd`.
-/// `simd`: the vector code where the CPU has AVX-512F and `hd` is 64.
-pub fn attend(h: &Heads, simd: bool) -> Vec<f32> {
+/// `lanes`: the AVX-512 code where the CPU has AVX-512F and `hd` is 64; the plain code
+/// compiled for AVX2 and FMA ([`Lanes::Avx2`]), or as built.
+pub fn attend(h: &Heads, lanes: Lanes) -> Vec<f32> {
     let (t, hd) = (h.t(), h.hd);
-    let simd = simd && hd == 64 && super::has_avx512f();
+    let lanes = match lanes {
+        Lanes::Avx512 if hd == 64 && super::has_avx512f() => Lanes::Avx512,
+        Lanes::Avx512 | Lanes::Plain => Lanes::Plain,
+        Lanes::Avx2 => Lanes::Avx2,
+    };
     let chunks = t.div_ceil(CHUNK);
     // The keys transposed per head, `(n_kv, hd, chunks · CHUNK)`, zero past `t`: a chunk
     // of keys' values of one dimension is one vector load.
@@ -93,7 +99,7 @@ pub fn attend(h: &Heads, simd: bool) -> Vec<f32> {
         let mut s = vec![0f32; ROWS * tp];
         for &(g, r0) in tiles.iter().skip(part).step_by(of) {
             // SAFETY: each tile writes only its own rows' heads (see `tile`).
-            unsafe { tile(h, (g, r0), &kt, &mut s, at, simd) };
+            unsafe { tile(h, (g, r0), &kt, &mut s, at, lanes) };
         }
     };
     let work = rows * h.n_kv * t * hd;
@@ -118,14 +124,15 @@ unsafe impl Sync for Out {}
 ///
 /// # Safety
 /// `out` is valid for `m · n_kv · rep · hd` writes and no other tile writes these rows'
-/// heads; with `simd`, the CPU has AVX-512F and `hd` is 64.
+/// heads; with [`Lanes::Avx512`], the CPU has AVX-512F and `hd` is 64; with
+/// [`Lanes::Avx2`], it has AVX2 and FMA.
 unsafe fn tile(
     h: &Heads,
     (g, r0): (usize, usize),
     kt: &[f32],
     s: &mut [f32],
     out: Out,
-    simd: bool,
+    lanes: Lanes,
 ) {
     let (t, hd, m) = (h.t(), h.hd, h.m);
     let n = (h.rep * m - r0).min(ROWS);
@@ -147,16 +154,16 @@ unsafe fn tile(
             &mut big[..]
         }
     };
-    if simd {
-        let at = (g, r0);
-        match n {
+    let at = (g, r0);
+    match lanes {
+        Lanes::Avx512 => match n {
             4 => simd::tile::<4>(h, at, &q, kt_g, &tile_live, s, acc),
             3 => simd::tile::<3>(h, at, &q, kt_g, &tile_live, s, acc),
             2 => simd::tile::<2>(h, at, &q, kt_g, &tile_live, s, acc),
             _ => simd::tile::<1>(h, at, &q, kt_g, &tile_live, s, acc),
-        }
-    } else {
-        plain_tile(h, (g, r0), &q, kt_g, &tile_live, s, acc);
+        },
+        Lanes::Avx2 => simd::plain_tile_avx2(h, at, &q, kt_g, &tile_live, s, acc),
+        Lanes::Plain => plain_tile(h, at, &q, kt_g, &tile_live, s, acc),
     }
     let width = h.n_kv * h.rep * hd;
     for i in 0..n {
@@ -173,6 +180,7 @@ unsafe fn tile(
 /// the largest; `e^(s − max)` summed in 16 lanes over the live chunks, the lanes summed
 /// as [`lanes_sum`]; the weights (each exponential over the sum) times the values over
 /// the live chunks' keys.
+#[inline(always)]
 fn plain_tile(
     h: &Heads,
     (g, r0): (usize, usize),
@@ -227,6 +235,25 @@ mod simd {
 
     use super::super::softmax::{lanes_sum, simd::exp16, LANES};
     use super::{Heads, CHUNK};
+
+    /// [`super::plain_tile`] compiled for AVX2 and FMA: the same operations in the same
+    /// order (`mul_add` one instruction instead of a call to libm).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn plain_tile_avx2(
+        h: &Heads,
+        at: (usize, usize),
+        q: &[&[f32]],
+        kt: &[f32],
+        live: &[usize],
+        s: &mut [f32],
+        acc: &mut [f32],
+    ) {
+        super::plain_tile(h, at, q, kt, live, s, acc)
+    }
 
     /// [`super::plain_tile`] with AVX-512 for `R` rows and `hd` 64 (`acc` `R · 64`).
     ///
@@ -312,6 +339,8 @@ mod simd {
 /// Other targets: never reached (`simd` is false there).
 #[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
 mod simd {
+    pub(super) use super::plain_tile as plain_tile_avx2;
+
     #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn tile<const R: usize>(
         _: &super::Heads,

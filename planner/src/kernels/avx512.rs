@@ -10,6 +10,7 @@
 
 use std::arch::x86_64::*;
 
+use super::panels::{walk, Tile};
 use super::{QActs, QMatrix, BLOCK, PANEL};
 
 /// Whether this CPU has AVX-512F (the elementwise vector code's need).
@@ -61,98 +62,26 @@ pub(super) unsafe fn split_block(xs: &[f32], u1: &mut [u8], u2: &mut [u8]) -> f3
     s
 }
 
-/// What one tile reads and writes.
-struct Tile {
-    /// The tile's first and second activation bytes (row stride `k`).
-    x1: *const u8,
-    x2: *const u8,
-    /// Its rows' block scales and sums (row stride `kb`).
-    sx: *const f32,
-    sum: *const f32,
-    /// Its first panel (panel stride `16 · k`).
-    w: *const i8,
-    /// Its first column's scales, minimums (null: none) and sums' starts (block stride
-    /// `n`).
-    d: *const f32,
-    mn: *const f32,
-    start: *const i32,
-    /// Its first result (row stride `n`).
-    out: *mut f32,
-    k: usize,
-    n: usize,
-}
-
 /// `out = a · w`, every one of the `a.m · w.n` results written.
 ///
 /// # Safety
 /// The CPU must have AVX-512F, BW and VNNI; `a` and `w` as [`QActs::new`] and
 /// [`QMatrix::new`] built them, `a.k == w.k`, and `out` valid for `a.m * w.n` writes.
-#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
 pub(super) unsafe fn matmul(a: &QActs, w: &QMatrix, out: *mut f32) {
-    let panels = w.n / PANEL;
-    let out = Out(out);
-    let threads = super::threads();
-    if threads < 2 || panels < 4 || a.m * w.k * w.n < 1 << 20 {
-        return panel_range(a, w, out, 0..panels);
-    }
-    // Two halves of the panels (an even count each where it can), on the forward's pool.
-    let half = (panels / 2 + 1) & !1;
-    super::on_pool(|| {
-        rayon::join(
-            // SAFETY (both): as this function's; the halves write disjoint columns.
-            || unsafe { panel_range(a, w, out, 0..half) },
-            || unsafe { panel_range(a, w, out, half..panels) },
-        )
-    });
-}
-
-/// The result, shared by the threads that write disjoint columns of it.
-#[derive(Clone, Copy)]
-struct Out(*mut f32);
-// SAFETY: each thread writes only its own panels' columns (see `matmul`).
-unsafe impl Send for Out {}
-unsafe impl Sync for Out {}
-
-/// The panels `range` of `out = a · w`.
-#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
-unsafe fn panel_range(a: &QActs, w: &QMatrix, out: Out, range: std::ops::Range<usize>) {
-    let (k, n, m) = (w.k, w.n, a.m);
-    let mut p = range.start;
-    while p < range.end {
-        let v = (range.end - p).min(2);
-        let mut r = 0;
-        while r < m {
-            let rows = (m - r).min(4);
-            let t = Tile {
-                x1: a.u1.as_ptr().add(r * k),
-                x2: a.u2.as_ptr().add(r * k),
-                sx: a.scale.as_ptr().add(r * (k / BLOCK)),
-                sum: a.sum.as_ptr().add(r * (k / BLOCK)),
-                w: w.q.as_ptr().add(p * k * PANEL),
-                d: w.d.as_ptr().add(p * PANEL),
-                mn: match w.mn.is_empty() {
-                    true => std::ptr::null(),
-                    false => w.mn.as_ptr().add(p * PANEL),
-                },
-                start: w.start.as_ptr().add(p * PANEL),
-                out: out.0.add(r * n + p * PANEL),
-                k,
-                n,
-            };
-            match (rows, v) {
-                (4, 2) => tile::<4, 2>(&t),
-                (4, _) => tile::<4, 1>(&t),
-                (3, 2) => tile::<3, 2>(&t),
-                (3, _) => tile::<3, 1>(&t),
-                (2, 2) => tile::<2, 2>(&t),
-                (2, _) => tile::<2, 1>(&t),
-                (_, 2) => tile::<1, 2>(&t),
-                _ => tile::<1, 1>(&t),
-            }
-            r += rows;
+    // SAFETY: the CPU has what `tile` needs (this function's contract); each tile is one
+    // that `walk` built, of at most 4 rows and 2 panels.
+    walk(a, w, out, (4, 2), &|t, rows, v| unsafe {
+        match (rows, v) {
+            (4, 2) => tile::<4, 2>(t),
+            (4, _) => tile::<4, 1>(t),
+            (3, 2) => tile::<3, 2>(t),
+            (3, _) => tile::<3, 1>(t),
+            (2, 2) => tile::<2, 2>(t),
+            (2, _) => tile::<2, 1>(t),
+            (_, 2) => tile::<1, 2>(t),
+            _ => tile::<1, 1>(t),
         }
-        p += v;
-    }
+    });
 }
 
 /// One tile of `R` rows × `V` panels.

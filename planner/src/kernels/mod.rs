@@ -8,8 +8,10 @@
 //! 50-candidate step's log-probabilities stay within 0.004 of the f32 path's, the dev
 //! suite's step tables within 0.02, in the same order (docs/PLANNER.md).
 //!
-//! Three paths, chosen at run time ([`Kernel::from_env`]):
+//! Four paths, chosen at run time ([`Kernel::from_env`]):
 //! - [`Kernel::Vnni`] where [`Kernel::detect`] finds AVX-512F/BW and VNNI: [`avx512`];
+//! - [`Kernel::Avx2`] where it finds AVX2 and FMA but not those: [`avx2`], the same
+//!   integers by `vpmaddubsw` / `vpmaddwd` (bit for bit the portable path's results);
 //! - [`Kernel::F32`] (every other CPU, or `SAYZEN_KERNEL=f32`): the weights dequantised
 //!   to f32 and candle's f32 products (runtime-dispatched AVX2 / AVX-512 in the `gemm`
 //!   crate): the portable path, and the reference the integers are measured against;
@@ -28,6 +30,20 @@
 
 pub mod attention;
 #[cfg(all(target_arch = "x86_64", not(sayzen_no_simd)))]
+mod avx2;
+/// Other targets: no AVX2 kernels.
+#[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
+mod avx2 {
+    /// No AVX2 here.
+    pub(super) fn available() -> bool {
+        false
+    }
+    /// Never called ([`available`] is false).
+    pub(super) unsafe fn matmul(_: &super::QActs, _: &super::QMatrix, _: *mut f32) {
+        unreachable!("no vector kernels on this target")
+    }
+}
+#[cfg(all(target_arch = "x86_64", not(sayzen_no_simd)))]
 mod avx512;
 /// Other targets: no vector kernels ([`Kernel::detect`] gives f32).
 #[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
@@ -35,6 +51,7 @@ mod avx512;
 mod avx512;
 mod ggml;
 pub mod ops;
+mod panels;
 mod portable;
 pub mod softmax;
 
@@ -56,16 +73,38 @@ pub enum Kernel {
     Int8Portable,
     /// The integer products with AVX-512 VNNI.
     Vnni,
+    /// The integer products with AVX2 and FMA.
+    Avx2,
 }
 
 impl Kernel {
     /// The fastest this CPU runs: [`Kernel::Vnni`] with AVX-512F, BW and VNNI, else
-    /// [`Kernel::F32`].
+    /// [`Kernel::Avx2`] with AVX2 and FMA, else [`Kernel::F32`].
     pub fn detect() -> Kernel {
         if avx512::available() {
             Kernel::Vnni
+        } else if avx2::available() {
+            Kernel::Avx2
         } else {
             Kernel::F32
+        }
+    }
+
+    /// Whether this CPU runs it.
+    pub fn available(self) -> bool {
+        match self {
+            Kernel::F32 | Kernel::Int8Portable => true,
+            Kernel::Vnni => avx512::available(),
+            Kernel::Avx2 => avx2::available(),
+        }
+    }
+
+    /// The vector code the elementwise parts (attention, softmax, SiLU) run with it.
+    pub fn lanes(self) -> Lanes {
+        match self {
+            Kernel::Vnni => Lanes::Avx512,
+            Kernel::Avx2 if avx2::available() => Lanes::Avx2,
+            _ => Lanes::Plain,
         }
     }
 
@@ -81,18 +120,29 @@ impl Kernel {
 
     /// The kernel a report's name names.
     pub fn from_name(name: &str) -> Option<Kernel> {
-        [Kernel::F32, Kernel::Int8Portable, Kernel::Vnni]
-            .into_iter()
-            .find(|k| k.name() == name)
+        [
+            Kernel::F32,
+            Kernel::Int8Portable,
+            Kernel::Vnni,
+            Kernel::Avx2,
+        ]
+        .into_iter()
+        .find(|k| k.name() == name)
     }
 
-    /// `SAYZEN_KERNEL`: `f32`, `int8-portable`, `vnni` (where the CPU has it), or anything
-    /// else (unset too) [`Kernel::detect`]'s choice.
+    /// `SAYZEN_KERNEL`: `f32`, `int8-portable`, `vnni` or `avx2` (where the CPU has it;
+    /// a report's name works too), or anything else (unset too) [`Kernel::detect`]'s
+    /// choice.
     pub fn from_env() -> Kernel {
-        match std::env::var("SAYZEN_KERNEL").ok().as_deref() {
-            Some("f32") => Kernel::F32,
-            Some("int8-portable") => Kernel::Int8Portable,
-            Some("vnni") if avx512::available() => Kernel::Vnni,
+        let asked = std::env::var("SAYZEN_KERNEL").ok();
+        let named = match asked.as_deref() {
+            Some("vnni") => Some(Kernel::Vnni),
+            Some("avx2") => Some(Kernel::Avx2),
+            Some(name) => Kernel::from_name(name),
+            None => None,
+        };
+        match named {
+            Some(k) if k.available() => k,
             _ => Kernel::detect(),
         }
     }
@@ -103,6 +153,7 @@ impl Kernel {
             Kernel::F32 => "f32",
             Kernel::Int8Portable => "int8-portable",
             Kernel::Vnni => "int8-avx512-vnni",
+            Kernel::Avx2 => "int8-avx2",
         }
     }
 
@@ -110,6 +161,28 @@ impl Kernel {
     pub fn is_int8(self) -> bool {
         self != Kernel::F32
     }
+}
+
+/// Which elementwise vector code runs ([`Kernel::lanes`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lanes {
+    /// Plain Rust as built for the target.
+    Plain,
+    /// The plain code compiled for AVX2 and FMA (the same operations in the same order).
+    Avx2,
+    /// AVX-512F intrinsics (the same operations in the same order).
+    Avx512,
+}
+
+/// The integers a [`QMatrix`] holds, for the AVX2 kernel's choice of products.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Range {
+    /// Every one in 0..=15 (the 4-bit types).
+    Nibbles,
+    /// Every one in −127..=127.
+    Signed,
+    /// Some are −128 (run by the portable code on AVX2).
+    Full,
 }
 
 /// A weight matrix `(k, n)` as small integers, packed in panels of [`PANEL`] columns:
@@ -130,6 +203,8 @@ pub struct QMatrix {
     /// where the second byte's integer sum starts, so that the first's starts at 0 (both
     /// bytes' offsets, the first's a byte up).
     start: Vec<i32>,
+    /// The integers it holds.
+    range: Range,
 }
 
 /// Why a matrix cannot be run by the integer kernels.
@@ -195,6 +270,7 @@ impl QMatrix {
                 Vec::new()
             },
             start: vec![0; kb * n],
+            range: Range::Nibbles,
         })
     }
 
@@ -204,6 +280,11 @@ impl QMatrix {
         for (t, &v) in q.iter().enumerate() {
             self.q[packed_index(self.k, b * BLOCK + t, c)] = v;
             sum += v as i32;
+            self.range = match (self.range, v) {
+                (_, -128) | (Range::Full, _) => Range::Full,
+                (Range::Nibbles, 0..=15) => Range::Nibbles,
+                _ => Range::Signed,
+            };
         }
         let at = b * self.n + c;
         self.d[at] = d;
@@ -220,6 +301,11 @@ impl QMatrix {
 
     fn blocks(&self) -> usize {
         self.k / BLOCK
+    }
+
+    /// The integers it holds.
+    pub fn range(&self) -> Range {
+        self.range
     }
 }
 
@@ -344,6 +430,17 @@ pub fn on_pool<T: Send>(f: impl FnOnce() -> T + Send) -> T {
 pub fn matmul(x: &[f32], m: usize, w: &QMatrix, kernel: Kernel) -> Vec<f32> {
     let simd = kernel == Kernel::Vnni;
     let a = QActs::new(x, m, w.k, simd);
+    if kernel == Kernel::Avx2 && w.range != Range::Full && avx2::available() {
+        let mut out = Vec::with_capacity(m * w.n);
+        // SAFETY: the CPU has AVX2 and FMA (checked just now), the matrix holds no −128,
+        // and the shapes are the ones `QMatrix` and `QActs::new` checked and built; every
+        // one of the `m · n` results is written before the length is set.
+        unsafe {
+            avx2::matmul(&a, w, out.as_mut_ptr());
+            out.set_len(m * w.n);
+        }
+        return out;
+    }
     if simd && avx512::available() {
         let mut out = Vec::with_capacity(m * w.n);
         // SAFETY: the CPU has AVX-512F, BW and VNNI (checked just now), and the shapes

@@ -4,6 +4,7 @@
 //! has it, the same operations as the plain code, bit for bit).
 
 use super::softmax::exp;
+use super::Lanes;
 
 /// Each `w.len()`-long row of `x` divided by its root mean square (plus `eps`), times `w`.
 pub fn rms_norm(x: &[f32], w: &[f32], eps: f32) -> Vec<f32> {
@@ -24,25 +25,37 @@ pub fn add_into(x: &mut [f32], y: &[f32]) {
     }
 }
 
-/// `silu(g) · u` for rows `[g | u]` of `2·ffn`: `(rows, ffn)`.
-pub fn silu_mul(gu: &[f32], ffn: usize, simd: bool) -> Vec<f32> {
-    let simd = simd && super::has_avx512f();
+/// `silu(g) · u` for rows `[g | u]` of `2·ffn`: `(rows, ffn)`; AVX-512 code where `lanes`
+/// asks for it and the CPU has AVX-512F, the plain code compiled for AVX2 and FMA for
+/// [`Lanes::Avx2`] (the caller checked the CPU), else as built.
+pub fn silu_mul(gu: &[f32], ffn: usize, lanes: Lanes) -> Vec<f32> {
     let mut out = vec![0f32; gu.len() / 2];
     for (row, o) in gu.chunks_exact(2 * ffn).zip(out.chunks_exact_mut(ffn)) {
         let (g, u) = row.split_at(ffn);
-        let mut done = 0;
-        if simd {
-            // SAFETY: the CPU has AVX-512F (checked above).
-            done = unsafe { simd::silu_mul_avx512(g, u, o) };
-        }
-        for i in done..ffn {
-            o[i] = silu(g[i]) * u[i];
+        match lanes {
+            Lanes::Avx512 if super::has_avx512f() => {
+                // SAFETY: the CPU has AVX-512F (checked just now).
+                let done = unsafe { simd::silu_mul_avx512(g, u, o) };
+                plain_row(&g[done..], &u[done..], &mut o[done..]);
+            }
+            // SAFETY: the caller checked AVX2 and FMA.
+            Lanes::Avx2 => unsafe { simd::plain_row_avx2(g, u, o) },
+            _ => plain_row(g, u, o),
         }
     }
     out
 }
 
+/// One row's `silu(g) · u` in plain Rust.
+#[inline(always)]
+fn plain_row(g: &[f32], u: &[f32], o: &mut [f32]) {
+    for ((o, &g), &u) in o.iter_mut().zip(g).zip(u) {
+        *o = silu(g) * u;
+    }
+}
+
 /// `g · sigmoid(g)`, the exponential of `−|g|` only (no overflow).
+#[inline(always)]
 fn silu(g: f32) -> f32 {
     let e = exp(-g.abs());
     let den = 1.0 + e;
@@ -56,6 +69,15 @@ mod simd {
     use std::arch::x86_64::*;
 
     use super::super::softmax::simd::exp16;
+
+    /// [`super::plain_row`] compiled for AVX2 and FMA (the same operations).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn plain_row_avx2(g: &[f32], u: &[f32], o: &mut [f32]) {
+        super::plain_row(g, u, o)
+    }
 
     /// [`silu_mul`]'s row in 16 lanes; returns how many it did.
     ///
@@ -83,6 +105,8 @@ mod simd {
 /// Other targets: nothing done in lanes (never reached: [`super::has_avx512f`] is false).
 #[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
 mod simd {
+    pub(super) use super::plain_row as plain_row_avx2;
+
     /// Does nothing; the plain loop does every column.
     pub(super) unsafe fn silu_mul_avx512(_: &[f32], _: &[f32], _: &mut [f32]) -> usize {
         0
@@ -99,7 +123,7 @@ mod tests {
         let gu: Vec<f32> = (0..3 * 2 * ffn)
             .map(|i| ((i * 53 % 97) as f32 - 48.0) * 0.4)
             .collect();
-        let plain = silu_mul(&gu, ffn, false);
+        let plain = silu_mul(&gu, ffn, Lanes::Plain);
         for (r, row) in gu.chunks_exact(2 * ffn).enumerate() {
             for i in 0..ffn {
                 let (g, u) = (row[i] as f64, row[ffn + i] as f64);
@@ -111,7 +135,10 @@ mod tests {
                 );
             }
         }
-        assert_eq!(plain, silu_mul(&gu, ffn, true));
+        assert_eq!(plain, silu_mul(&gu, ffn, Lanes::Avx512));
+        if crate::kernels::Kernel::Avx2.available() {
+            assert_eq!(plain, silu_mul(&gu, ffn, Lanes::Avx2));
+        }
     }
 
     #[test]

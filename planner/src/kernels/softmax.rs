@@ -6,10 +6,13 @@
 //! the lanes summed in a fixed order), so an integer kernel's scores do not depend on
 //! which of the two ran.
 
+use super::Lanes;
+
 pub(super) const LANES: usize = 16;
 
 /// `e^x` for `x ≤ 0` (0 below −87, and for −∞: a masked position) to a few ulp:
 /// `x = n·ln 2 + r`, a degree-6 polynomial in `r`, times `2^n`.
+#[inline(always)]
 pub(super) fn exp(x: f32) -> f32 {
     if x < -87.0 {
         return 0.0;
@@ -38,6 +41,7 @@ pub(super) const C: [f32; 7] = [
 ];
 
 /// The sum of 16 lanes in a fixed order (pairs, then pairs of pairs).
+#[inline(always)]
 pub(super) fn lanes_sum(mut l: [f32; LANES]) -> f32 {
     let mut w = LANES;
     while w > 1 {
@@ -50,6 +54,7 @@ pub(super) fn lanes_sum(mut l: [f32; LANES]) -> f32 {
 }
 
 /// `log Σ e^x` of one row, in plain Rust.
+#[inline(always)]
 pub(super) fn lse(row: &[f32]) -> f32 {
     let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let mut acc = [0f32; LANES];
@@ -67,18 +72,23 @@ pub(super) fn lse(row: &[f32]) -> f32 {
     max + s.ln()
 }
 
-/// The log-softmax of each `vocab`-long row of `logits`, vector code where `simd` and the
-/// CPU has AVX-512F.
-pub fn log_softmax_rows(logits: &[f32], vocab: usize, simd: bool) -> Vec<Vec<f32>> {
-    let simd = simd && super::has_avx512f();
+/// The log-softmax of each `vocab`-long row of `logits`: AVX-512 code where `lanes` asks
+/// for it and the CPU has AVX-512F, the plain code compiled for AVX2 and FMA for
+/// [`Lanes::Avx2`] (the caller checked the CPU), else as built.
+pub fn log_softmax_rows(logits: &[f32], vocab: usize, lanes: Lanes) -> Vec<Vec<f32>> {
+    let lanes = match lanes {
+        Lanes::Avx512 if super::has_avx512f() => Lanes::Avx512,
+        Lanes::Avx2 => Lanes::Avx2,
+        _ => Lanes::Plain,
+    };
     logits
         .chunks_exact(vocab.max(1))
         .map(|row| {
-            // SAFETY: the CPU has AVX-512F (checked above).
-            let l = if simd {
-                unsafe { simd::lse_avx512(row) }
-            } else {
-                lse(row)
+            // SAFETY: the CPU has AVX-512F (checked above) or AVX2 and FMA (the caller's).
+            let l = match lanes {
+                Lanes::Avx512 => unsafe { simd::lse_avx512(row) },
+                Lanes::Avx2 => unsafe { simd::lse_avx2(row) },
+                Lanes::Plain => lse(row),
             };
             row.iter().map(|v| v - l).collect()
         })
@@ -91,6 +101,15 @@ pub(super) mod simd {
     use std::arch::x86_64::*;
 
     use super::{exp, lanes_sum, C, LANES, LN2_HI, LN2_LO};
+
+    /// [`super::lse`] compiled for AVX2 and FMA (the same operations).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    pub(in crate::kernels) unsafe fn lse_avx2(row: &[f32]) -> f32 {
+        super::lse(row)
+    }
 
     /// [`exp`] of 16 lanes, the same operations.
     ///
@@ -145,6 +164,8 @@ pub(super) mod simd {
 /// Other targets: the plain code (never reached: [`super::has_avx512f`] is false there).
 #[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
 pub(super) mod simd {
+    pub(in crate::kernels) use lse_avx512 as lse_avx2;
+
     /// [`super::lse`].
     pub(in crate::kernels) unsafe fn lse_avx512(row: &[f32]) -> f32 {
         super::lse(row)
@@ -174,13 +195,16 @@ mod tests {
         let logits: Vec<f32> = (0..3 * vocab)
             .map(|i| ((i * 37 % 101) as f32 - 50.0) * 0.3)
             .collect();
-        let plain = log_softmax_rows(&logits, vocab, false);
+        let plain = log_softmax_rows(&logits, vocab, Lanes::Plain);
         for row in &plain {
             let total: f64 = row.iter().map(|&v| (v as f64).exp()).sum();
             assert!((total - 1.0).abs() < 1e-5, "{total}");
         }
         if crate::kernels::has_avx512f() {
-            assert_eq!(plain, log_softmax_rows(&logits, vocab, true));
+            assert_eq!(plain, log_softmax_rows(&logits, vocab, Lanes::Avx512));
+        }
+        if crate::kernels::Kernel::Avx2.available() {
+            assert_eq!(plain, log_softmax_rows(&logits, vocab, Lanes::Avx2));
         }
     }
 }

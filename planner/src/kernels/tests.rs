@@ -139,6 +139,19 @@ fn gguf_blocks_multiply_as_their_dequantised_values_do() {
                 "{quant:?} ({m},{k},{n}): {}",
                 rel(&exact, &port)
             );
+            // Random 8-bit blocks may hold a −128 (the portable code then runs).
+            assert!(match quant {
+                Quant::Q8_0 => q.range() != Range::Nibbles,
+                _ => q.range() == Range::Nibbles,
+            });
+            if Kernel::Avx2.available() {
+                // The same integers summed, the same fused scaling: bit for bit.
+                assert_eq!(
+                    port,
+                    matmul(&x, m, &q, Kernel::Avx2),
+                    "{quant:?} ({m},{k},{n})"
+                );
+            }
             if avx512::available() {
                 let fast = matmul(&x, m, &q, Kernel::Vnni);
                 assert!(
@@ -161,6 +174,91 @@ fn f32_weights_quantise_to_eight_bits_near_their_values() {
     assert!(rel(&exact, &port) < 0.02, "{}", rel(&exact, &port));
     if avx512::available() {
         assert!(rel(&port, &matmul(&x, m, &q, Kernel::Vnni)) < 1e-6);
+    }
+    if Kernel::Avx2.available() {
+        assert_eq!(port, matmul(&x, m, &q, Kernel::Avx2));
+    }
+}
+
+#[test]
+fn the_avx2_products_hold_at_the_integers_extremes() {
+    // Activations at ±their block's largest (first bytes ±127, second bytes near −128)
+    // against weights at the ends of their ranges: where `vpmaddubsw` would saturate if a
+    // bound were wrong. A −128 among 8-bit weights runs the portable code.
+    let (m, k, n) = (5, 96, 32);
+    let x: Vec<f32> = (0..m * k)
+        .map(|i| match i % 5 {
+            0 => 1.0,
+            1 => -1.0,
+            2 => -0.998,
+            3 => 0.5,
+            _ => -(1.0 - 1.0 / 509.0),
+        })
+        .collect();
+    for (quant, q) in [(Quant::Q4_1, [15u8, 0]), (Quant::Q8_0, [127, 129])] {
+        // Rows of blocks whose integers alternate between the two ends (for Q8_0: 127 and
+        // −127), every scale 1.
+        let mut data = Vec::new();
+        for _ in 0..n * k / BLOCK {
+            data.extend(f16_bytes(1.0));
+            match quant {
+                Quant::Q4_1 => {
+                    data.extend(f16_bytes(0.0));
+                    data.extend((0..BLOCK / 2).map(|j| q[j % 2] | q[(j + 1) % 2] << 4));
+                }
+                _ => data.extend((0..BLOCK).map(|j| q[j % 2])),
+            }
+        }
+        let part = Part {
+            quant,
+            data: &data,
+            n,
+            k,
+            factor: 1.0,
+        };
+        let w = QMatrix::from_parts(&[part]).unwrap();
+        let port = matmul(&x, m, &w, Kernel::Int8Portable);
+        if Kernel::Avx2.available() {
+            assert_eq!(port, matmul(&x, m, &w, Kernel::Avx2), "{quant:?}");
+        }
+    }
+    let mut data = Vec::new();
+    for _ in 0..n * k / BLOCK {
+        data.extend(f16_bytes(1.0));
+        data.extend((0..BLOCK).map(|j| if j % 3 == 0 { 128u8 } else { 7 }));
+    }
+    let part = Part {
+        quant: Quant::Q8_0,
+        data: &data,
+        n,
+        k,
+        factor: 1.0,
+    };
+    let w = QMatrix::from_parts(&[part]).unwrap();
+    assert_eq!(w.range(), Range::Full);
+    let port = matmul(&x, m, &w, Kernel::Int8Portable);
+    assert_eq!(port, matmul(&x, m, &w, Kernel::Avx2));
+}
+
+#[test]
+fn kernels_are_named_detected_and_forced_by_name() {
+    for k in [
+        Kernel::F32,
+        Kernel::Int8Portable,
+        Kernel::Vnni,
+        Kernel::Avx2,
+    ] {
+        assert_eq!(Kernel::from_name(k.name()), Some(k));
+    }
+    let fast = Kernel::detect();
+    assert!(fast.available());
+    assert_eq!(
+        Kernel::Avx2.same_integers(),
+        Kernel::Int8Portable.same_integers()
+    );
+    if Kernel::Avx2.available() {
+        assert_ne!(fast, Kernel::F32);
+        assert_eq!(Kernel::Avx2.lanes(), Lanes::Avx2);
     }
 }
 
@@ -283,15 +381,18 @@ fn the_attention_skips_masked_chunks_and_the_vector_code_matches_the_plain_bit_f
             rep,
             hd,
         };
-        let plain = attention::attend(&h, false);
+        let plain = attention::attend(&h, Lanes::Plain);
         let want = attention_reference(&h);
         assert!(
             rel(&plain, &want) < 1e-5,
             "{t0} {m}: {}",
             rel(&plain, &want)
         );
+        if Kernel::Avx2.available() {
+            assert_eq!(plain, attention::attend(&h, Lanes::Avx2), "{t0} {m}");
+        }
         if avx512::available() {
-            assert_eq!(plain, attention::attend(&h, true), "{t0} {m}");
+            assert_eq!(plain, attention::attend(&h, Lanes::Avx512), "{t0} {m}");
         }
     }
 }

@@ -247,7 +247,7 @@ impl Weights {
                         rep,
                         hd,
                     },
-                    self.kernel == Kernel::Vnni,
+                    self.kernel.lanes(),
                 )
             })
         })??;
@@ -301,14 +301,13 @@ impl Weights {
         kv: (&mut Vec<Tensor>, &mut Vec<Tensor>),
     ) -> candle_core::Result<Vec<f32>> {
         let m = at.m;
-        let simd = self.kernel == Kernel::Vnni;
         let h = ops::rms_norm(&x, &l.attn_norm.to_vec1::<f32>()?, self.eps);
         let qkv = self.mm_int(&h, m, &q[0], l.lora[0].as_ref())?;
         let y = self.attention_int(&qkv, i, at, kv)?;
         ops::add_into(&mut x, &self.mm_int(&y, m, &q[1], l.lora[1].as_ref())?);
         let h = ops::rms_norm(&x, &l.ffn_norm.to_vec1::<f32>()?, self.eps);
         let gu = self.mm_int(&h, m, &q[2], l.lora[2].as_ref())?;
-        let act = ops::silu_mul(&gu, l.ffn, simd);
+        let act = ops::silu_mul(&gu, l.ffn, self.kernel.lanes());
         ops::add_into(&mut x, &self.mm_int(&act, m, &q[3], l.lora[3].as_ref())?);
         Ok(x)
     }

@@ -459,7 +459,7 @@ impl Weights {
         Ok(kernels::softmax::log_softmax_rows(
             &logits,
             q.n,
-            self.kernel == Kernel::Vnni,
+            self.kernel.lanes(),
         ))
     }
 
