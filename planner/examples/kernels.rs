@@ -1,5 +1,5 @@
 //! The planner's products alone, on the shapes of SmolLM2-135M's layer and output head at
-//! a 50-candidate step's rows: the integer kernel (AVX-512 VNNI where the CPU has it)
+//! a 50-candidate step's rows: the integer kernels (AVX2, AVX-512 VNNI where the CPU has them)
 //! against candle's f32 product of the same matrix, in this process. Seeded Q4_1 blocks
 //! (the values do not change the time).
 //!
@@ -28,6 +28,10 @@ fn blocks(n: usize, k: usize, quant: Quant) -> Vec<u8> {
             for v in b.iter_mut().skip(if quant == Quant::Q4_1 { 4 } else { 2 }) {
                 s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
                 *v = (s >> 56) as u8;
+                // Never −128 in Q8_0: a GGUF's 8-bit values are rounded into −127..=127.
+                if quant == Quant::Q8_0 && *v == 0x80 {
+                    *v = 0x81;
+                }
             }
             b
         })
@@ -43,8 +47,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let rows: usize = args.get(1).map_or(Ok(139), |a| a.parse())?;
     let reps: usize = args.get(2).map_or(Ok(9), |a| a.parse())?;
-    let fast = Kernel::detect();
-    println!("{rows} rows, p50 of {reps}; integer kernel {}", fast.name());
+    let kernels: Vec<Kernel> = [Kernel::Avx2, Kernel::Vnni]
+        .into_iter()
+        .filter(|k| k.available())
+        .collect();
+    let names: Vec<&str> = kernels.iter().map(|k| k.name()).collect();
+    println!("{rows} rows, p50 of {reps}; integer kernels {names:?}");
     // (name, inputs, outputs, quant): a layer's four products and the output head.
     let shapes = [
         ("qkv", 576, 960, Quant::Q4_1),
@@ -71,7 +79,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .collect();
         let w = Tensor::randn(0f32, 0.02, (k, n), &Device::Cpu)?;
         let xt = Tensor::from_vec(x.clone(), (rows, k), &Device::Cpu)?;
-        let kernels: Vec<Kernel> = [fast].into_iter().filter(|k| k.is_int8()).collect();
         let mut times = vec![Vec::new(); kernels.len() + 1];
         for _ in 0..reps {
             for (i, &kern) in kernels.iter().enumerate() {

@@ -163,11 +163,11 @@ fn scene_prompt(
     Ok(())
 }
 
-/// The preamble's prefill and the batched step with the f32 products, then with the
-/// fastest kernel this CPU runs (`Kernel::detect`), in this process: p50s, prefill tokens/s,
-/// the largest log-prob difference and whether the 50 candidates rank alike. The rest
-/// of the example runs with `Kernel::from_env` (the fastest unless `SAYZEN_KERNEL`
-/// says).
+/// The preamble's prefill and the batched step with the f32 products, then with every
+/// vector integer kernel this CPU runs (AVX2, then AVX-512 VNNI where it has them), in
+/// this process: p50s, prefill tokens/s, the largest log-prob difference from f32 and
+/// whether the 50 candidates rank alike. The rest of the example runs with
+/// `Kernel::from_env` (the fastest unless `SAYZEN_KERNEL` says).
 fn compare_kernels(
     llm: &mut Llm,
     pre_toks: &[u32],
@@ -175,14 +175,17 @@ fn compare_kernels(
     toks: &[Vec<u32>],
     reps: usize,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let fast = Kernel::detect();
     let mut runs = Vec::new();
-    for kernel in [Kernel::F32, fast] {
+    let kernels = [Kernel::F32, Kernel::Avx2, Kernel::Vnni];
+    for kernel in kernels.into_iter().filter(|k| k.available()) {
         // The kernel that runs: f32 where the file's weights are of types the integer
         // kernels do not read (Gemma 3's Q4_K_M), with why.
         let kernel = llm.set_kernel(kernel);
         if let Some(why) = llm.kernel_note() {
             println!("({why})");
+        }
+        if runs.iter().any(|(k, _, _)| *k == kernel) {
+            continue;
         }
         let mut prefill = Vec::new();
         let mut base = None;
@@ -199,10 +202,18 @@ fn compare_kernels(
             p50(secs.clone()),
             p50(prefill.clone())
         );
-        runs.push((p50(secs), lp));
+        runs.push((kernel, p50(secs), lp));
     }
     llm.set_kernel(Kernel::from_env());
-    let ((f32_secs, exact), (fast_secs, approx)) = (&runs[0], &runs[1]);
+    let (_, f32_secs, exact) = &runs[0];
+    for (fast, fast_secs, approx) in &runs[1..] {
+        compare(exact, approx, *f32_secs / fast_secs, fast.name());
+    }
+    Ok(())
+}
+
+/// One kernel's log-probs (`approx`) against f32's (`exact`).
+fn compare(exact: &[CandidateLp], approx: &[CandidateLp], speedup: f64, name: &str) {
     let worst = exact
         .iter()
         .zip(approx)
@@ -219,9 +230,7 @@ fn compare_kernels(
         .map(|&i| (exact[i].logprob - approx[i].logprob).abs())
         .fold(0.0, f64::max);
     println!(
-        "{} vs f32: {:.2}x faster; largest |Δ log-prob| {worst:.4} (top five {top5:.4}); ranking {}; best candidate {}",
-        fast.name(),
-        f32_secs / fast_secs,
+        "{name} vs f32: {speedup:.2}x faster; largest |Δ log-prob| {worst:.4} (top five {top5:.4}); ranking {}; best candidate {}",
         if re == ra { "the same" } else { "DIFFERENT" },
         if re.first() == ra.first() { "the same" } else { "DIFFERENT" }
     );
@@ -229,16 +238,14 @@ fn compare_kernels(
     if let Some(at) = (0..re.len()).find(|&i| re[i] != ra[i]) {
         let (a, b) = (re[at], ra[at]);
         println!(
-            "  first difference at rank {}: f32 {:.5} vs {:.5}, {} {:.5} vs {:.5}",
+            "  first difference at rank {}: f32 {:.5} vs {:.5}, {name} {:.5} vs {:.5}",
             at + 1,
             exact[a].logprob,
             exact[b].logprob,
-            fast.name(),
             approx[a].logprob,
             approx[b].logprob
         );
     }
-    Ok(())
 }
 
 /// The three methods' p50 and their largest log-prob differences from the batched one.

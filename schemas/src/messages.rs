@@ -600,8 +600,8 @@ pub struct ScoringInfo {
     #[serde(default = "few_shot")]
     pub format: String,
     /// The products that ran the model: `f32`, or the integer kernels on the GGUF's own
-    /// weights, `int8-avx512-vnni` or `int8-portable` (the same integers; the two give
-    /// the same scores). Recordings made before this field ran `f32`.
+    /// weights, `int8-avx512-vnni`, `int8-avx2` or `int8-portable` (the same integers;
+    /// the three give the same scores). Recordings made before this field ran `f32`.
     #[serde(default = "f32_kernel")]
     pub kernel: String,
     /// The calibrated `q̂` of the look-ahead's prediction sets (KnowNo): the planner

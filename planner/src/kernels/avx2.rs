@@ -3,7 +3,7 @@
 //! are the portable path's bit for bit. AVX2 has no `vpdpbusd`; `vpmaddubsw` multiplies
 //! unsigned bytes by signed ones and adds pairs into i16, saturating, and `vpmaddwd`
 //! adds pairs of those into i32. The activations are used signed here (`a = u − 128`,
-//! one `xor` per broadcast), so a block's sum needs no offset (`start` is the unsigned
+//! flipped once before the product), so a block's sum needs no offset (`start` is the unsigned
 //! bytes' offset, and `Σ a · q` is the same integer as `Σ u · q + start`):
 //! - **4-bit weights** (Q4_0, Q4_1: every integer in 0..=15): `vpmaddubsw(q, a)`, whose
 //!   pairs are at most 2 · 15 · 128 = 3,840, so a block's 8 groups of four rows add up in
@@ -16,6 +16,13 @@
 //!
 //! A tile is `R` rows × one panel (two 8-column halves): its i16 or i32 sums and its f32
 //! results in registers (16 of them on AVX2).
+//!
+//! Two bytes an activation cost two products where VNNI's `vpdpbusd` takes one, and
+//! `vpmaddubsw` has no accumulate: per product this path issues about as many vector
+//! operations as candle's AVX2 f32 products issue fused multiply-adds, and it measures
+//! no faster than them (docs/BENCHMARKS.md). [`super::Kernel::detect`] therefore keeps
+//! f32 on CPUs without VNNI; this path is what scores a recording's integers again
+//! there ([`super::Kernel::same_integers`]), and `SAYZEN_KERNEL=avx2` forces it.
 
 use std::arch::x86_64::*;
 
@@ -31,29 +38,28 @@ pub(super) fn available() -> bool {
 ///
 /// # Safety
 /// The CPU must have AVX2 and FMA; `a` and `w` as [`QActs::new`] and [`QMatrix`] built
-/// them, `a.k == w.k`, `w.range` not [`Range::Full`], and `out` valid for `a.m * w.n`
-/// writes.
+/// them but with the bytes signed (`u ^ 0x80`), `a.k == w.k`, `w.range` not
+/// [`Range::Full`], and `out` valid for `a.m * w.n` writes.
 pub(super) unsafe fn matmul(a: &QActs, w: &QMatrix, out: *mut f32) {
     let nibbles = w.range == Range::Nibbles;
     // SAFETY: the CPU has what the tiles need (this function's contract); each tile is
-    // one that `walk` built, of at most 4 (nibbles) or 2 rows and one panel.
+    // one that `walk` built, of at most 2 rows and one panel (more rows measured no
+    // faster: their sums no longer fit the 16 registers).
     let tile = |t: &Tile, rows: usize, _: usize| unsafe {
         match (nibbles, rows) {
-            (true, 4) => nibble_tile::<4>(t),
-            (true, 3) => nibble_tile::<3>(t),
             (true, 2) => nibble_tile::<2>(t),
             (true, _) => nibble_tile::<1>(t),
             (false, 2) => signed_tile::<2>(t),
             (false, _) => signed_tile::<1>(t),
         }
     };
-    walk(a, w, out, (if nibbles { 4 } else { 2 }, 1), &tile);
+    walk(a, w, out, (2, 1), &tile);
 }
 
-/// Four activation bytes at `p` as one broadcast i32 of signed bytes (`u − 128`).
+/// Four (signed) activation bytes at `p`, broadcast.
 #[inline(always)]
-unsafe fn broadcast_signed(p: *const u8) -> __m256i {
-    _mm256_set1_epi32((p as *const i32).read_unaligned() ^ 0x8080_8080u32 as i32)
+unsafe fn broadcast(p: *const u8) -> __m256i {
+    _mm256_set1_epi32((p as *const i32).read_unaligned())
 }
 
 /// A block's i32 sums (`acc`, two halves of a panel per row) scaled into the results `o`,
@@ -111,10 +117,7 @@ unsafe fn nibble_tile<const R: usize>(t: &Tile) {
             ];
             for r in 0..R {
                 let at = r * k + s * 4;
-                let (x1, x2) = (
-                    broadcast_signed(t.x1.add(at)),
-                    broadcast_signed(t.x2.add(at)),
-                );
+                let (x1, x2) = (broadcast(t.x1.add(at)), broadcast(t.x2.add(at)));
                 for h in 0..2 {
                     hi[r][h] = _mm256_add_epi16(hi[r][h], _mm256_maddubs_epi16(w[h], x1));
                     lo[r][h] = _mm256_add_epi16(lo[r][h], _mm256_maddubs_epi16(w[h], x2));
@@ -151,10 +154,7 @@ unsafe fn signed_tile<const R: usize>(t: &Tile) {
             ];
             for r in 0..R {
                 let at = r * k + s * 4;
-                let (x1, x2) = (
-                    broadcast_signed(t.x1.add(at)),
-                    broadcast_signed(t.x2.add(at)),
-                );
+                let (x1, x2) = (broadcast(t.x1.add(at)), broadcast(t.x2.add(at)));
                 let (a1, a2) = (_mm256_abs_epi8(x1), _mm256_abs_epi8(x2));
                 for h in 0..2 {
                     let p1 = _mm256_maddubs_epi16(a1, _mm256_sign_epi8(w[h], x1));

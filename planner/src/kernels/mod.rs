@@ -10,8 +10,10 @@
 //!
 //! Four paths, chosen at run time ([`Kernel::from_env`]):
 //! - [`Kernel::Vnni`] where [`Kernel::detect`] finds AVX-512F/BW and VNNI: [`avx512`];
-//! - [`Kernel::Avx2`] where it finds AVX2 and FMA but not those: [`avx2`], the same
-//!   integers by `vpmaddubsw` / `vpmaddwd` (bit for bit the portable path's results);
+//! - [`Kernel::Avx2`] (`SAYZEN_KERNEL=avx2`, on CPUs with AVX2 and FMA): [`avx2`], the
+//!   same integers by `vpmaddubsw` / `vpmaddwd` (bit for bit the portable path's
+//!   results); no faster than f32 there, so not the default, but what scores a
+//!   recording's integers again on such CPUs ([`Kernel::same_integers`]);
 //! - [`Kernel::F32`] (every other CPU, or `SAYZEN_KERNEL=f32`): the weights dequantised
 //!   to f32 and candle's f32 products (runtime-dispatched AVX2 / AVX-512 in the `gemm`
 //!   crate): the portable path, and the reference the integers are measured against;
@@ -79,12 +81,11 @@ pub enum Kernel {
 
 impl Kernel {
     /// The fastest this CPU runs: [`Kernel::Vnni`] with AVX-512F, BW and VNNI, else
-    /// [`Kernel::Avx2`] with AVX2 and FMA, else [`Kernel::F32`].
+    /// [`Kernel::F32`] (on AVX2 alone the integers measure no faster than candle's f32
+    /// products: [`avx2`]).
     pub fn detect() -> Kernel {
         if avx512::available() {
             Kernel::Vnni
-        } else if avx2::available() {
-            Kernel::Avx2
         } else {
             Kernel::F32
         }
@@ -111,10 +112,12 @@ impl Kernel {
     /// The fastest that computes the same integers as `self` on this CPU (every integer
     /// kernel gives the same scores, bit for bit): to score again as a recording did.
     pub fn same_integers(self) -> Kernel {
-        match (self, Kernel::detect()) {
-            (Kernel::F32, _) => Kernel::F32,
-            (_, Kernel::F32) => Kernel::Int8Portable,
-            (_, fast) => fast,
+        match self {
+            Kernel::F32 => Kernel::F32,
+            _ => [Kernel::Vnni, Kernel::Avx2]
+                .into_iter()
+                .find(|k| k.available())
+                .unwrap_or(Kernel::Int8Portable),
         }
     }
 
@@ -431,9 +434,14 @@ pub fn matmul(x: &[f32], m: usize, w: &QMatrix, kernel: Kernel) -> Vec<f32> {
     let simd = kernel == Kernel::Vnni;
     let a = QActs::new(x, m, w.k, simd);
     if kernel == Kernel::Avx2 && w.range != Range::Full && avx2::available() {
+        let mut a = a;
+        // The AVX2 products take the bytes signed (`u − 128`).
+        for u in a.u1.iter_mut().chain(a.u2.iter_mut()) {
+            *u ^= 0x80;
+        }
         let mut out = Vec::with_capacity(m * w.n);
         // SAFETY: the CPU has AVX2 and FMA (checked just now), the matrix holds no −128,
-        // and the shapes are the ones `QMatrix` and `QActs::new` checked and built; every
+        // the bytes are signed, and the shapes are the ones `QMatrix` and `QActs::new` checked and built; every
         // one of the `m · n` results is written before the length is set.
         unsafe {
             avx2::matmul(&a, w, out.as_mut_ptr());

@@ -241,7 +241,7 @@ fn the_avx2_products_hold_at_the_integers_extremes() {
 }
 
 #[test]
-fn kernels_are_named_detected_and_forced_by_name() {
+fn kernels_are_named_and_every_integer_one_scores_again_on_a_vector_path() {
     for k in [
         Kernel::F32,
         Kernel::Int8Portable,
@@ -250,14 +250,13 @@ fn kernels_are_named_detected_and_forced_by_name() {
     ] {
         assert_eq!(Kernel::from_name(k.name()), Some(k));
     }
-    let fast = Kernel::detect();
-    assert!(fast.available());
-    assert_eq!(
-        Kernel::Avx2.same_integers(),
-        Kernel::Int8Portable.same_integers()
-    );
+    assert!(Kernel::detect().available());
+    let again = Kernel::Int8Portable.same_integers();
+    assert!(again.is_int8() && again.available());
+    assert_eq!(Kernel::Avx2.same_integers(), again);
+    assert_eq!(Kernel::F32.same_integers(), Kernel::F32);
     if Kernel::Avx2.available() {
-        assert_ne!(fast, Kernel::F32);
+        assert_ne!(again, Kernel::Int8Portable);
         assert_eq!(Kernel::Avx2.lanes(), Lanes::Avx2);
     }
 }

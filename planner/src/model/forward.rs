@@ -7,7 +7,7 @@
 use candle_core::{Device, Tensor};
 
 use super::{Cache, Layer, Weights};
-use crate::kernels::{self, ops, Kernel, QMatrix};
+use crate::kernels::{self, ops, QMatrix};
 
 impl Weights {
     /// The rotary embedding at the positions whose tables are `cos`, `sin` (rows of
