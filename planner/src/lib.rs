@@ -9,7 +9,8 @@
 pub mod book;
 pub mod conformal;
 pub mod corpus;
-pub mod kernels;
+/// The integer products and elementwise code, a crate of their own (`kernels/`).
+pub use sayzen_kernels as kernels;
 pub mod llm;
 pub mod lookahead;
 pub mod model;

@@ -136,7 +136,7 @@ mod tests {
             }
         }
         assert_eq!(plain, silu_mul(&gu, ffn, Lanes::Avx512));
-        if crate::kernels::Kernel::Avx2.available() {
+        if crate::Kernel::Avx2.available() {
             assert_eq!(plain, silu_mul(&gu, ffn, Lanes::Avx2));
         }
     }

@@ -107,7 +107,7 @@ pub(super) mod simd {
     /// # Safety
     /// The CPU must have AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
-    pub(in crate::kernels) unsafe fn lse_avx2(row: &[f32]) -> f32 {
+    pub(crate) unsafe fn lse_avx2(row: &[f32]) -> f32 {
         super::lse(row)
     }
 
@@ -117,7 +117,7 @@ pub(super) mod simd {
     /// The CPU must have AVX-512F.
     #[inline]
     #[target_feature(enable = "avx512f")]
-    pub(in crate::kernels) unsafe fn exp16(x: __m512) -> __m512 {
+    pub(crate) unsafe fn exp16(x: __m512) -> __m512 {
         let floor = _mm512_set1_ps(-87.0);
         let keep = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(x, floor);
         let x = _mm512_max_ps(x, floor);
@@ -142,7 +142,7 @@ pub(super) mod simd {
     /// # Safety
     /// The CPU must have AVX-512F.
     #[target_feature(enable = "avx512f")]
-    pub(in crate::kernels) unsafe fn lse_avx512(row: &[f32]) -> f32 {
+    pub(crate) unsafe fn lse_avx512(row: &[f32]) -> f32 {
         let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let vmax = _mm512_set1_ps(max);
         let mut acc = _mm512_setzero_ps();
@@ -164,10 +164,10 @@ pub(super) mod simd {
 /// Other targets: the plain code (never reached: [`super::has_avx512f`] is false there).
 #[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
 pub(super) mod simd {
-    pub(in crate::kernels) use lse_avx512 as lse_avx2;
+    pub(crate) use lse_avx512 as lse_avx2;
 
     /// [`super::lse`].
-    pub(in crate::kernels) unsafe fn lse_avx512(row: &[f32]) -> f32 {
+    pub(crate) unsafe fn lse_avx512(row: &[f32]) -> f32 {
         super::lse(row)
     }
 }
@@ -200,10 +200,10 @@ mod tests {
             let total: f64 = row.iter().map(|&v| (v as f64).exp()).sum();
             assert!((total - 1.0).abs() < 1e-5, "{total}");
         }
-        if crate::kernels::has_avx512f() {
+        if crate::has_avx512f() {
             assert_eq!(plain, log_softmax_rows(&logits, vocab, Lanes::Avx512));
         }
-        if crate::kernels::Kernel::Avx2.available() {
+        if crate::Kernel::Avx2.available() {
             assert_eq!(plain, log_softmax_rows(&logits, vocab, Lanes::Avx2));
         }
     }
