@@ -8,12 +8,14 @@
 //! 50-candidate step's log-probabilities stay within 0.004 of the f32 path's, the dev
 //! suite's step tables within 0.02, in the same order (docs/PLANNER.md).
 //!
-//! Four paths, chosen at run time ([`Kernel::from_env`]):
+//! Five paths, chosen at run time ([`Kernel::from_env`]):
 //! - [`Kernel::Vnni`] where [`Kernel::detect`] finds AVX-512F/BW and VNNI: [`avx512`];
 //! - [`Kernel::Avx2`] (`SAYZEN_KERNEL=avx2`, on CPUs with AVX2 and FMA): [`avx2`], the
 //!   same integers by `vpmaddubsw` / `vpmaddwd` (bit for bit the portable path's
 //!   results); no faster than f32 there, so not the default, but what scores a
 //!   recording's integers again on such CPUs ([`Kernel::same_integers`]);
+//! - [`Kernel::Neon`] on aarch64: [`neon`], the same integers by `sdot` where the CPU
+//!   has `dotprod` (the default there), by `smull`/`saddlp` where not;
 //! - [`Kernel::F32`] (every other CPU, or `SAYZEN_KERNEL=f32`): the weights dequantised
 //!   to f32 and candle's f32 products (runtime-dispatched AVX2 / AVX-512 in the `gemm`
 //!   crate): the portable path, and the reference the integers are measured against;
@@ -47,6 +49,24 @@ mod avx2 {
 }
 #[cfg(all(target_arch = "x86_64", not(sayzen_no_simd)))]
 mod avx512;
+#[cfg(all(target_arch = "aarch64", not(sayzen_no_simd)))]
+mod neon;
+/// Other targets: no NEON kernels.
+#[cfg(not(all(target_arch = "aarch64", not(sayzen_no_simd))))]
+mod neon {
+    /// No NEON here.
+    pub(super) fn available() -> bool {
+        false
+    }
+    /// No `dotprod` here.
+    pub(super) fn has_dotprod() -> bool {
+        false
+    }
+    /// Never called ([`available`] is false).
+    pub(super) unsafe fn matmul(_: &super::QActs, _: &super::QMatrix, _: *mut f32) {
+        unreachable!("no NEON kernels on this target")
+    }
+}
 /// Other targets: no vector kernels ([`Kernel::detect`] gives f32).
 #[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
 #[path = "no_avx512.rs"]
@@ -77,18 +97,28 @@ pub enum Kernel {
     Vnni,
     /// The integer products with AVX2 and FMA.
     Avx2,
+    /// The integer products with aarch64 NEON (`sdot` where the CPU has `dotprod`).
+    Neon,
 }
 
 impl Kernel {
-    /// The fastest this CPU runs: [`Kernel::Vnni`] with AVX-512F, BW and VNNI, else
-    /// [`Kernel::F32`] (on AVX2 alone the integers measure no faster than candle's f32
-    /// products: [`avx2`]).
+    /// The fastest this CPU runs: [`Kernel::Vnni`] with AVX-512F, BW and VNNI,
+    /// [`Kernel::Neon`] on aarch64 with `dotprod`, else [`Kernel::F32`] (on AVX2 alone the
+    /// integers measure no faster than candle's f32 products: [`avx2`]; without `sdot`
+    /// an 8-bit product costs NEON three operations).
     pub fn detect() -> Kernel {
         if avx512::available() {
             Kernel::Vnni
+        } else if neon::has_dotprod() {
+            Kernel::Neon
         } else {
             Kernel::F32
         }
+    }
+
+    /// Whether this aarch64 CPU has `dotprod` ([`Kernel::Neon`]'s `sdot`); false elsewhere.
+    pub fn neon_dotprod() -> bool {
+        neon::has_dotprod()
     }
 
     /// Whether this CPU runs it.
@@ -97,6 +127,7 @@ impl Kernel {
             Kernel::F32 | Kernel::Int8Portable => true,
             Kernel::Vnni => avx512::available(),
             Kernel::Avx2 => avx2::available(),
+            Kernel::Neon => neon::available(),
         }
     }
 
@@ -114,7 +145,7 @@ impl Kernel {
     pub fn same_integers(self) -> Kernel {
         match self {
             Kernel::F32 => Kernel::F32,
-            _ => [Kernel::Vnni, Kernel::Avx2]
+            _ => [Kernel::Vnni, Kernel::Neon, Kernel::Avx2]
                 .into_iter()
                 .find(|k| k.available())
                 .unwrap_or(Kernel::Int8Portable),
@@ -128,12 +159,13 @@ impl Kernel {
             Kernel::Int8Portable,
             Kernel::Vnni,
             Kernel::Avx2,
+            Kernel::Neon,
         ]
         .into_iter()
         .find(|k| k.name() == name)
     }
 
-    /// `SAYZEN_KERNEL`: `f32`, `int8-portable`, `vnni` or `avx2` (where the CPU has it;
+    /// `SAYZEN_KERNEL`: `f32`, `int8-portable`, `vnni`, `avx2` or `neon` (where the CPU has it;
     /// a report's name works too), or anything else (unset too) [`Kernel::detect`]'s
     /// choice.
     pub fn from_env() -> Kernel {
@@ -141,6 +173,7 @@ impl Kernel {
         let named = match asked.as_deref() {
             Some("vnni") => Some(Kernel::Vnni),
             Some("avx2") => Some(Kernel::Avx2),
+            Some("neon") => Some(Kernel::Neon),
             Some(name) => Kernel::from_name(name),
             None => None,
         };
@@ -157,6 +190,7 @@ impl Kernel {
             Kernel::Int8Portable => "int8-portable",
             Kernel::Vnni => "int8-avx512-vnni",
             Kernel::Avx2 => "int8-avx2",
+            Kernel::Neon => "int8-neon",
         }
     }
 
@@ -428,17 +462,33 @@ pub fn on_pool<T: Send>(f: impl FnOnce() -> T + Send) -> T {
     }
 }
 
+/// The activations' bytes signed (`u − 128`), as the AVX2 and NEON products take them.
+fn signed(mut a: QActs) -> QActs {
+    for u in a.u1.iter_mut().chain(a.u2.iter_mut()) {
+        *u ^= 0x80;
+    }
+    a
+}
+
 /// `x · W` for `x` row-major `(m, w.k)`: row-major `(m, w.n)`. `kernel` must be an
 /// integer one ([`Kernel::F32`] runs the portable integers too).
 pub fn matmul(x: &[f32], m: usize, w: &QMatrix, kernel: Kernel) -> Vec<f32> {
     let simd = kernel == Kernel::Vnni;
     let a = QActs::new(x, m, w.k, simd);
-    if kernel == Kernel::Avx2 && w.range != Range::Full && avx2::available() {
-        let mut a = a;
-        // The AVX2 products take the bytes signed (`u − 128`).
-        for u in a.u1.iter_mut().chain(a.u2.iter_mut()) {
-            *u ^= 0x80;
+    if kernel == Kernel::Neon && neon::available() {
+        let a = signed(a);
+        let mut out = Vec::with_capacity(m * w.n);
+        // SAFETY: the bytes are signed, and the shapes are the ones `QMatrix` and
+        // `QActs::new` checked and built; every one of the `m · n` results is written
+        // before the length is set.
+        unsafe {
+            neon::matmul(&a, w, out.as_mut_ptr());
+            out.set_len(m * w.n);
         }
+        return out;
+    }
+    if kernel == Kernel::Avx2 && w.range != Range::Full && avx2::available() {
+        let a = signed(a);
         let mut out = Vec::with_capacity(m * w.n);
         // SAFETY: the CPU has AVX2 and FMA (checked just now), the matrix holds no −128,
         // the bytes are signed, and the shapes are the ones `QMatrix` and `QActs::new` checked and built; every

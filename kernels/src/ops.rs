@@ -105,7 +105,10 @@ mod simd {
 /// Other targets: nothing done in lanes (never reached: [`super::has_avx512f`] is false).
 #[cfg(not(all(target_arch = "x86_64", not(sayzen_no_simd))))]
 mod simd {
-    pub(super) use super::plain_row as plain_row_avx2;
+    /// [`super::plain_row`] (never reached: `Lanes::Avx2` is only asked for on x86-64).
+    pub(super) unsafe fn plain_row_avx2(g: &[f32], u: &[f32], o: &mut [f32]) {
+        super::plain_row(g, u, o)
+    }
 
     /// Does nothing; the plain loop does every column.
     pub(super) unsafe fn silu_mul_avx512(_: &[f32], _: &[f32], _: &mut [f32]) -> usize {

@@ -16,9 +16,10 @@ pub(super) struct Tile {
     /// Its first panel (panel stride `16 · k`).
     pub w: *const i8,
     /// Its first column's scales, minimums (null: none) and sums' starts (block stride
-    /// `n`).
+    /// `n`; the starts are for the unsigned bytes of the VNNI path).
     pub d: *const f32,
     pub mn: *const f32,
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub start: *const i32,
     /// Its first result (row stride `n`).
     pub out: *mut f32,

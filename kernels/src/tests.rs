@@ -89,6 +89,14 @@ fn gguf(quant: Quant, n: usize, k: usize, seed: u64) -> (Vec<u8>, Vec<f32>) {
 }
 
 /// The largest difference between `a` and `b`, as a share of `a`'s largest value.
+/// The vector integer kernels this CPU runs (each checked against the portable integers).
+fn vector_kernels() -> Vec<Kernel> {
+    [Kernel::Vnni, Kernel::Avx2, Kernel::Neon]
+        .into_iter()
+        .filter(|k| k.available())
+        .collect()
+}
+
 fn rel(a: &[f32], b: &[f32]) -> f32 {
     let scale = a.iter().fold(0f32, |s, v| s.max(v.abs())).max(1e-12);
     a.iter().zip(b).fold(0f32, |e, (x, y)| e.max((x - y).abs())) / scale
@@ -144,21 +152,9 @@ fn gguf_blocks_multiply_as_their_dequantised_values_do() {
                 Quant::Q8_0 => q.range() != Range::Nibbles,
                 _ => q.range() == Range::Nibbles,
             });
-            if Kernel::Avx2.available() {
+            for v in vector_kernels() {
                 // The same integers summed, the same fused scaling: bit for bit.
-                assert_eq!(
-                    port,
-                    matmul(&x, m, &q, Kernel::Avx2),
-                    "{quant:?} ({m},{k},{n})"
-                );
-            }
-            if avx512::available() {
-                let fast = matmul(&x, m, &q, Kernel::Vnni);
-                assert!(
-                    rel(&port, &fast) < 1e-6,
-                    "{quant:?} ({m},{k},{n}): {}",
-                    rel(&port, &fast)
-                );
+                assert_eq!(port, matmul(&x, m, &q, v), "{v:?} {quant:?} ({m},{k},{n})");
             }
         }
     }
@@ -172,19 +168,17 @@ fn f32_weights_quantise_to_eight_bits_near_their_values() {
     let exact = reference(&x, &w, m, k, n);
     let port = matmul(&x, m, &q, Kernel::Int8Portable);
     assert!(rel(&exact, &port) < 0.02, "{}", rel(&exact, &port));
-    if avx512::available() {
-        assert!(rel(&port, &matmul(&x, m, &q, Kernel::Vnni)) < 1e-6);
-    }
-    if Kernel::Avx2.available() {
-        assert_eq!(port, matmul(&x, m, &q, Kernel::Avx2));
+    for v in vector_kernels() {
+        assert_eq!(port, matmul(&x, m, &q, v), "{v:?}");
     }
 }
 
 #[test]
-fn the_avx2_products_hold_at_the_integers_extremes() {
+fn the_vector_products_hold_at_the_integers_extremes() {
     // Activations at ±their block's largest (first bytes ±127, second bytes near −128)
     // against weights at the ends of their ranges: where `vpmaddubsw` would saturate if a
-    // bound were wrong. A −128 among 8-bit weights runs the portable code.
+    // bound were wrong. A −128 among 8-bit weights runs the portable code on AVX2 (NEON
+    // multiplies it exactly).
     let (m, k, n) = (5, 96, 32);
     let x: Vec<f32> = (0..m * k)
         .map(|i| match i % 5 {
@@ -218,8 +212,8 @@ fn the_avx2_products_hold_at_the_integers_extremes() {
         };
         let w = QMatrix::from_parts(&[part]).unwrap();
         let port = matmul(&x, m, &w, Kernel::Int8Portable);
-        if Kernel::Avx2.available() {
-            assert_eq!(port, matmul(&x, m, &w, Kernel::Avx2), "{quant:?}");
+        for v in vector_kernels() {
+            assert_eq!(port, matmul(&x, m, &w, v), "{v:?} {quant:?}");
         }
     }
     let mut data = Vec::new();
@@ -237,7 +231,9 @@ fn the_avx2_products_hold_at_the_integers_extremes() {
     let w = QMatrix::from_parts(&[part]).unwrap();
     assert_eq!(w.range(), Range::Full);
     let port = matmul(&x, m, &w, Kernel::Int8Portable);
-    assert_eq!(port, matmul(&x, m, &w, Kernel::Avx2));
+    for v in [Kernel::Avx2, Kernel::Neon] {
+        assert_eq!(port, matmul(&x, m, &w, v), "{v:?}");
+    }
 }
 
 #[test]
@@ -247,6 +243,7 @@ fn kernels_are_named_and_every_integer_one_scores_again_on_a_vector_path() {
         Kernel::Int8Portable,
         Kernel::Vnni,
         Kernel::Avx2,
+        Kernel::Neon,
     ] {
         assert_eq!(Kernel::from_name(k.name()), Some(k));
     }
@@ -255,8 +252,16 @@ fn kernels_are_named_and_every_integer_one_scores_again_on_a_vector_path() {
     assert!(again.is_int8() && again.available());
     assert_eq!(Kernel::Avx2.same_integers(), again);
     assert_eq!(Kernel::F32.same_integers(), Kernel::F32);
-    if Kernel::Avx2.available() {
+    if !vector_kernels().is_empty() {
         assert_ne!(again, Kernel::Int8Portable);
+    }
+    // Every aarch64 CPU has NEON; `SAYZEN_EXPECT_DOTPROD` (set by scripts/test_arm64.sh for
+    // the emulated CPU) says which of its two paths these tests ran.
+    assert_eq!(Kernel::Neon.available(), cfg!(target_arch = "aarch64"));
+    if let Ok(want) = std::env::var("SAYZEN_EXPECT_DOTPROD") {
+        assert_eq!(Kernel::neon_dotprod(), want == "1");
+    }
+    if Kernel::Avx2.available() {
         assert_eq!(Kernel::Avx2.lanes(), Lanes::Avx2);
     }
 }
