@@ -52,7 +52,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     // SCORE_KERNEL_ONLY: the kernel `SAYZEN_KERNEL` names alone (to profile it).
     if std::env::var_os("SCORE_KERNEL_ONLY").is_none() {
-        compare_kernels(&mut llm, &pre_toks, &prefix_toks, &toks, reps)?;
+        compare_kernels(
+            std::path::Path::new(path),
+            &pre_toks,
+            &prefix_toks,
+            &toks,
+            reps,
+        )?;
     }
     // The preamble's prefill `reps` times: the first (the pool's threads start, the
     // buffers' pages are first touched) and the p50.
@@ -163,51 +169,73 @@ fn scene_prompt(
     Ok(())
 }
 
-/// The preamble's prefill and the batched step with the f32 products, then with every
-/// vector integer kernel this CPU runs (AVX2, then AVX-512 VNNI where it has them), in
-/// this process: p50s, prefill tokens/s, the largest log-prob difference from f32 and
-/// whether the 50 candidates rank alike. The rest of the example runs with
-/// `Kernel::from_env` (the fastest unless `SAYZEN_KERNEL` says).
+/// The preamble's prefill and the batched step with the f32 products and with every
+/// vector integer kernel this CPU runs (AVX2, AVX-512 VNNI, NEON), in this process, one
+/// model loaded per kernel and the kernels taking turns within each repetition (so that
+/// a busy spell of the machine falls on all of them): p50s, prefill tokens/s, the
+/// largest log-prob difference from f32 and whether the 50 candidates rank alike.
 fn compare_kernels(
-    llm: &mut Llm,
+    path: &std::path::Path,
     pre_toks: &[u32],
     prefix_toks: &[u32],
     toks: &[Vec<u32>],
     reps: usize,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let mut runs = Vec::new();
-    let kernels = [Kernel::F32, Kernel::Avx2, Kernel::Vnni];
+    struct Run {
+        kernel: Kernel,
+        llm: Llm,
+        step: Vec<f64>,
+        prefill: Vec<f64>,
+        lp: Vec<CandidateLp>,
+    }
+    let mut runs: Vec<Run> = Vec::new();
+    let kernels = [Kernel::F32, Kernel::Avx2, Kernel::Vnni, Kernel::Neon];
     for kernel in kernels.into_iter().filter(|k| k.available()) {
+        let mut llm = Llm::load(path)?;
         // The kernel that runs: f32 where the file's weights are of types the integer
         // kernels do not read (Gemma 3's Q4_K_M), with why.
         let kernel = llm.set_kernel(kernel);
         if let Some(why) = llm.kernel_note() {
             println!("({why})");
         }
-        if runs.iter().any(|(k, _, _)| *k == kernel) {
-            continue;
+        if runs.iter().all(|r| r.kernel != kernel) {
+            let (step, prefill, lp) = (Vec::new(), Vec::new(), Vec::new());
+            runs.push(Run {
+                kernel,
+                llm,
+                step,
+                prefill,
+                lp,
+            });
         }
-        let mut prefill = Vec::new();
-        let mut base = None;
-        for _ in 0..reps.min(3) {
+    }
+    for _ in 0..reps {
+        for r in runs.iter_mut() {
             let t = Instant::now();
-            base = Some(llm.prime(pre_toks)?);
-            prefill.push(pre_toks.len() as f64 / t.elapsed().as_secs_f64());
+            let base = r.llm.prime(pre_toks)?;
+            r.prefill
+                .push(pre_toks.len() as f64 / t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            r.lp = r.llm.score_after(&base, prefix_toks, toks)?;
+            r.step.push(t.elapsed().as_secs_f64());
         }
-        let base = base.ok_or("no repetitions")?;
-        let (secs, lp) = score_batched(llm, &base, prefix_toks, toks, reps, true)?;
+    }
+    for r in &runs {
         println!(
             "kernel {}: 50-candidate step p50 {:.3} s over {reps}; prefill p50 {:.0} tokens/s",
-            kernel.name(),
-            p50(secs.clone()),
-            p50(prefill.clone())
+            r.kernel.name(),
+            p50(r.step.clone()),
+            p50(r.prefill.clone())
         );
-        runs.push((kernel, p50(secs), lp));
     }
-    llm.set_kernel(Kernel::from_env());
-    let (_, f32_secs, exact) = &runs[0];
-    for (fast, fast_secs, approx) in &runs[1..] {
-        compare(exact, approx, *f32_secs / fast_secs, fast.name());
+    let f32_secs = p50(runs[0].step.clone());
+    for r in &runs[1..] {
+        compare(
+            &runs[0].lp,
+            &r.lp,
+            f32_secs / p50(r.step.clone()),
+            r.kernel.name(),
+        );
     }
     Ok(())
 }
