@@ -152,15 +152,15 @@ unsafe fn signed_tile<const R: usize>(t: &Tile) {
                 _mm256_loadu_si256(wp as *const __m256i),
                 _mm256_loadu_si256(wp.add(32) as *const __m256i),
             ];
-            for r in 0..R {
+            for (r, ar) in acc.iter_mut().enumerate() {
                 let at = r * k + s * 4;
                 let (x1, x2) = (broadcast(t.x1.add(at)), broadcast(t.x2.add(at)));
                 let (a1, a2) = (_mm256_abs_epi8(x1), _mm256_abs_epi8(x2));
-                for h in 0..2 {
-                    let p1 = _mm256_maddubs_epi16(a1, _mm256_sign_epi8(w[h], x1));
-                    let p2 = _mm256_maddubs_epi16(a2, _mm256_sign_epi8(w[h], x2));
-                    acc[r][h] = _mm256_add_epi32(acc[r][h], _mm256_madd_epi16(p1, k256));
-                    acc[r][h] = _mm256_add_epi32(acc[r][h], _mm256_madd_epi16(p2, ones));
+                for (a, w) in ar.iter_mut().zip(&w) {
+                    let p1 = _mm256_maddubs_epi16(a1, _mm256_sign_epi8(*w, x1));
+                    let p2 = _mm256_maddubs_epi16(a2, _mm256_sign_epi8(*w, x2));
+                    *a = _mm256_add_epi32(*a, _mm256_madd_epi16(p1, k256));
+                    *a = _mm256_add_epi32(*a, _mm256_madd_epi16(p2, ones));
                 }
             }
         }

@@ -9,18 +9,18 @@
 //! suite's step tables within 0.02, in the same order (docs/PLANNER.md).
 //!
 //! Five paths, chosen at run time ([`Kernel::from_env`]):
-//! - [`Kernel::Vnni`] where [`Kernel::detect`] finds AVX-512F/BW and VNNI: [`avx512`];
-//! - [`Kernel::Avx2`] (`SAYZEN_KERNEL=avx2`, on CPUs with AVX2 and FMA): [`avx2`], the
+//! - [`Kernel::Vnni`] where [`Kernel::detect`] finds AVX-512F/BW and VNNI: `avx512.rs`;
+//! - [`Kernel::Avx2`] (`SAYZEN_KERNEL=avx2`, on CPUs with AVX2 and FMA): `avx2.rs`, the
 //!   same integers by `vpmaddubsw` / `vpmaddwd` (bit for bit the portable path's
 //!   results); no faster than f32 there, so not the default, but what scores a
 //!   recording's integers again on such CPUs ([`Kernel::same_integers`]);
-//! - [`Kernel::Neon`] on aarch64: [`neon`], the same integers by `sdot` where the CPU
+//! - [`Kernel::Neon`] on aarch64: `neon.rs`, the same integers by `sdot` where the CPU
 //!   has `dotprod` (the default there), by `smull`/`saddlp` where not;
 //! - [`Kernel::F32`] (every other CPU, or `SAYZEN_KERNEL=f32`): the weights dequantised
 //!   to f32 and candle's f32 products (runtime-dispatched AVX2 / AVX-512 in the `gemm`
 //!   crate): the portable path, and the reference the integers are measured against;
 //! - [`Kernel::Int8Portable`] (`SAYZEN_KERNEL=int8-portable`): the same integers as the
-//!   VNNI path in plain Rust ([`portable`]); slow, the oracle the VNNI code is tested
+//!   VNNI path in plain Rust (`portable.rs`); slow, the oracle the VNNI code is tested
 //!   against.
 //!
 //! The product `x · W`, `x` (m, k) and `W` (k, n), `W[i, c] = d[b, c] · q[i, c] + mn[b, c]`
@@ -104,7 +104,7 @@ pub enum Kernel {
 impl Kernel {
     /// The fastest this CPU runs: [`Kernel::Vnni`] with AVX-512F, BW and VNNI,
     /// [`Kernel::Neon`] on aarch64 with `dotprod`, else [`Kernel::F32`] (on AVX2 alone the
-    /// integers measure no faster than candle's f32 products: [`avx2`]; without `sdot`
+    /// integers measure no faster than candle's f32 products: `avx2.rs`; without `sdot`
     /// an 8-bit product costs NEON three operations).
     pub fn detect() -> Kernel {
         if avx512::available() {

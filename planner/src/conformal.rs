@@ -7,7 +7,7 @@
 //! an evaluation suite) every example is played with its gold steps as the history
 //! (teacher forcing); its nonconformity is `1 − p` of the likeliest right step, at the
 //! step where that is worst ([`example_score`]; a right step is any that leaves one
-//! step fewer to the goals, [`crate::corpus::solve::right_steps`]). For a coverage of
+//! step fewer to the goals, [`crate::solve::right_steps`]). For a coverage of
 //! `1 − ε`, `q̂` is the `⌈(n+1)(1−ε)⌉`-th smallest of the `n` scores ([`qhat`]); a step's
 //! prediction set is every candidate of probability at least `1 − q̂` ([`set_of`]), and
 //! on new examples drawn like the calibration ones every step's set holds a right step
@@ -22,9 +22,10 @@ use sayzen_schemas::vocab::Predicate;
 use sayzen_schemas::ScoredCandidate;
 use serde::{Deserialize, Serialize};
 
-use crate::corpus::{solve, Example};
+use crate::corpus::Example;
 use crate::llm::CandidateLp;
-use crate::select::{Normalise, DONE};
+use crate::select::{candidate_inputs, rule_out_moved, score_table, Normalise, DONE};
+use crate::solve;
 use crate::symbolic::Symbolic;
 
 /// A calibration: what `q̂` is, for which model, and how it was found.
@@ -175,7 +176,7 @@ pub fn example_score<E>(
     for (k, gold) in ex.plan.iter().enumerate() {
         let history = &ex.plan[..k];
         let lps = score(history, candidates)?;
-        let scored = crate::lookahead::feasible_table(&table, history, candidates, &lps, normalise);
+        let scored = feasible_table(&table, history, candidates, &lps, normalise);
         let right = solve::right_steps(&table, &goals, candidates);
         worst = worst.max(step_score(&step_probs(&scored), &right));
         if gold == DONE || table.apply(gold).is_err() {
@@ -183,6 +184,24 @@ pub fn example_score<E>(
         }
     }
     Ok(worst)
+}
+
+/// A step's score table with the symbolic table's feasibility (0 or 1) as the
+/// affordance, and no block moved twice ([`rule_out_moved`]): the probabilities a set is made of.
+pub fn feasible_table(
+    table: &Symbolic,
+    history: &[String],
+    candidates: &[String],
+    lps: &[CandidateLp],
+    normalise: Normalise,
+) -> Vec<sayzen_schemas::ScoredCandidate> {
+    let feasible: Vec<f64> = candidates
+        .iter()
+        .map(|c| f64::from(u8::from(table.check(c).is_ok())))
+        .collect();
+    let mut inputs = candidate_inputs(candidates.to_vec(), lps, &feasible);
+    rule_out_moved(&mut inputs, history);
+    score_table(&inputs, normalise)
 }
 
 #[cfg(test)]

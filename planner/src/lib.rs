@@ -6,6 +6,7 @@
 //! ([`suite`]), re-scoring recorded plans ([`rescore`]) and a generated plan corpus with
 //! gold plans for teaching the model ([`corpus`]) and the adapter taught on it ([`tune`]). Pure: no network, no clock.
 
+pub mod adapter;
 pub mod book;
 pub mod conformal;
 pub mod corpus;
@@ -18,6 +19,7 @@ pub mod plan_loop;
 pub mod prompt;
 pub mod rescore;
 pub mod select;
+pub mod solve;
 pub mod suite;
 pub mod symbolic;
 pub mod tune;

@@ -27,10 +27,10 @@
 
 use sayzen_schemas::{SkillSpec, WorldState};
 
-use crate::conformal;
+use crate::conformal::{self, feasible_table};
 use crate::llm::CandidateLp;
 use crate::prompt::{candidates, Candidate};
-use crate::select::{candidate_inputs, rule_out_moved, score_table, Choose, Normalise, DONE};
+use crate::select::{Choose, Normalise, DONE};
 use crate::symbolic::Symbolic;
 use sayzen_schemas::vocab::Task;
 
@@ -256,24 +256,6 @@ pub fn look_ahead<E>(
         refusal,
         question,
     })
-}
-
-/// A step's score table with the symbolic table's feasibility (0 or 1) as the
-/// affordance, and no block moved twice ([`rule_out_moved`]).
-pub fn feasible_table(
-    table: &Symbolic,
-    history: &[String],
-    candidates: &[String],
-    lps: &[CandidateLp],
-    normalise: Normalise,
-) -> Vec<sayzen_schemas::ScoredCandidate> {
-    let feasible: Vec<f64> = candidates
-        .iter()
-        .map(|c| f64::from(u8::from(table.check(c).is_ok())))
-        .collect();
-    let mut inputs = candidate_inputs(candidates.to_vec(), lps, &feasible);
-    rule_out_moved(&mut inputs, history);
-    score_table(&inputs, normalise)
 }
 
 /// Of the `options` (indices into `candidates`, likeliest first), one for each end the

@@ -58,7 +58,7 @@ impl Episode {
         for s in history {
             table.apply(s).ok()?;
         }
-        crate::corpus::solve::right_steps(&table, &goals, options)
+        crate::solve::right_steps(&table, &goals, options)
             .iter()
             .position(|&r| r)
     }

@@ -9,6 +9,7 @@ mod eval_workers;
 pub mod exit;
 mod planner_args;
 mod plans;
+mod progress;
 mod record;
 mod run;
 mod serve;

@@ -15,7 +15,7 @@ use sayzen_skills::plot::{self, Series};
 
 use super::exit::usage;
 use super::planner_args::{adapter_file_name, PlannerArgs};
-use super::train::Progress;
+use super::progress::Progress;
 
 /// What `sayzen train --planner` was asked for.
 pub struct PlannerTrain<'a> {

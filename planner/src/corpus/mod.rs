@@ -21,7 +21,8 @@ pub mod grammar;
 pub mod impossible;
 pub mod lexicon;
 pub mod noise;
-pub mod solve;
+/// The solver lives beside the corpus (`crate::solve`), which the suites use too.
+pub use crate::solve;
 
 use std::collections::BTreeSet;
 

@@ -213,7 +213,7 @@ impl Llm {
 
     /// Merges a trained adapter into the weights (for good: load the file again for the
     /// base model).
-    pub fn apply_adapter(&mut self, adapter: &crate::tune::Adapter) -> Result<(), LlmError> {
+    pub fn apply_adapter(&mut self, adapter: &crate::adapter::Adapter) -> Result<(), LlmError> {
         adapter
             .merge_into(&mut self.weights)
             .map_err(|e| self.format_error(e))

@@ -57,10 +57,7 @@ pub(crate) struct Lora {
     pub(crate) b: Var,
 }
 
-/// The products a layer's adapter updates, in the order they are stored.
-pub const TARGETS: [&str; 4] = ["qkv", "o", "gate_up", "down"];
-
-/// A layer's adapters, in [`TARGETS`] order.
+/// A layer's adapters, in [`crate::adapter::TARGETS`] order.
 pub(crate) type LayerLora = [Lora; 4];
 
 /// A packed batch: `tokens` at `positions`, `mask` `(m, m)` (0 allowed, −∞ not), and the

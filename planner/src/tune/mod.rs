@@ -18,11 +18,9 @@ use crate::llm::{Llm, LlmError};
 use crate::model::Weights;
 use crate::prompt::Format;
 
-mod adapter;
 mod forward;
 
-pub use adapter::{Adapter, AdapterError};
-pub use forward::TARGETS;
+pub use crate::adapter::{Adapter, AdapterError, TARGETS};
 use forward::{LayerLora, Lora, Packed};
 
 /// Training settings.

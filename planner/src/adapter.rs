@@ -13,8 +13,10 @@ use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
 
-use super::forward::TARGETS;
 use crate::model::Weights;
+
+/// The products a layer's adapter updates, in the order they are stored.
+pub const TARGETS: [&str; 4] = ["qkv", "o", "gate_up", "down"];
 
 /// Why an adapter cannot be read, written or applied.
 #[derive(Debug, thiserror::Error)]
