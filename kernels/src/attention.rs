@@ -154,16 +154,22 @@ unsafe fn tile(
             &mut big[..]
         }
     };
-    let at = (g, r0);
+    let t = TileIn {
+        h,
+        at: (g, r0),
+        q: &q,
+        kt: kt_g,
+        live: &tile_live,
+    };
     match lanes {
         Lanes::Avx512 => match n {
-            4 => simd::tile::<4>(h, at, &q, kt_g, &tile_live, s, acc),
-            3 => simd::tile::<3>(h, at, &q, kt_g, &tile_live, s, acc),
-            2 => simd::tile::<2>(h, at, &q, kt_g, &tile_live, s, acc),
-            _ => simd::tile::<1>(h, at, &q, kt_g, &tile_live, s, acc),
+            4 => simd::tile::<4>(&t, s, acc),
+            3 => simd::tile::<3>(&t, s, acc),
+            2 => simd::tile::<2>(&t, s, acc),
+            _ => simd::tile::<1>(&t, s, acc),
         },
-        Lanes::Avx2 => simd::plain_tile_avx2(h, at, &q, kt_g, &tile_live, s, acc),
-        Lanes::Plain => plain_tile(h, at, &q, kt_g, &tile_live, s, acc),
+        Lanes::Avx2 => simd::plain_tile_avx2(&t, s, acc),
+        Lanes::Plain => plain_tile(&t, s, acc),
     }
     let width = h.n_kv * h.rep * hd;
     for i in 0..n {
@@ -175,21 +181,31 @@ unsafe fn tile(
     }
 }
 
+/// One tile's inputs: the layer's heads, the head and first query row, the tile's query
+/// rows, the head's keys transposed, the live chunks.
+#[derive(Clone, Copy)]
+struct TileIn<'a> {
+    h: &'a Heads<'a>,
+    at: (usize, usize),
+    q: &'a [&'a [f32]],
+    kt: &'a [f32],
+    live: &'a [usize],
+}
+
 /// [`tile`]'s work in plain Rust, the vector code's operations in its order: each live
 /// chunk's scores (a fused multiply-add per dimension), plus the mask (−∞ past `t`);
 /// the largest; `e^(s − max)` summed in 16 lanes over the live chunks, the lanes summed
 /// as [`lanes_sum`]; the weights (each exponential over the sum) times the values over
 /// the live chunks' keys.
 #[inline(always)]
-fn plain_tile(
-    h: &Heads,
-    (g, r0): (usize, usize),
-    q: &[&[f32]],
-    kt: &[f32],
-    live: &[usize],
-    s: &mut [f32],
-    acc: &mut [f32],
-) {
+fn plain_tile(t: &TileIn, s: &mut [f32], acc: &mut [f32]) {
+    let TileIn {
+        h,
+        at: (g, r0),
+        q,
+        kt,
+        live,
+    } = *t;
     let (t, hd, m) = (h.t(), h.hd, h.m);
     let tp = t.div_ceil(CHUNK) * CHUNK;
     for (i, q) in q.iter().enumerate() {
@@ -234,42 +250,31 @@ mod simd {
     use std::arch::x86_64::*;
 
     use super::super::softmax::{lanes_sum, simd::exp16, LANES};
-    use super::{Heads, CHUNK};
+    use super::{TileIn, CHUNK};
 
     /// [`super::plain_tile`] compiled for AVX2 and FMA: the same operations in the same
     /// order (`mul_add` one instruction instead of a call to libm).
     ///
     /// # Safety
     /// The CPU must have AVX2 and FMA.
-    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn plain_tile_avx2(
-        h: &Heads,
-        at: (usize, usize),
-        q: &[&[f32]],
-        kt: &[f32],
-        live: &[usize],
-        s: &mut [f32],
-        acc: &mut [f32],
-    ) {
-        super::plain_tile(h, at, q, kt, live, s, acc)
+    pub(super) unsafe fn plain_tile_avx2(t: &TileIn, s: &mut [f32], acc: &mut [f32]) {
+        super::plain_tile(t, s, acc)
     }
 
     /// [`super::plain_tile`] with AVX-512 for `R` rows and `hd` 64 (`acc` `R · 64`).
     ///
     /// # Safety
     /// The CPU must have AVX-512F; `h.hd` is 64, `q` has `R` rows.
-    #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn tile<const R: usize>(
-        h: &Heads,
-        (g, r0): (usize, usize),
-        q: &[&[f32]],
-        kt: &[f32],
-        live: &[usize],
-        s: &mut [f32],
-        acc: &mut [f32],
-    ) {
+    pub(super) unsafe fn tile<const R: usize>(t: &TileIn, s: &mut [f32], acc: &mut [f32]) {
+        let TileIn {
+            h,
+            at: (g, r0),
+            q,
+            kt,
+            live,
+        } = *t;
         let (t, m) = (h.t(), h.m);
         let tp = t.div_ceil(CHUNK) * CHUNK;
         let ninf = _mm512_set1_ps(f32::NEG_INFINITY);
@@ -341,16 +346,7 @@ mod simd {
 mod simd {
     pub(super) use super::plain_tile as plain_tile_avx2;
 
-    #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn tile<const R: usize>(
-        _: &super::Heads,
-        _: (usize, usize),
-        _: &[&[f32]],
-        _: &[f32],
-        _: &[usize],
-        _: &mut [f32],
-        _: &mut [f32],
-    ) {
+    pub(super) unsafe fn tile<const R: usize>(_: &super::TileIn, _: &mut [f32], _: &mut [f32]) {
         unreachable!("no vector attention on this target")
     }
 }

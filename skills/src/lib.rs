@@ -1,6 +1,7 @@
 //! sayzen's skills: the instruction encoder, the model cache, demonstrations from the
 //! scripted experts, and the language-conditioned policy networks with their training.
 
+pub mod condition;
 pub mod conv;
 pub mod data;
 pub mod encoder;

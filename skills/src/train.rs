@@ -4,21 +4,12 @@ use candle_core::{Device, Result, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sayzen_sim::experts::Task;
 
 use crate::data::Episode;
 use crate::features::{self, Frame, BINS, CHANNELS, PROPRIO};
 use crate::policy::{self, Loss, Policy, PolicyConfig, Targets};
 
-/// The one-hot id of a task for the `onehot` variant: the kind of motion, not its object.
-pub fn skill_id(task: &Task) -> usize {
-    match task {
-        Task::Pick(_) => 0,
-        Task::PlaceIn(_) => 1,
-        Task::PlaceOn(_) => 2,
-        Task::PlaceAt(_) => 3,
-    }
-}
+pub use crate::condition::skill_id;
 
 /// Demonstration samples, compact, with their conditioning.
 #[derive(Default)]
@@ -31,7 +22,7 @@ pub struct Dataset {
     pub texts: Vec<String>,
     /// Their embeddings (filled by the caller, same order as `texts`).
     pub embeddings: Vec<Vec<f32>>,
-    /// Indices into `texts` of each sample's object words ([`crate::runner::object_words`]).
+    /// Indices into `texts` of each sample's object words ([`crate::condition::object_words`]).
     pub words: Vec<Option<[usize; 2]>>,
     /// One-hot skill id of each sample.
     pub skill: Vec<usize>,
@@ -76,7 +67,7 @@ impl Dataset {
                     })
                 };
                 let t = at(&s.text);
-                let words = crate::runner::object_words(&ep.task).map(|w| w.map(&mut at));
+                let words = crate::condition::object_words(&ep.task).map(|w| w.map(&mut at));
                 d.frames.push(frame);
                 d.text.push(t);
                 d.words.push(words);
@@ -121,7 +112,7 @@ impl Dataset {
             proprio.extend_from_slice(&f.proprio);
             let words = self.words[i].map(|w| w.map(|t| self.embeddings[t].as_slice()));
             let sentence = &self.embeddings[self.text[i]];
-            crate::runner::push_condition(cfg, self.skill[i], sentence, words, &mut cond);
+            crate::condition::push_condition(cfg, self.skill[i], sentence, words, &mut cond);
             for (dim, &bin) in self.bins[i].iter().enumerate() {
                 let at = (k * 4 + dim) * BINS;
                 policy::smooth_label(bin, &mut bins[at..at + BINS]);

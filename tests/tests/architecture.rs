@@ -69,3 +69,182 @@ fn the_pure_crates_depend_only_downwards() {
         assert!(actors.contains(k), "sayzen on {k}");
     }
 }
+
+/// A crate's modules (`a::b` for `src/a/b.rs` or `src/a/b/mod.rs`) and their files.
+fn modules(src: &std::path::Path) -> Vec<(Vec<String>, std::path::PathBuf)> {
+    let mut out = Vec::new();
+    let mut todo = vec![src.to_path_buf()];
+    while let Some(dir) = todo.pop() {
+        for entry in std::fs::read_dir(&dir).expect("source folder").flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                todo.push(path);
+                continue;
+            }
+            if path.extension().is_none_or(|e| e != "rs") {
+                continue;
+            }
+            let rel = path.strip_prefix(src).expect("inside");
+            let mut parts: Vec<String> = rel
+                .with_extension("")
+                .components()
+                .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                .collect();
+            if matches!(
+                parts.last().map(String::as_str),
+                Some("mod" | "lib" | "main")
+            ) {
+                parts.pop();
+            }
+            out.push((parts, path));
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The module paths `code` names from `crate::`, `super::` or `self::`, as segments
+/// (`use super::{a, b::C}` gives `super::a` and `super::b::C`).
+fn named_paths(code: &str) -> Vec<Vec<String>> {
+    let ident = |s: &str| {
+        s.find(|c: char| !(c.is_alphanumeric() || c == '_'))
+            .unwrap_or(s.len())
+    };
+    // The segments of one path from `rest`, and each path inside a `{…}` that follows.
+    fn walk(
+        rest: &str,
+        mut segs: Vec<String>,
+        out: &mut Vec<Vec<String>>,
+        ident: &dyn Fn(&str) -> usize,
+    ) {
+        let mut rest = rest;
+        loop {
+            let end = ident(rest);
+            if end == 0 {
+                break;
+            }
+            segs.push(rest[..end].to_string());
+            rest = &rest[end..];
+            match rest.strip_prefix("::") {
+                Some(r) => rest = r,
+                None => break,
+            }
+        }
+        if let Some(group) = rest.strip_prefix('{') {
+            let close = group.find('}').unwrap_or(group.len());
+            for item in group[..close].split(',') {
+                walk(item.trim_start(), segs.clone(), out, ident);
+            }
+            return;
+        }
+        out.push(segs);
+    }
+    let mut out = Vec::new();
+    for kw in ["crate::", "super::", "self::"] {
+        for (i, _) in code.match_indices(kw) {
+            let before = code[..i].chars().next_back();
+            if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+                continue;
+            }
+            walk(&code[i..], Vec::new(), &mut out, &ident);
+        }
+    }
+    out
+}
+
+/// Where each module's code (not its comments, not its `#[cfg(test)] mod tests`) names
+/// another module of the crate, lifted to the two sibling modules under their common
+/// parent: `(parent, from, to)`.
+fn sibling_edges(src: &std::path::Path) -> BTreeSet<(Vec<String>, String, String)> {
+    let mods = modules(src);
+    let known: BTreeSet<&Vec<String>> = mods.iter().map(|(m, _)| m).collect();
+    let mut edges = BTreeSet::new();
+    for (m, file) in &mods {
+        let text = std::fs::read_to_string(file).expect("source");
+        let code: String = text
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("//"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let code = code.split("#[cfg(test)]\nmod tests {").next().unwrap_or("");
+        for segs in named_paths(code) {
+            let (mut base, rest) = match segs.first().map(String::as_str) {
+                Some("crate") => (Vec::new(), &segs[1..]),
+                Some("self") => (m.clone(), &segs[1..]),
+                Some("super") => {
+                    let ups = segs.iter().take_while(|s| *s == "super").count();
+                    (m[..m.len().saturating_sub(ups)].to_vec(), &segs[ups..])
+                }
+                _ => continue,
+            };
+            for s in rest {
+                let mut next = base.clone();
+                next.push(s.clone());
+                if !known.contains(&next) {
+                    break;
+                }
+                base = next;
+            }
+            let n = base.iter().zip(m).take_while(|(a, b)| a == b).count();
+            if n < base.len() && n < m.len() {
+                edges.insert((m[..n].to_vec(), m[n].clone(), base[n].clone()));
+            }
+        }
+    }
+    edges
+}
+
+/// The first circle among sibling modules, if any: the modules on it.
+fn circle(edges: &BTreeSet<(Vec<String>, String, String)>) -> Option<Vec<String>> {
+    let parents: BTreeSet<&Vec<String>> = edges.iter().map(|(p, _, _)| p).collect();
+    for parent in parents {
+        let next = |v: &str| -> Vec<String> {
+            edges
+                .iter()
+                .filter(|(p, a, _)| p == parent && a == v)
+                .map(|(_, _, b)| b.clone())
+                .collect()
+        };
+        let nodes: BTreeSet<String> = edges
+            .iter()
+            .filter(|(p, _, _)| p == parent)
+            .map(|(_, a, _)| a.clone())
+            .collect();
+        for start in &nodes {
+            // Depth-first from `start`, looking for a way back to it.
+            let mut stack = vec![(start.clone(), vec![start.clone()])];
+            let mut seen = BTreeSet::new();
+            while let Some((v, path)) = stack.pop() {
+                for w in next(&v) {
+                    if &w == start {
+                        let names = path.iter().map(|s| [parent.join("::"), s.clone()]);
+                        return Some(names.map(|p| p.join("::")).collect());
+                    }
+                    if seen.insert(w.clone()) {
+                        let mut p = path.clone();
+                        p.push(w.clone());
+                        stack.push((w, p));
+                    }
+                }
+            }
+        }
+    }
+    None
+}
+
+#[test]
+fn no_crate_has_an_import_circle_among_its_modules() {
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let crates = [
+        "schemas", "sim", "skills", "kernels", "planner", "recorder", "actors", "tests",
+    ];
+    for krate in crates {
+        let src = root.join(krate).join("src");
+        let edges = sibling_edges(&src);
+        assert!(
+            !edges.is_empty() || krate == "kernels" || krate == "tests",
+            "{krate}: no edges read"
+        );
+        assert_eq!(circle(&edges), None, "{krate}: an import circle");
+    }
+}

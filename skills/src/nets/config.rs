@@ -5,6 +5,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::features::BINS;
 
+/// Weight of the auxiliary keypoint loss (the training's and the refine stage's).
+pub const KEYPOINT_WEIGHT: f64 = 10.0;
+
 /// How the policy is conditioned.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

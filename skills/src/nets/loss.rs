@@ -22,8 +22,7 @@ pub struct Targets {
     pub target_mask: Tensor,
 }
 
-/// Weight of the auxiliary keypoint loss.
-pub const KEYPOINT_WEIGHT: f64 = 10.0;
+pub use super::config::KEYPOINT_WEIGHT;
 
 /// Smoothing of the bin targets, in bins.
 pub const LABEL_SIGMA: f64 = 1.5;

@@ -26,9 +26,9 @@
 
 use candle_core::{Module, Result, Tensor, D};
 
+use super::config::KEYPOINT_WEIGHT;
 use super::film::Film;
 use super::layers::conv;
-use super::loss::KEYPOINT_WEIGHT;
 use super::word_maps::word_given;
 use crate::conv::Conv;
 use crate::encoder::DIM;
