@@ -200,16 +200,11 @@ pub fn look_ahead<E>(
             set: set.iter().map(|&i| candidates[i].clone()).collect(),
         });
         if absent_share > cfg.refuse_absent {
-            let what = missing.map_or_else(
-                || "the instruction names an object that is not on the table".to_string(),
-                |m| format!("there is no {m} on the table"),
-            );
-            break Some(format!(
-                "refused: {what} (at step {} the language model puts {:.0}% of its probability \
-                 on objects the table lacks, over {:.0}%)",
+            break Some(absent_refusal(
+                missing,
                 steps.len(),
-                100.0 * absent_share,
-                100.0 * cfg.refuse_absent
+                absent_share,
+                cfg.refuse_absent,
             ));
         }
         if let (Some(_), None) = (cfg.qhat, answered) {
@@ -256,6 +251,21 @@ pub fn look_ahead<E>(
         refusal,
         question,
     })
+}
+
+/// Why an instruction is refused when step `step` put `share` (over `limit`) of the
+/// model's probability on objects the table lacks, naming the likeliest (`missing`).
+fn absent_refusal(missing: Option<String>, step: usize, share: f64, limit: f64) -> String {
+    let what = missing.map_or_else(
+        || "the instruction names an object that is not on the table".to_string(),
+        |m| format!("there is no {m} on the table"),
+    );
+    format!(
+        "refused: {what} (at step {step} the language model puts {:.0}% of its probability \
+         on objects the table lacks, over {:.0}%)",
+        100.0 * share,
+        100.0 * limit
+    )
 }
 
 /// Of the `options` (indices into `candidates`, likeliest first), one for each end the

@@ -248,3 +248,23 @@ fn no_crate_has_an_import_circle_among_its_modules() {
         assert_eq!(circle(&edges), None, "{krate}: an import circle");
     }
 }
+
+#[test]
+fn the_circle_finder_reads_grouped_uses_and_finds_a_circle() {
+    let code = "use super::{a, b::C};\nuse crate::x::y;\nfn f() { self::z(); not_crate::q(); }";
+    let paths: Vec<String> = named_paths(code).iter().map(|p| p.join("::")).collect();
+    assert_eq!(
+        paths,
+        ["crate::x::y", "super::a", "super::b::C", "self::z"],
+        "{paths:?}"
+    );
+    let edge = |a: &str, b: &str| (vec!["m".to_string()], a.to_string(), b.to_string());
+    let mut edges: BTreeSet<_> = [edge("a", "b"), edge("b", "c")].into_iter().collect();
+    assert_eq!(circle(&edges), None);
+    edges.insert(edge("c", "a"));
+    assert!(
+        circle(&edges).is_some_and(|c| c.len() == 3),
+        "{:?}",
+        circle(&edges)
+    );
+}

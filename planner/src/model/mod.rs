@@ -269,6 +269,71 @@ fn read_layer(
     })
 }
 
+/// The model's sizes from the GGUF's metadata, checked.
+struct Hyper {
+    arch: String,
+    gemma: bool,
+    n_head: usize,
+    n_kv: usize,
+    n_layer: usize,
+    d: usize,
+    eps: f32,
+    base: f32,
+    head_dim: usize,
+}
+
+/// [`Hyper`] of `content`: llama or Gemma 3, heads that divide, a whole rotary embedding.
+fn hyper(content: &gguf_file::Content) -> candle_core::Result<Hyper> {
+    let arch = md(content, "general.architecture")
+        .and_then(|v| v.to_string().cloned())
+        .unwrap_or_else(|_| "llama".into());
+    let gemma = match arch.as_str() {
+        "llama" => false,
+        "gemma3" => true,
+        a => candle_core::bail!("architecture `{a}` is not supported (llama and gemma3 are)"),
+    };
+    let key = |k: &str| format!("{arch}.{k}");
+    let n_head = md(content, &key("attention.head_count"))?.to_u32()? as usize;
+    let n_kv = md(content, &key("attention.head_count_kv"))?.to_u32()? as usize;
+    let n_layer = md(content, &key("block_count"))?.to_u32()? as usize;
+    let d = md(content, &key("embedding_length"))?.to_u32()? as usize;
+    let eps = md(content, &key("attention.layer_norm_rms_epsilon"))?.to_f32()?;
+    let base = md(content, &key("rope.freq_base"))
+        .and_then(|v| v.to_f32())
+        .unwrap_or(10_000.0);
+    if n_head == 0 || n_kv == 0 || !n_head.is_multiple_of(n_kv) || !d.is_multiple_of(n_head) {
+        candle_core::bail!("unusable head counts: {n_head} heads, {n_kv} key/value heads");
+    }
+    // Gemma's heads are wider than d / n_head (270M: 4 of 256 in 640).
+    let head_dim = match md(content, &key("attention.key_length")) {
+        Ok(v) => v.to_u32()? as usize,
+        Err(_) => d / n_head,
+    };
+    let rope_dim = match md(content, &key("rope.dimension_count")) {
+        Ok(v) => v.to_u32()? as usize,
+        Err(_) => head_dim,
+    };
+    if head_dim == 0 || !head_dim.is_multiple_of(2) {
+        candle_core::bail!("unusable head size {head_dim}");
+    }
+    if rope_dim != head_dim {
+        candle_core::bail!(
+            "partial rotary embeddings ({rope_dim} of {head_dim}) are not supported"
+        );
+    }
+    Ok(Hyper {
+        arch,
+        gemma,
+        n_head,
+        n_kv,
+        n_layer,
+        d,
+        eps,
+        base,
+        head_dim,
+    })
+}
+
 impl Weights {
     /// Reads and dequantises a llama or Gemma 3 GGUF's weights.
     pub fn from_gguf<R: std::io::Read + std::io::Seek>(
@@ -277,43 +342,18 @@ impl Weights {
         max_positions: usize,
     ) -> candle_core::Result<Weights> {
         let dev = Device::Cpu;
-        let arch = md(content, "general.architecture")
-            .and_then(|v| v.to_string().cloned())
-            .unwrap_or_else(|_| "llama".into());
-        let gemma = match arch.as_str() {
-            "llama" => false,
-            "gemma3" => true,
-            a => candle_core::bail!("architecture `{a}` is not supported (llama and gemma3 are)"),
-        };
+        let Hyper {
+            arch,
+            gemma,
+            n_head,
+            n_kv,
+            n_layer,
+            d,
+            eps,
+            base,
+            head_dim,
+        } = hyper(content)?;
         let key = |k: &str| format!("{arch}.{k}");
-        let n_head = md(content, &key("attention.head_count"))?.to_u32()? as usize;
-        let n_kv = md(content, &key("attention.head_count_kv"))?.to_u32()? as usize;
-        let n_layer = md(content, &key("block_count"))?.to_u32()? as usize;
-        let d = md(content, &key("embedding_length"))?.to_u32()? as usize;
-        let eps = md(content, &key("attention.layer_norm_rms_epsilon"))?.to_f32()?;
-        let base = md(content, &key("rope.freq_base"))
-            .and_then(|v| v.to_f32())
-            .unwrap_or(10_000.0);
-        if n_head == 0 || n_kv == 0 || !n_head.is_multiple_of(n_kv) || !d.is_multiple_of(n_head) {
-            candle_core::bail!("unusable head counts: {n_head} heads, {n_kv} key/value heads");
-        }
-        // Gemma's heads are wider than d / n_head (270M: 4 of 256 in 640).
-        let head_dim = match md(content, &key("attention.key_length")) {
-            Ok(v) => v.to_u32()? as usize,
-            Err(_) => d / n_head,
-        };
-        let rope_dim = match md(content, &key("rope.dimension_count")) {
-            Ok(v) => v.to_u32()? as usize,
-            Err(_) => head_dim,
-        };
-        if head_dim == 0 || !head_dim.is_multiple_of(2) {
-            candle_core::bail!("unusable head size {head_dim}");
-        }
-        if rope_dim != head_dim {
-            candle_core::bail!(
-                "partial rotary embeddings ({rope_dim} of {head_dim}) are not supported"
-            );
-        }
         // A tensor dequantised, and as stored (candle's dims: (out, in) for a matrix).
         let mut read = |name: &str| -> candle_core::Result<(Tensor, Raw)> {
             let q = content.tensor(reader, name, &dev)?;
@@ -374,7 +414,7 @@ impl Weights {
             n_head,
             n_kv,
             head_dim,
-            eps: eps as f32,
+            eps,
             // llama GGUFs store Q and K permuted for interleaved pairs; Gemma's rotate
             // the halves.
             neox: gemma.is_some(),
