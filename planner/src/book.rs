@@ -25,6 +25,53 @@ pub struct Queued {
     pub success: Vec<Predicate>,
 }
 
+/// Why the book refused a request, in words, with the code its error reply carries.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum BookError {
+    /// The queue holds its most.
+    #[error("{0} plans are already waiting")]
+    QueueFull(usize),
+    /// No plan of that id is known.
+    #[error("no plan `{0}`")]
+    Unknown(String),
+    /// The plan has ended (its state in words).
+    #[error("plan `{plan}` has already ended ({state})")]
+    Ended {
+        /// The plan.
+        plan: String,
+        /// Its state.
+        state: String,
+    },
+    /// An answer to a plan that is not asking.
+    #[error("plan {plan} is {state}, not asking")]
+    NotAsking {
+        /// The plan.
+        plan: String,
+        /// Its state.
+        state: String,
+    },
+    /// An answer its question has no option for.
+    #[error("option {option}: the question has 1–{options}")]
+    NoSuchOption {
+        /// The option asked for.
+        option: usize,
+        /// How many the question has.
+        options: usize,
+    },
+}
+
+impl BookError {
+    /// The code of the error reply (`sayzen.Error`'s `code`).
+    pub fn code(&self) -> &'static str {
+        match self {
+            BookError::QueueFull(_) => "busy",
+            BookError::Unknown(_) | BookError::Ended { .. } => "unknown_plan",
+            BookError::NotAsking { .. } => "not_asking",
+            BookError::NoSuchOption { .. } => "bad_answer",
+        }
+    }
+}
+
 /// What a cancel did.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Cancelled {
@@ -101,9 +148,9 @@ impl PlanBook {
         &mut self,
         instruction: &str,
         success: Vec<Predicate>,
-    ) -> Result<PlanStatus, String> {
+    ) -> Result<PlanStatus, BookError> {
         if self.queue.len() >= self.max_queued {
-            return Err(format!("{} plans are already waiting", self.max_queued));
+            return Err(BookError::QueueFull(self.max_queued));
         }
         self.next += 1;
         let plan_id = format!("p{}-{}", self.stem, self.next);
@@ -157,30 +204,28 @@ impl PlanBook {
     /// `None`: none of them) picks of plan `plan_id`'s question: an unknown plan, one
     /// that is not asking, or an option its question lacks is refused, with the reason's
     /// code (`unknown_plan`, `not_asking`, `bad_answer`) and words.
-    pub fn answer(
-        &self,
-        plan_id: &str,
-        option: Option<usize>,
-    ) -> Result<Option<usize>, (&'static str, String)> {
+    pub fn answer(&self, plan_id: &str, option: Option<usize>) -> Result<Option<usize>, BookError> {
         let status = self
             .get(plan_id)
-            .ok_or_else(|| ("unknown_plan", format!("no plan `{plan_id}`")))?;
+            .ok_or_else(|| BookError::Unknown(plan_id.to_string()))?;
         let PlanState::Asking { options, .. } = &status.state else {
-            let why = format!("plan {plan_id} is {}, not asking", status.state);
-            return Err(("not_asking", why));
+            return Err(BookError::NotAsking {
+                plan: plan_id.to_string(),
+                state: status.state.to_string(),
+            });
         };
         match option {
             None => Ok(None),
             Some(k) if (1..=options.len()).contains(&k) => Ok(Some(k - 1)),
-            Some(k) => Err((
-                "bad_answer",
-                format!("option {k}: the question has 1–{}", options.len()),
-            )),
+            Some(k) => Err(BookError::NoSuchOption {
+                option: k,
+                options: options.len(),
+            }),
         }
     }
 
     /// Cancels a running or waiting plan; an ended or unknown one is an error in words.
-    pub fn cancel(&mut self, plan_id: &str) -> Result<Cancelled, String> {
+    pub fn cancel(&mut self, plan_id: &str) -> Result<Cancelled, BookError> {
         if self.running.as_deref() == Some(plan_id) {
             return Ok(Cancelled::Running);
         }
@@ -190,14 +235,17 @@ impl PlanBook {
                 .plans
                 .get(plan_id)
                 .cloned()
-                .ok_or_else(|| format!("no plan `{plan_id}`"))?;
+                .ok_or_else(|| BookError::Unknown(plan_id.to_string()))?;
             s.state = PlanState::Cancelled;
             self.remember(s.clone());
             return Ok(Cancelled::Dequeued(Box::new(s)));
         }
         match self.plans.get(plan_id) {
-            Some(p) => Err(format!("plan `{plan_id}` has already ended ({})", p.state)),
-            None => Err(format!("no plan `{plan_id}`")),
+            Some(p) => Err(BookError::Ended {
+                plan: plan_id.to_string(),
+                state: p.state.to_string(),
+            }),
+            None => Err(BookError::Unknown(plan_id.to_string())),
         }
     }
 
@@ -250,7 +298,7 @@ mod tests {
         b.accept("a", Vec::new()).unwrap();
         b.accept("b", Vec::new()).unwrap();
         let e = b.accept("c", Vec::new()).unwrap_err();
-        assert!(e.contains("2 plans are already waiting"), "{e}");
+        assert_eq!(e.to_string(), "2 plans are already waiting");
         assert_eq!(b.queued(), 2);
         assert_eq!(b.all().len(), 2);
     }
@@ -269,8 +317,9 @@ mod tests {
         assert_eq!(b.queued(), 0);
         assert_eq!(b.get("px-2").unwrap().state, PlanState::Cancelled);
         let e = b.cancel("px-2").unwrap_err();
-        assert_eq!(e, "plan `px-2` has already ended (cancelled)");
-        assert_eq!(b.cancel("nope").unwrap_err(), "no plan `nope`");
+        assert_eq!(e.to_string(), "plan `px-2` has already ended (cancelled)");
+        assert_eq!(b.cancel("nope").unwrap_err().to_string(), "no plan `nope`");
+        assert_eq!(e.code(), "unknown_plan");
     }
 
     #[test]
@@ -309,8 +358,8 @@ mod tests {
             .accept("put the block in the bowl", Vec::new())
             .unwrap()
             .plan_id;
-        assert_eq!(b.answer("nope", Some(1)).unwrap_err().0, "unknown_plan");
-        assert_eq!(b.answer(&id, Some(1)).unwrap_err().0, "not_asking");
+        assert_eq!(b.answer("nope", Some(1)).unwrap_err().code(), "unknown_plan");
+        assert_eq!(b.answer(&id, Some(1)).unwrap_err().code(), "not_asking");
         let mut s = b.get(&id).unwrap().clone();
         s.state = PlanState::Asking {
             question: "which do you mean: 1. a, 2. b?".into(),
@@ -319,7 +368,7 @@ mod tests {
         b.remember(s);
         assert_eq!(b.answer(&id, Some(2)), Ok(Some(1)));
         assert_eq!(b.answer(&id, None), Ok(None));
-        assert_eq!(b.answer(&id, Some(3)).unwrap_err().0, "bad_answer");
-        assert_eq!(b.answer(&id, Some(0)).unwrap_err().0, "bad_answer");
+        assert_eq!(b.answer(&id, Some(3)).unwrap_err().code(), "bad_answer");
+        assert_eq!(b.answer(&id, Some(0)).unwrap_err().code(), "bad_answer");
     }
 }

@@ -62,11 +62,11 @@ impl Default for PlanConfig {
 pub fn check_instruction(
     text: &str,
     success: &[String],
-) -> Result<(String, Vec<Predicate>), String> {
+) -> Result<(String, Vec<Predicate>), prompt::InstructionError> {
     let text = prompt::check_instruction(text)?;
     let preds = success
         .iter()
-        .map(|p| Predicate::parse(p).map_err(|e| e.to_string()))
+        .map(|p| Predicate::parse(p))
         .collect::<Result<_, _>>()?;
     Ok((text.to_string(), preds))
 }

@@ -105,15 +105,23 @@ pub fn scene_line(objects: &[String]) -> String {
 /// The longest instruction a planner takes, in bytes.
 pub const MAX_INSTRUCTION: usize = 1024;
 
+/// Why an instruction cannot be planned.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum InstructionError {
+    /// Empty, or longer than [`MAX_INSTRUCTION`] (its length without the blanks around).
+    #[error("the instruction must be 1 to {MAX_INSTRUCTION} bytes (it is {0})")]
+    Length(usize),
+    /// A success predicate that does not parse.
+    #[error(transparent)]
+    Predicate(#[from] sayzen_schemas::vocab::VocabError),
+}
+
 /// The instruction without surrounding blanks, or why it cannot be planned (empty, or
 /// longer than [`MAX_INSTRUCTION`]).
-pub fn check_instruction(text: &str) -> Result<&str, String> {
+pub fn check_instruction(text: &str) -> Result<&str, InstructionError> {
     let t = text.trim();
     if t.is_empty() || t.len() > MAX_INSTRUCTION {
-        return Err(format!(
-            "the instruction must be 1 to {MAX_INSTRUCTION} bytes (it is {})",
-            t.len()
-        ));
+        return Err(InstructionError::Length(t.len()));
     }
     Ok(t)
 }

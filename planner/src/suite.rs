@@ -209,7 +209,7 @@ pub fn parse(path: &str, text: &str) -> Result<Vec<Episode>, SuiteError> {
             continue;
         }
         let ep: Episode = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
-        crate::prompt::check_instruction(&ep.instruction).map_err(&bad)?;
+        crate::prompt::check_instruction(&ep.instruction).map_err(|e| bad(e.to_string()))?;
         if ep.scene.objects.is_empty() {
             return Err(bad("the scene has no objects".into()));
         }

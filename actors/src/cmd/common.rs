@@ -48,7 +48,7 @@ impl ClockArgs {
 
 /// Checks an instruction from the command line.
 pub fn check_text(instruction: &str) -> Result<&str> {
-    sayzen_planner::prompt::check_instruction(instruction).map_err(usage)
+    sayzen_planner::prompt::check_instruction(instruction).map_err(|e| usage(e.to_string()))
 }
 
 /// Checks `--success` predicates.

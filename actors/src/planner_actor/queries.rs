@@ -25,6 +25,7 @@ pub(super) async fn on_instruct(
     let (text, preds) = match check_instruction(&ins.text, &ins.success) {
         Ok(p) => p,
         Err(e) => {
+            let e = e.to_string();
             counters.refused(q.key_expr().as_str(), &e);
             return bus::reply_error(q, "bad_instruction", &e).await;
         }
@@ -33,7 +34,7 @@ pub(super) async fn on_instruct(
         .lock()
         .map_err(|_| "the planner's book is poisoned".to_string())
         .and_then(|mut s| {
-            let status = s.book.accept(&text, preds)?;
+            let status = s.book.accept(&text, preds).map_err(|e| e.to_string())?;
             if let Some(log) = s.log.as_mut() {
                 log.append(&status);
             }
@@ -92,18 +93,20 @@ pub(super) async fn on_cancel(q: &Query, shelf: &SharedShelf, counters: &mut Cou
     let result = shelf
         .lock()
         .map_err(|_| "the planner's book is poisoned".to_string())
-        .and_then(|mut s| match s.book.cancel(&req.id)? {
-            Cancelled::Running => {
-                if let Some(tx) = &s.running {
-                    let _ = tx.send(true);
+        .and_then(
+            |mut s| match s.book.cancel(&req.id).map_err(|e| e.to_string())? {
+                Cancelled::Running => {
+                    if let Some(tx) = &s.running {
+                        let _ = tx.send(true);
+                    }
+                    Ok(())
                 }
-                Ok(())
-            }
-            Cancelled::Dequeued(status) => {
-                s.put(*status);
-                Ok(())
-            }
-        });
+                Cancelled::Dequeued(status) => {
+                    s.put(*status);
+                    Ok(())
+                }
+            },
+        );
     match result {
         Ok(()) => bus::reply(q, &req).await,
         Err(e) => {
@@ -124,7 +127,9 @@ pub(super) async fn on_answer(q: &Query, shelf: &SharedShelf, counters: &mut Cou
         .lock()
         .map_err(|_| ("internal", "the planner's book is poisoned".to_string()))
         .and_then(|s| {
-            let choice = s.book.answer(&req.plan_id, req.option)?;
+            let choice = (s.book)
+                .answer(&req.plan_id, req.option)
+                .map_err(|e| (e.code(), e.to_string()))?;
             match &s.answer {
                 Some(tx) if tx.send(choice).is_ok() => Ok(()),
                 _ => Err(("not_asking", format!("plan {} is not running", req.plan_id))),
