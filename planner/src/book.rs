@@ -358,7 +358,10 @@ mod tests {
             .accept("put the block in the bowl", Vec::new())
             .unwrap()
             .plan_id;
-        assert_eq!(b.answer("nope", Some(1)).unwrap_err().code(), "unknown_plan");
+        assert_eq!(
+            b.answer("nope", Some(1)).unwrap_err().code(),
+            "unknown_plan"
+        );
         assert_eq!(b.answer(&id, Some(1)).unwrap_err().code(), "not_asking");
         let mut s = b.get(&id).unwrap().clone();
         s.state = PlanState::Asking {

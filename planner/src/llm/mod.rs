@@ -24,7 +24,7 @@ mod trie;
 
 pub use scorer::StepScorer;
 pub use spm::Spm;
-pub use tokenizer::{tokenizer_from_gguf, TextTokenizer};
+pub use tokenizer::{tokenizer_from_gguf, TextTokenizer, TokenizerError};
 use trie::Trie;
 
 /// Why a model cannot be loaded or run.
@@ -48,7 +48,10 @@ pub enum LlmError {
     },
     /// The tokenizer refused a text.
     #[error("tokenizer: {0}")]
-    Tokenize(String),
+    Tokenize(#[from] TokenizerError),
+    /// Nothing to run: an empty preamble, candidate or history.
+    #[error("tokenizer: {0}")]
+    Empty(&'static str),
     /// The model's forward pass failed.
     #[error("model: {0}")]
     Model(#[from] candle_core::Error),
@@ -163,7 +166,7 @@ impl Llm {
             .get(&format!("{arch}.context_length"))
             .and_then(|v| v.to_u32().ok())
             .unwrap_or(2048) as usize;
-        let tokenizer = tokenizer_from_gguf(&content).map_err(&format)?;
+        let tokenizer = tokenizer_from_gguf(&content).map_err(|e| format(e.to_string()))?;
         let add_bos = content
             .metadata
             .get("tokenizer.ggml.add_bos_token")
@@ -247,7 +250,7 @@ impl Llm {
 
     /// The tokens of `text`, with no BOS (a continuation).
     pub fn tokenize(&self, text: &str) -> Result<Tokens, LlmError> {
-        self.tokenizer.encode(text).map_err(LlmError::Tokenize)
+        Ok(self.tokenizer.encode(text)?)
     }
 
     /// The tokens of `text` at the start of a sequence: after the model's BOS where it
@@ -260,7 +263,7 @@ impl Llm {
 
     /// The text of `tokens`.
     pub fn detokenize(&self, tokens: &[u32]) -> Result<String, LlmError> {
-        self.tokenizer.decode(tokens).map_err(LlmError::Tokenize)
+        Ok(self.tokenizer.decode(tokens)?)
     }
 
     fn run(&mut self, cache: &Cache, tokens: &[u32]) -> Result<(Cache, Vec<f32>), LlmError> {
@@ -279,7 +282,7 @@ impl Llm {
     /// Runs `tokens` from an empty cache (a fixed preamble, kept for the process's life).
     pub fn prime(&mut self, tokens: &[u32]) -> Result<Primed, LlmError> {
         if tokens.is_empty() {
-            return Err(LlmError::Tokenize("an empty preamble".into()));
+            return Err(LlmError::Empty("an empty preamble"));
         }
         let (cache, next) = self.run(&self.weights.empty(), tokens)?;
         Ok(Primed {
@@ -388,7 +391,7 @@ impl Llm {
         let wanted: Vec<usize> = root.into_iter().chain(h..tokens.len()).collect();
         let dists = match (tokens.is_empty(), next) {
             (true, Some(_)) => Vec::new(),
-            (true, None) => return Err(LlmError::Tokenize("nothing to score after".into())),
+            (true, None) => return Err(LlmError::Empty("nothing to score after")),
             (false, _) => {
                 self.forwards += 1;
                 self.weights.tree(cache, &tokens, &parent, &wanted)?

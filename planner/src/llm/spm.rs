@@ -12,6 +12,8 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
+use super::tokenizer::TokenizerError;
+
 /// Token types of the GGUF's `tokenizer.ggml.token_type`.
 const CONTROL: i32 = 3;
 const USER_DEFINED: i32 = 4;
@@ -67,14 +69,18 @@ struct Piece {
 
 impl Spm {
     /// The tokenizer of `tokens` with their `scores` and `types` (empty: all normal).
-    pub fn new(tokens: Vec<String>, scores: Vec<f32>, types: Vec<i32>) -> Result<Spm, String> {
+    pub fn new(
+        tokens: Vec<String>,
+        scores: Vec<f32>,
+        types: Vec<i32>,
+    ) -> Result<Spm, TokenizerError> {
         if scores.len() != tokens.len() || (!types.is_empty() && types.len() != tokens.len()) {
-            return Err(format!(
+            return Err(TokenizerError::Vocabulary(format!(
                 "{} tokens, {} scores, {} types",
                 tokens.len(),
                 scores.len(),
                 types.len()
-            ));
+            )));
         }
         let types = match types.is_empty() {
             true => vec![1; tokens.len()],
@@ -123,7 +129,7 @@ impl Spm {
     }
 
     /// The tokens of `text`.
-    pub fn encode(&self, text: &str) -> Result<Vec<u32>, String> {
+    pub fn encode(&self, text: &str) -> Result<Vec<u32>, TokenizerError> {
         // Fragments: raw text, or a special token's id.
         let mut frags: Vec<Result<&str, u32>> = vec![Ok(text)];
         for (s, id) in &self.special {
@@ -161,7 +167,7 @@ impl Spm {
     }
 
     /// SentencePiece merging of a text with no special tokens in it.
-    fn encode_raw(&self, raw: &str, out: &mut Vec<u32>) -> Result<(), String> {
+    fn encode_raw(&self, raw: &str, out: &mut Vec<u32>) -> Result<(), TokenizerError> {
         let text = raw.replace(' ', "\u{2581}");
         let n = text.chars().count();
         let mut pieces: Vec<Piece> = text
@@ -212,9 +218,7 @@ impl Spm {
                 Some(id) => out.push(id),
                 None => {
                     for b in s.bytes() {
-                        out.push(self.bytes[b as usize].ok_or_else(|| {
-                            format!("the byte 0x{b:02X} has no token (no byte fallback)")
-                        })?);
+                        out.push(self.bytes[b as usize].ok_or(TokenizerError::NoByte(b))?);
                     }
                 }
             }
@@ -224,13 +228,13 @@ impl Spm {
     }
 
     /// The text of `ids` (byte tokens joined back into UTF-8, `▁` as spaces).
-    pub fn decode(&self, ids: &[u32]) -> Result<String, String> {
+    pub fn decode(&self, ids: &[u32]) -> Result<String, TokenizerError> {
         let mut bytes = Vec::new();
         for &id in ids {
             let t = self
                 .tokens
                 .get(id as usize)
-                .ok_or_else(|| format!("token {id} is outside the vocabulary"))?;
+                .ok_or(TokenizerError::UnknownToken(id))?;
             match self.types[id as usize] {
                 BYTE => match self.bytes.iter().position(|b| *b == Some(id)) {
                     Some(b) => bytes.push(b as u8),

@@ -13,6 +13,48 @@ use tokenizers::{AddedToken, Tokenizer};
 
 use super::spm::Spm;
 
+/// Why a GGUF's tokenizer could not be built, or could not read or write a text.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum TokenizerError {
+    /// A metadata key the tokenizer needs is not there.
+    #[error("no `{0}` in the metadata")]
+    Missing(String),
+    /// A metadata value of the wrong type.
+    #[error("`{key}` in the metadata: {why}")]
+    Metadata {
+        /// The key.
+        key: String,
+        /// What candle said of it.
+        why: String,
+    },
+    /// A kind of tokenizer this build does not read.
+    #[error("{0} is not supported")]
+    Unsupported(String),
+    /// A vocabulary that does not hold together.
+    #[error("{0}")]
+    Vocabulary(String),
+    /// A byte with no token and no byte fallback.
+    #[error("the byte 0x{0:02X} has no token (no byte fallback)")]
+    NoByte(u8),
+    /// A token id past the vocabulary.
+    #[error("token {0} is outside the vocabulary")]
+    UnknownToken(u32),
+    /// The `tokenizers` library's own error, in its words.
+    #[error("{0}")]
+    Library(String),
+}
+
+fn meta(key: &str) -> impl Fn(candle_core::Error) -> TokenizerError + '_ {
+    move |e| TokenizerError::Metadata {
+        key: key.to_string(),
+        why: e.to_string(),
+    }
+}
+
+fn library(e: impl std::fmt::Display) -> TokenizerError {
+    TokenizerError::Library(e.to_string())
+}
+
 /// A GGUF model's tokenizer.
 #[derive(Clone, Debug)]
 pub enum TextTokenizer {
@@ -24,21 +66,17 @@ pub enum TextTokenizer {
 
 impl TextTokenizer {
     /// The tokens of `text` (no BOS).
-    pub fn encode(&self, text: &str) -> Result<Vec<u32>, String> {
+    pub fn encode(&self, text: &str) -> Result<Vec<u32>, TokenizerError> {
         match self {
-            TextTokenizer::Bpe(t) => Ok(t
-                .encode(text, false)
-                .map_err(|e| e.to_string())?
-                .get_ids()
-                .to_vec()),
+            TextTokenizer::Bpe(t) => Ok(t.encode(text, false).map_err(library)?.get_ids().to_vec()),
             TextTokenizer::Spm(t) => t.encode(text),
         }
     }
 
     /// The text of `tokens`.
-    pub fn decode(&self, tokens: &[u32]) -> Result<String, String> {
+    pub fn decode(&self, tokens: &[u32]) -> Result<String, TokenizerError> {
         match self {
-            TextTokenizer::Bpe(t) => t.decode(tokens, false).map_err(|e| e.to_string()),
+            TextTokenizer::Bpe(t) => t.decode(tokens, false).map_err(library),
             TextTokenizer::Spm(t) => t.decode(tokens),
         }
     }
@@ -52,29 +90,33 @@ impl TextTokenizer {
     }
 }
 
-fn strings(content: &gguf_file::Content, k: &str) -> Result<Vec<String>, String> {
+fn strings(content: &gguf_file::Content, k: &str) -> Result<Vec<String>, TokenizerError> {
     md(content, k)?
         .to_vec()
-        .map_err(|e| e.to_string())?
+        .map_err(meta(k))?
         .iter()
-        .map(|v| v.to_string().cloned().map_err(|e| e.to_string()))
+        .map(|v| v.to_string().cloned().map_err(meta(k)))
         .collect()
 }
 
-fn md<'a>(content: &'a gguf_file::Content, k: &str) -> Result<&'a gguf_file::Value, String> {
+fn md<'a>(
+    content: &'a gguf_file::Content,
+    k: &str,
+) -> Result<&'a gguf_file::Value, TokenizerError> {
     content
         .metadata
         .get(k)
-        .ok_or_else(|| format!("no `{k}` in the metadata"))
+        .ok_or_else(|| TokenizerError::Missing(k.to_string()))
 }
 
-fn types(content: &gguf_file::Content) -> Result<Vec<i32>, String> {
-    match content.metadata.get("tokenizer.ggml.token_type") {
+fn types(content: &gguf_file::Content) -> Result<Vec<i32>, TokenizerError> {
+    let k = "tokenizer.ggml.token_type";
+    match content.metadata.get(k) {
         Some(v) => v
             .to_vec()
-            .map_err(|e| e.to_string())?
+            .map_err(meta(k))?
             .iter()
-            .map(|t| t.to_i32().map_err(|e| e.to_string()))
+            .map(|t| t.to_i32().map_err(meta(k)))
             .collect(),
         None => Ok(Vec::new()),
     }
@@ -83,10 +125,10 @@ fn types(content: &gguf_file::Content) -> Result<Vec<i32>, String> {
 /// The tokenizer a GGUF's `tokenizer.ggml.*` metadata describes: `gpt2` (byte-level
 /// BPE; the `smollm` pre-tokenizer: digits one by one, then GPT-2's split) or `llama`
 /// (score merging with byte fallback, no space prefix: Gemma 3's).
-pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<TextTokenizer, String> {
+pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<TextTokenizer, TokenizerError> {
     let model = md(content, "tokenizer.ggml.model")?
         .to_string()
-        .map_err(|e| e.to_string())?;
+        .map_err(meta("tokenizer.ggml.model"))?;
     match model.as_str() {
         "gpt2" => Ok(TextTokenizer::Bpe(Box::new(bpe_from_gguf(content)?))),
         "llama" => {
@@ -96,37 +138,39 @@ pub fn tokenizer_from_gguf(content: &gguf_file::Content) -> Result<TextTokenizer
                 .and_then(|v| v.to_bool().ok())
                 .unwrap_or(true);
             if prefix {
-                return Err(
-                    "a `llama` tokenizer that adds a space prefix is not supported (Gemma 3's adds none)"
-                        .into(),
-                );
+                return Err(TokenizerError::Unsupported(
+                    "a `llama` tokenizer that adds a space prefix (Gemma 3's adds none)".into(),
+                ));
             }
-            let scores = md(content, "tokenizer.ggml.scores")?
+            let k = "tokenizer.ggml.scores";
+            let scores = md(content, k)?
                 .to_vec()
-                .map_err(|e| e.to_string())?
+                .map_err(meta(k))?
                 .iter()
-                .map(|v| v.to_f32().map_err(|e| e.to_string()))
-                .collect::<Result<Vec<f32>, String>>()?;
+                .map(|v| v.to_f32().map_err(meta(k)))
+                .collect::<Result<Vec<f32>, _>>()?;
             Ok(TextTokenizer::Spm(Box::new(Spm::new(
                 strings(content, "tokenizer.ggml.tokens")?,
                 scores,
                 types(content)?,
             )?)))
         }
-        _ => Err(format!(
-            "tokenizer model `{model}` is not supported (byte-level BPE `gpt2` and SentencePiece `llama` are)"
-        )),
+        _ => Err(TokenizerError::Unsupported(format!(
+            "tokenizer model `{model}` (byte-level BPE `gpt2` and SentencePiece `llama` are)"
+        ))),
     }
 }
 
-fn bpe_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, String> {
+fn bpe_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, TokenizerError> {
     let strings = |k: &str| strings(content, k);
     let tokens = strings("tokenizer.ggml.tokens")?;
     let merges: Vec<(String, String)> = strings("tokenizer.ggml.merges")?
         .into_iter()
         .map(|m| match m.split_once(' ') {
             Some((a, b)) => Ok((a.to_string(), b.to_string())),
-            None => Err(format!("merge `{m}` is not two symbols")),
+            None => Err(TokenizerError::Vocabulary(format!(
+                "merge `{m}` is not two symbols"
+            ))),
         })
         .collect::<Result<_, _>>()?;
     let types = types(content)?;
@@ -138,7 +182,7 @@ fn bpe_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, String> {
     let bpe = BPE::builder()
         .vocab_and_merges(vocab, merges)
         .build()
-        .map_err(|e| e.to_string())?;
+        .map_err(library)?;
     let mut tok = Tokenizer::new(bpe);
     let pre = match content
         .metadata
@@ -155,7 +199,11 @@ fn bpe_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, String> {
                 false, true, true,
             ))])
         }
-        Some(other) => return Err(format!("pre-tokenizer `{other}` is not supported")),
+        Some(other) => {
+            return Err(TokenizerError::Unsupported(format!(
+                "pre-tokenizer `{other}`"
+            )))
+        }
     };
     tok.with_pre_tokenizer(Some(pre));
     tok.with_decoder(Some(ByteLevelDecoder::default()));
@@ -166,6 +214,6 @@ fn bpe_from_gguf(content: &gguf_file::Content) -> Result<Tokenizer, String> {
         .filter(|(_, &t)| t == 3)
         .map(|(s, _)| AddedToken::from(s.clone(), true))
         .collect();
-    tok.add_special_tokens(special).map_err(|e| e.to_string())?;
+    tok.add_special_tokens(special).map_err(library)?;
     Ok(tok)
 }

@@ -23,7 +23,7 @@ impl Trie {
         };
         for c in candidates {
             if c.is_empty() {
-                return Err(LlmError::Tokenize("an empty candidate".into()));
+                return Err(LlmError::Empty("an empty candidate"));
             }
             let mut node = 0;
             for &tok in c {
