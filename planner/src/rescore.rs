@@ -104,12 +104,23 @@ pub struct PlanCheck {
     pub mismatch: Option<String>,
 }
 
+/// Why a recording's plans cannot be scored again alike.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum KernelError {
+    /// A kernel this build does not know.
+    #[error("the plans were scored with `{0}` products, which this build does not have")]
+    Unknown(String),
+    /// Plans scored with different products.
+    #[error("the plans were scored with different products ({0}): verify them one file each")]
+    Mixed(String),
+}
+
 /// The products the plans of `started` were scored with, to score them again alike:
-/// f32, or the integer kernels (VNNI where this CPU has it, else the same integers in
-/// plain Rust). Unknown or mixed products are an error, in words.
+/// f32, or the integer kernels (a vector path where this CPU has one, else the same
+/// integers in plain Rust). Unknown or mixed products are an error, in words.
 pub fn recorded_kernel(
     started: &BTreeMap<String, (String, ScoringInfo)>,
-) -> Result<Kernel, String> {
+) -> Result<Kernel, KernelError> {
     let names: BTreeSet<&str> = (started.values())
         .map(|(_, s)| match s.kernel.as_str() {
             "" => "f32",
@@ -121,15 +132,8 @@ pub fn recorded_kernel(
         ["f32"] | [] => Ok(Kernel::F32),
         [one] => Kernel::from_name(one)
             .map(Kernel::same_integers)
-            .ok_or_else(|| {
-                format!(
-                    "the plans were scored with `{one}` products, which this build does not have"
-                )
-            }),
-        _ => Err(format!(
-            "the plans were scored with different products ({}): verify them one file each",
-            names.join(", ")
-        )),
+            .ok_or_else(|| KernelError::Unknown(one.to_string())),
+        _ => Err(KernelError::Mixed(names.join(", "))),
     }
 }
 

@@ -299,7 +299,7 @@ fn rescore_plans(
             )));
         }
     }
-    planner.kernel = Some(rescore::recorded_kernel(&started).map_err(usage)?);
+    planner.kernel = Some(rescore::recorded_kernel(&started).map_err(|e| usage(e.to_string()))?);
     let (scorer, cfg) = planner.load()?;
     for (plan, (_, s)) in &started {
         if s.adapter_sha256 != cfg.plan.scoring.adapter_sha256 {

@@ -19,7 +19,7 @@ use std::sync::Arc;
 use candle_core::quantized::{gguf_file, GgmlDType};
 use candle_core::{DType, Device, Tensor, D};
 
-use crate::kernels::{self, Kernel, Part, QMatrix, Quant};
+use crate::kernels::{self, Kernel, Part, QMatrix, Quant, Unfit};
 
 mod forward;
 
@@ -111,15 +111,15 @@ struct Raw {
 }
 
 impl Raw {
-    fn part(&self) -> Result<Part<'_>, String> {
+    fn part(&self) -> Result<Part<'_>, Unfit> {
         let quant = match self.dtype {
             GgmlDType::Q4_0 => Quant::Q4_0,
             GgmlDType::Q4_1 => Quant::Q4_1,
             GgmlDType::Q8_0 => Quant::Q8_0,
             t => {
-                return Err(format!(
+                return Err(Unfit::Data(format!(
                     "{t:?} weights (the integer kernels read Q4_0, Q4_1, Q8_0)"
-                ))
+                )))
             }
         };
         Ok(Part {
@@ -133,9 +133,9 @@ impl Raw {
 }
 
 /// The parts side by side for the integer kernels.
-fn quantised(parts: &[Raw]) -> Result<QMatrix, String> {
+fn quantised(parts: &[Raw]) -> Result<QMatrix, Unfit> {
     let parts: Vec<Part> = parts.iter().map(Raw::part).collect::<Result<_, _>>()?;
-    QMatrix::from_parts(&parts).map_err(|e| e.to_string())
+    QMatrix::from_parts(&parts)
 }
 
 /// The model's weights and shape.
@@ -445,9 +445,9 @@ impl Weights {
             let why = "Gemma 3 runs the f32 products (the integer layer is llama's)";
             return (Kernel::F32, Some(why.into()));
         }
-        let built = (|| -> Result<_, String> {
+        let built = (|| -> Result<_, Unfit> {
             let layers: Vec<[QMatrix; 4]> = (self.layers.iter())
-                .map(|l| -> Result<[QMatrix; 4], String> {
+                .map(|l| -> Result<[QMatrix; 4], Unfit> {
                     let [a, b, c, d] = &l.raw;
                     Ok([quantised(a)?, quantised(b)?, quantised(c)?, quantised(d)?])
                 })
@@ -463,7 +463,7 @@ impl Weights {
                 self.kernel = kernel;
                 (kernel, None)
             }
-            Err(why) => (Kernel::F32, Some(why)),
+            Err(why) => (Kernel::F32, Some(why.to_string())),
         }
     }
 
