@@ -57,6 +57,29 @@ impl Default for PlanConfig {
     }
 }
 
+/// Affordance answers that do not match what was asked (a plan fails with it).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum AffordanceMismatch {
+    /// Answers for another number of skills.
+    #[error("{answers} affordance answers for {skills} skills")]
+    Skills {
+        /// Answers.
+        answers: usize,
+        /// Skills asked.
+        skills: usize,
+    },
+    /// A skill's answers for another number of candidates.
+    #[error("skill {skill} answered {answers} affordances for {candidates} candidates")]
+    Candidates {
+        /// The skill.
+        skill: String,
+        /// Its answers.
+        answers: usize,
+        /// Candidates asked.
+        candidates: usize,
+    },
+}
+
 /// Checks an instruction as it arrives: its text (see [`prompt::check_instruction`]) and
 /// its success predicates. Returns the trimmed text and the parsed predicates.
 pub fn check_instruction(
@@ -244,7 +267,10 @@ impl PlanLoop {
             (Input::Affordances(values), Request::Affordances(asks)) => {
                 match self.scatter(&asks, values) {
                     Ok(()) => self.ask_scores(),
-                    Err(reason) => self.end(PlanState::Failed { reason }, &mut notes),
+                    Err(e) => {
+                        let reason = e.to_string();
+                        self.end(PlanState::Failed { reason }, &mut notes)
+                    }
                 }
             }
             (Input::Scores(lp), Request::Score { .. }) => self.on_scores(&lp, &mut notes),
@@ -407,22 +433,24 @@ impl PlanLoop {
         Request::Affordances(asks)
     }
 
-    fn scatter(&mut self, asks: &[AffordanceAsk], values: Vec<Vec<f64>>) -> Result<(), String> {
+    fn scatter(
+        &mut self,
+        asks: &[AffordanceAsk],
+        values: Vec<Vec<f64>>,
+    ) -> Result<(), AffordanceMismatch> {
         if values.len() != asks.len() {
-            return Err(format!(
-                "{} affordance answers for {} skills",
-                values.len(),
-                asks.len()
-            ));
+            return Err(AffordanceMismatch::Skills {
+                answers: values.len(),
+                skills: asks.len(),
+            });
         }
         for (ask, vals) in asks.iter().zip(values) {
             if vals.len() != ask.texts.len() {
-                return Err(format!(
-                    "skill {} answered {} affordances for {} candidates",
-                    ask.skill,
-                    vals.len(),
-                    ask.texts.len()
-                ));
+                return Err(AffordanceMismatch::Candidates {
+                    skill: ask.skill.clone(),
+                    answers: vals.len(),
+                    candidates: ask.texts.len(),
+                });
             }
             let idx = (0..self.candidates.len()).filter(|&i| self.candidates[i].skill == ask.skill);
             for (i, v) in idx.zip(vals) {

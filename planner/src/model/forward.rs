@@ -111,7 +111,7 @@ impl Weights {
             let mut x = x.flatten_all()?.to_vec1::<f32>()?;
             for (i, l) in self.layers.iter().enumerate() {
                 let q = l.q.as_deref().ok_or_else(|| {
-                    candle_core::Error::Msg(format!("layer {i} has no integer weights"))
+                    candle_core::Error::from(super::ModelError::NoIntegerWeights(i))
                 })?;
                 x = self.layer_int(x, l, q, i, &at, (&mut ks, &mut vs))?;
             }
@@ -173,7 +173,7 @@ impl Weights {
         };
         ks.push(k);
         vs.push(v);
-        let mask = mask.ok_or_else(|| candle_core::Error::Msg("no stacked mask".into()))?;
+        let mask = mask.ok_or(super::ModelError::Unprepared("stacked mask"))?;
         let att = q.matmul(&k_all.t()?)?.broadcast_add(mask)?;
         let att = candle_nn::ops::softmax_last_dim(&att)?;
         att.matmul(&v_all)?
@@ -198,7 +198,7 @@ impl Weights {
         let plain = at
             .plain
             .as_ref()
-            .ok_or_else(|| candle_core::Error::Msg("no plain rotary tables or mask".into()))?;
+            .ok_or(super::ModelError::Unprepared("plain rotary tables or mask"))?;
         let (cos, sin) = (&plain.cos, &plain.sin);
         let width = nq + 2 * nkv;
         let (mut q, mut k) = (vec![0f32; nq * m], vec![0f32; nkv * m]);

@@ -132,6 +132,26 @@ impl Raw {
     }
 }
 
+/// What a GGUF or the forward's own state lacks (carried in candle's error).
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// A metadata key the model needs.
+    #[error("no `{0}` in the metadata")]
+    Missing(String),
+    /// An integer forward on a layer whose integer weights were not built.
+    #[error("layer {0} has no integer weights")]
+    NoIntegerWeights(usize),
+    /// A forward asked of the wrong kind of preparation.
+    #[error("the forward was not prepared: no {0}")]
+    Unprepared(&'static str),
+}
+
+impl From<ModelError> for candle_core::Error {
+    fn from(e: ModelError) -> Self {
+        candle_core::Error::wrap(e)
+    }
+}
+
 /// The parts side by side for the integer kernels.
 fn quantised(parts: &[Raw]) -> Result<QMatrix, Unfit> {
     let parts: Vec<Part> = parts.iter().map(Raw::part).collect::<Result<_, _>>()?;
@@ -178,7 +198,7 @@ pub struct Cache {
 fn md<'a>(c: &'a gguf_file::Content, k: &str) -> candle_core::Result<&'a gguf_file::Value> {
     c.metadata
         .get(k)
-        .ok_or_else(|| candle_core::Error::Msg(format!("no `{k}` in the metadata")))
+        .ok_or_else(|| ModelError::Missing(k.to_string()).into())
 }
 
 /// The sizes a layer's products must have.

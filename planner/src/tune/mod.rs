@@ -220,9 +220,9 @@ pub fn train(
     on_step: &mut dyn FnMut(&StepLog),
 ) -> Result<Adapter, LlmError> {
     if train.is_empty() || cfg.steps == 0 || cfg.rank == 0 {
-        return Err(LlmError::Model(candle_core::Error::Msg(
-            "nothing to train: no examples, steps or rank".into(),
-        )));
+        return Err(LlmError::Empty(
+            "nothing to train: no examples, steps or rank",
+        ));
     }
     let w = llm.weights();
     let scale = cfg.alpha / cfg.rank as f64;
