@@ -152,6 +152,24 @@ pub fn started(events: &[PlanEvent]) -> BTreeMap<String, (String, ScoringInfo)> 
         .collect()
 }
 
+/// Why a recording's plans could not be scored again.
+#[derive(Debug, thiserror::Error)]
+pub enum RescoreError {
+    /// A setting the recording names that this build does not know.
+    #[error("plan {plan}: unknown {what} `{value}`")]
+    Setting {
+        /// The plan.
+        plan: String,
+        /// Which setting.
+        what: &'static str,
+        /// Its recorded value.
+        value: String,
+    },
+    /// The language model failed.
+    #[error(transparent)]
+    Model(#[from] LlmError),
+}
+
 /// Every `step_chosen` table of the plans in `started` recomputed with `score`
 /// (instruction, scene, history, candidate texts → log-likelihoods) and compared with its
 /// recording; one check per plan, in plan-id order.
@@ -159,7 +177,7 @@ pub fn check_plans(
     events: &[PlanEvent],
     started: &BTreeMap<String, (String, ScoringInfo)>,
     mut score: impl FnMut(&str, &[String], &[String], &[String]) -> Result<Vec<CandidateLp>, LlmError>,
-) -> Result<Vec<PlanCheck>, String> {
+) -> Result<Vec<PlanCheck>, RescoreError> {
     let mut checks: BTreeMap<String, PlanCheck> = BTreeMap::new();
     // The users' answers by plan: the step each pins (its count of steps done before it).
     let mut asked: BTreeMap<&str, usize> = BTreeMap::new();
@@ -188,22 +206,18 @@ pub fn check_plans(
         let Some((instruction, scoring)) = started.get(&e.plan_id) else {
             continue;
         };
-        let normalise = Normalise::parse(&scoring.normalise).ok_or_else(|| {
-            format!(
-                "plan {}: unknown normalisation `{}`",
-                e.plan_id, scoring.normalise
-            )
-        })?;
-        let choose = Choose::parse(&scoring.choose).ok_or_else(|| {
-            format!(
-                "plan {}: unknown choice rule `{}`",
-                e.plan_id, scoring.choose
-            )
-        })?;
+        let setting = |what, value: &str| RescoreError::Setting {
+            plan: e.plan_id.clone(),
+            what,
+            value: value.to_string(),
+        };
+        let normalise = Normalise::parse(&scoring.normalise)
+            .ok_or_else(|| setting("normalisation", &scoring.normalise))?;
+        let choose = Choose::parse(&scoring.choose)
+            .ok_or_else(|| setting("choice rule", &scoring.choose))?;
         let table = rescore_step(step, *done_ruled_out, normalise, |texts| {
             score(instruction, scene, history, texts)
-        })
-        .map_err(|e| e.to_string())?;
+        })?;
         let StepCheck {
             max_logprob_diff,
             max_score_diff,

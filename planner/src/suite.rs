@@ -64,11 +64,8 @@ impl Episode {
     }
 
     /// Its predicates, parsed.
-    pub fn predicates(&self) -> Result<Vec<Predicate>, String> {
-        self.success
-            .iter()
-            .map(|p| Predicate::parse(p).map_err(|e| e.to_string()))
-            .collect()
+    pub fn predicates(&self) -> Result<Vec<Predicate>, sayzen_schemas::vocab::VocabError> {
+        self.success.iter().map(|p| Predicate::parse(p)).collect()
     }
 
     /// How the episode went, from its plan's final status, the world at the end and
@@ -213,7 +210,7 @@ pub fn parse(path: &str, text: &str) -> Result<Vec<Episode>, SuiteError> {
         if ep.scene.objects.is_empty() {
             return Err(bad("the scene has no objects".into()));
         }
-        ep.predicates().map_err(&bad)?;
+        ep.predicates().map_err(|e| bad(e.to_string()))?;
         if out.iter().any(|e| e.id == ep.id) {
             return Err(bad(format!("id `{}` appears twice", ep.id)));
         }

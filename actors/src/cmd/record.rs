@@ -320,7 +320,7 @@ fn rescore_plans(
     rescore::check_plans(&events, &started, |instruction, scene, history, texts| {
         scorer.step(scene, instruction, history, texts)
     })
-    .map_err(|e| anyhow!("{e}"))
+    .map_err(anyhow::Error::from)
 }
 
 /// `sayzen recover IN.mcap OUT.mcap`.
