@@ -114,7 +114,7 @@ pub async fn instruct_and_follow(
     let events = session
         .declare_subscriber(keys.planner_events())
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let plan_id = instruct(session, keys, text, success).await?;
     loop {
         let sample = tokio::time::timeout(SILENCE, events.recv_async())
@@ -125,7 +125,7 @@ pub async fn instruct_and_follow(
                     SILENCE.as_secs()
                 )
             })?
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(anyhow::Error::from_boxed)?;
         let Ok(ev) = decode::<PlanEvent>(sample.key_expr().as_str(), &sample.payload().to_bytes())
         else {
             continue;

@@ -66,7 +66,7 @@ pub async fn serve(session: &Session, keys: &Keys, addr: &str) -> Result<VizServ
     let sub = session
         .declare_subscriber(keys.all())
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .map_err(anyhow::Error::from_boxed)?;
     let bus_task = {
         let (channels, tx, keys) = (channels.clone(), tx.clone(), keys.clone());
         tokio::spawn(async move {

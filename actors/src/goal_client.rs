@@ -69,7 +69,7 @@ pub async fn start_goal(
     k: usize,
     text: &str,
 ) -> Result<RunningGoal> {
-    let z = |e: zenoh::Error| anyhow::anyhow!("{e}");
+    let z = |e: zenoh::Error| anyhow::Error::from_boxed(e);
     let goal_id = vocab::goal_id(plan, k);
     let results = bus::subscriber(session, keys.skill_result(skill, &goal_id)).await?;
     let sim_alive = session
@@ -176,7 +176,7 @@ impl RunningGoal {
             r = tokio::time::timeout(GOAL_TIMEOUT, self.results.recv_async()) => {
                 let sample = r
                     .map_err(|_| anyhow::anyhow!("no result from the {} skill within {GOAL_TIMEOUT:?}", self.skill))?
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                    .map_err(anyhow::Error::from_boxed)?;
                 Ok(sayzen_schemas::decode(sample.key_expr().as_str(), &sample.payload().to_bytes())?)
             }
             _ = skill_gone => Err(GoalLost::Instance {

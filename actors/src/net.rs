@@ -76,7 +76,7 @@ impl ZenohArgs {
 
     /// The zenoh configuration for a command in `role`.
     pub fn to_config(&self, role: Role) -> Result<zenoh::Config> {
-        let z = |e: zenoh::Error| anyhow!("{e}");
+        let z = |e: zenoh::Error| anyhow::Error::from_boxed(e);
         let mut c = match &self.config {
             Some(p) => zenoh::Config::from_file(p)
                 .map_err(z)

@@ -65,7 +65,7 @@ async fn with_scorer<T: Send + 'static>(
         let mut s = scorer
             .lock()
             .map_err(|_| anyhow!("the language model lock is poisoned"))?;
-        f(&mut s).map_err(|e| anyhow!("{e}"))
+        f(&mut s).map_err(anyhow::Error::from)
     })
     .await?
 }

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use sayzen_recorder::{Recorder, RecorderConfig};
 use sayzen_schemas::{Keys, RecorderStatus};
 use tokio::sync::watch;
@@ -34,7 +34,7 @@ pub async fn run(
     mut shutdown: watch::Receiver<bool>,
     ready: Option<tokio::sync::oneshot::Sender<()>>,
 ) -> Result<RecorderStatus> {
-    let z = |e: zenoh::Error| anyhow!("{e}");
+    let z = |e: zenoh::Error| anyhow::Error::from_boxed(e);
     let robot = keys.prefix().trim_start_matches("sayzen/").to_string();
     let rec_cfg = RecorderConfig {
         robot,

@@ -165,7 +165,7 @@ impl SkillActor {
         let (encoder, value) = (encoder.clone(), value.clone());
         tokio::task::spawn_blocking(move || value.affordances(sk, &encoder, &candidates, &obs))
             .await?
-            .map_err(|e| anyhow!("{e}"))
+            .map_err(anyhow::Error::from)
     }
 
     async fn scripted_affordances(&self, candidates: &[String]) -> Result<Vec<f64>> {

@@ -44,7 +44,7 @@ impl SkillSource {
                     return Ok(Vec::new());
                 }
                 let encoder = std::sync::Arc::new(
-                    sayzen_skills::encoder::Encoder::from_cache().map_err(|e| anyhow!("{e}"))?,
+                    sayzen_skills::encoder::Encoder::from_cache().map_err(anyhow::Error::from)?,
                 );
                 skills
                     .iter()

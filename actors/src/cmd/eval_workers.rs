@@ -76,7 +76,7 @@ pub async fn run(
         let (session, queue, scorer, cfg) =
             (session.clone(), queue.clone(), scorer.clone(), cfg.clone());
         tasks.spawn(async move {
-            let keys = Keys::new(&robot).map_err(|e| anyhow!("{e}"))?;
+            let keys = Keys::new(&robot).map_err(anyhow::Error::from)?;
             let mut stamper = Stamper::new(vocab::PLANNER);
             let mut out = Vec::new();
             loop {

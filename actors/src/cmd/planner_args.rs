@@ -154,7 +154,7 @@ impl PlannerArgs {
         use sayzen_skills::models::{resolve, GEMMA3, SMOLLM2};
         let cached = |pkg: &sayzen_skills::models::ModelPackage| -> Result<std::path::PathBuf> {
             Ok(resolve(pkg.name)
-                .map_err(|e| anyhow!("{e}"))?
+                .map_err(anyhow::Error::from)?
                 .join(pkg.files[0].name))
         };
         match self.llm.as_deref() {
@@ -169,7 +169,7 @@ impl PlannerArgs {
     pub fn load(&self) -> Result<(SharedScorer, PlannerConfig)> {
         let mut cfg = self.config()?;
         let path = self.model_path()?;
-        let mut llm = Llm::load(&path).map_err(|e| anyhow!("{e}"))?;
+        let mut llm = Llm::load(&path).map_err(anyhow::Error::from)?;
         if let Some(k) = self.kernel {
             llm.set_kernel(k);
         }
@@ -177,12 +177,12 @@ impl PlannerArgs {
             tracing::warn!("the language model runs f32 products: {why}");
         }
         cfg.plan.scoring.kernel = llm.kernel().name().to_string();
-        let sha = sayzen_skills::models::sha256_file(&path).map_err(|e| anyhow!("{e}"))?;
+        let sha = sayzen_skills::models::sha256_file(&path).map_err(anyhow::Error::from)?;
         cfg.plan.scoring.model = llm.name.clone();
         cfg.plan.scoring.model_sha256 = sha.clone();
         let mut format = Format::FewShot;
         if let Some((file, adapter)) = self.adapter(&sha)? {
-            llm.apply_adapter(&adapter).map_err(|e| anyhow!("{e}"))?;
+            llm.apply_adapter(&adapter).map_err(anyhow::Error::from)?;
             format = Format::parse(&adapter.format).ok_or_else(|| {
                 anyhow!(
                     "{}: unknown prompt format `{}`",
@@ -195,7 +195,7 @@ impl PlannerArgs {
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default();
             cfg.plan.scoring.adapter_sha256 =
-                sayzen_skills::models::sha256_file(&file).map_err(|e| anyhow!("{e}"))?;
+                sayzen_skills::models::sha256_file(&file).map_err(anyhow::Error::from)?;
         }
         cfg.plan.scoring.format = format.name().into();
         let qhat = match self.no_ask {
@@ -207,7 +207,7 @@ impl PlannerArgs {
             la.qhat = qhat;
         }
         cfg.plan.scoring.conformal_qhat = qhat.filter(|_| cfg.plan.lookahead.is_some());
-        let scorer = StepScorer::new(llm, format).map_err(|e| anyhow!("{e}"))?;
+        let scorer = StepScorer::new(llm, format).map_err(anyhow::Error::from)?;
         Ok((Arc::new(Mutex::new(scorer)), cfg))
     }
 
@@ -231,7 +231,7 @@ impl PlannerArgs {
             );
             return Ok(None);
         }
-        let cal = Calibration::load(&file).map_err(|e| anyhow!("{e}"))?;
+        let cal = Calibration::load(&file).map_err(anyhow::Error::from)?;
         if cal.adapter_sha256 != scoring.adapter_sha256 || cal.normalise != scoring.normalise {
             tracing::warn!(
                 "{} was calibrated for another adapter or normalisation: the planner does not ask",
@@ -263,7 +263,7 @@ impl PlannerArgs {
                 (f, false)
             }
         };
-        let adapter = Adapter::load(&file).map_err(|e| anyhow!("{e}"))?;
+        let adapter = Adapter::load(&file).map_err(anyhow::Error::from)?;
         if adapter.base_sha256 != model_sha {
             let why = format!(
                 "{} was trained on a model with sha256 {}, not this one ({model_sha})",

@@ -288,7 +288,7 @@ fn rescore_plans(
         }
     }
     let path = planner.model_path()?;
-    let sha = sayzen_skills::models::sha256_file(&path).map_err(|e| anyhow!("{e}"))?;
+    let sha = sayzen_skills::models::sha256_file(&path).map_err(anyhow::Error::from)?;
     for (plan, (_, s)) in &started {
         if s.model_sha256 != sha {
             return Err(usage(format!(

@@ -45,13 +45,13 @@ fn excluded() -> Result<BTreeSet<String>> {
     }
     files.sort();
     let paths: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
-    corpus::suite_sentences(&paths).map_err(|e| anyhow!("{e}"))
+    corpus::suite_sentences(&paths).map_err(anyhow::Error::from)
 }
 
 fn sequences(llm: &Llm, examples: &[Example]) -> Result<Vec<Sequence>> {
     examples
         .iter()
-        .map(|e| tune::sequence(llm, Format::Scene, e).map_err(|e| anyhow!("{e}")))
+        .map(|e| tune::sequence(llm, Format::Scene, e).map_err(anyhow::Error::from))
         .collect()
 }
 
@@ -79,8 +79,8 @@ pub fn run(t: PlannerTrain, json: bool) -> Result<u8> {
         ..Default::default()
     };
     let path = args.model_path()?;
-    let mut llm = Llm::load(&path).map_err(|e| anyhow!("{e}"))?;
-    let sha = sayzen_skills::models::sha256_file(&path).map_err(|e| anyhow!("{e}"))?;
+    let mut llm = Llm::load(&path).map_err(anyhow::Error::from)?;
+    let sha = sayzen_skills::models::sha256_file(&path).map_err(anyhow::Error::from)?;
     let mut exclude = excluded()?;
     let train = draw(t.tune.seed, t.examples, Split::Train, &exclude);
     // Validation: other sentences from the training split's templates and lexicon;
@@ -95,7 +95,7 @@ pub fn run(t: PlannerTrain, json: bool) -> Result<u8> {
         sequences(&llm, &held)?,
     );
     let loss = |llm: &Llm, s: &[Sequence]| {
-        tune::mean_loss(llm, Format::Scene, s, t.tune.batch_tokens).map_err(|e| anyhow!("{e}"))
+        tune::mean_loss(llm, Format::Scene, s, t.tune.batch_tokens).map_err(anyhow::Error::from)
     };
     let before = (loss(&llm, &valid_s)?, loss(&llm, &held_s)?);
     let mut progress = Progress::new("planner".into());
@@ -115,13 +115,13 @@ pub fn run(t: PlannerTrain, json: bool) -> Result<u8> {
     adapter
         .info
         .insert("layers".into(), t.tune.layers.to_string());
-    llm.apply_adapter(&adapter).map_err(|e| anyhow!("{e}"))?;
+    llm.apply_adapter(&adapter).map_err(anyhow::Error::from)?;
     let after = (loss(&llm, &valid_s)?, loss(&llm, &held_s)?);
     std::fs::create_dir_all(t.out).map_err(|e| anyhow!("{}: {e}", t.out))?;
     let out = Path::new(t.out);
     let name = adapter_file_name(&sha, &llm.name);
     let file = out.join(&name);
-    adapter.save(&file).map_err(|e| anyhow!("{e}"))?;
+    adapter.save(&file).map_err(anyhow::Error::from)?;
     let stem = name.trim_end_matches(".safetensors");
     write_plot(&out.join(format!("{stem}.loss.png")), &curve)?;
     let report = serde_json::json!({
@@ -137,7 +137,7 @@ pub fn run(t: PlannerTrain, json: bool) -> Result<u8> {
         "batch_tokens": t.tune.batch_tokens,
         "seed": t.tune.seed,
         "parameters": adapter.parameters(),
-        "fingerprint": adapter.fingerprint().map_err(|e| anyhow!("{e}"))?,
+        "fingerprint": adapter.fingerprint().map_err(anyhow::Error::from)?,
         "train_tokens": train_s.iter().map(|s| s.tokens.len()).sum::<usize>(),
         "loss": {
             "validation_before": before.0, "validation_after": after.0,
