@@ -19,6 +19,7 @@ use crate::model::{Cache, Weights};
 
 mod scorer;
 mod spm;
+mod token_error;
 mod tokenizer;
 mod trie;
 

@@ -12,7 +12,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
-use super::tokenizer::TokenizerError;
+use super::token_error::TokenizerError;
 
 /// Token types of the GGUF's `tokenizer.ggml.token_type`.
 const CONTROL: i32 = 3;
