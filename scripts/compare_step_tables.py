@@ -13,7 +13,7 @@ def tables(path):
                 continue
             ev = json.loads(msg.data)
             k = ev.get('kind', {})
-            if k.get('event') == 'step_chosen' or 'step' in k and 'history' in k:
+            if k.get('event') == 'step_chosen':
                 out.append((ev['plan_id'], k['step']))
     return out
 
