@@ -202,6 +202,7 @@ impl SkillActor {
         let task = match runner::accept_goal(self.skill, &goal.text, &goal.goal_id, busy) {
             Ok(t) => t,
             Err(why) => {
+                let why = why.to_string();
                 self.counters.refused(q.key_expr().as_str(), &why);
                 reply.reason = Some(why);
                 return bus::reply(q, &reply).await;

@@ -42,7 +42,7 @@ pub enum EncoderError {
 /// `?` on an embedding.
 impl From<EncoderError> for candle_core::Error {
     fn from(e: EncoderError) -> Self {
-        candle_core::Error::Msg(e.to_string())
+        candle_core::Error::wrap(e)
     }
 }
 

@@ -5,6 +5,7 @@ pub mod condition;
 pub mod conv;
 pub mod data;
 pub mod encoder;
+pub mod error;
 pub mod features;
 pub mod models;
 pub mod nets;

@@ -5,6 +5,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
+use crate::error::SkillsError;
 use candle_core::{DType, Device, Result, Tensor, Var};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -91,14 +92,16 @@ impl Params {
         };
         let t = match &self.loaded {
             Some(map) if reuse => {
-                let t = map.get(name).ok_or_else(|| {
-                    candle_core::Error::Msg(format!("no tensor {name:?} in the weights file"))
-                })?;
+                let t = map
+                    .get(name)
+                    .ok_or_else(|| SkillsError::MissingTensor(name.to_string()))?;
                 if t.dims() != shape {
-                    return Err(candle_core::Error::Msg(format!(
-                        "tensor {name:?} is {:?} in the weights file, the network wants {shape:?}",
-                        t.dims()
-                    )));
+                    return Err(SkillsError::TensorShape {
+                        name: name.to_string(),
+                        file: t.dims().to_vec(),
+                        want: shape.to_vec(),
+                    }
+                    .into());
                 }
                 t.to_dtype(DType::F32)?
             }

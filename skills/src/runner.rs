@@ -12,12 +12,13 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::condition::{condition, object_words};
 use crate::data::{self, Colours, Paraphraser, Skill};
+use crate::error::SkillsError;
 use crate::features::{self, from_bin, MAX_STEP, PROPRIO};
 use crate::params::Params;
 use crate::policy::{Policy, PolicyConfig};
 
 mod camera;
-pub use camera::{camera_before_zoom, check_camera, training_camera};
+pub use camera::{camera_before_zoom, check_camera, training_camera, CameraError};
 
 /// A policy ready to act.
 pub struct SkillPolicy {
@@ -93,7 +94,10 @@ impl SkillPolicy {
     }
 
     /// [`check_camera`] for this policy.
-    pub fn check_camera(&self, sim: Option<&CameraSettings>) -> std::result::Result<(), String> {
+    pub fn check_camera(
+        &self,
+        sim: Option<&CameraSettings>,
+    ) -> std::result::Result<(), CameraError> {
         check_camera(&self.camera, sim)
     }
 
@@ -113,12 +117,11 @@ impl SkillPolicy {
     /// JSON file's, or [`camera_before_zoom`] for a file from before the field).
     pub(crate) fn load_file(weights: &Path) -> Result<(Policy, Params, CameraSettings)> {
         let cfg_path = weights.with_extension("json");
-        let text = std::fs::read_to_string(&cfg_path)
-            .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
-        let file: PolicyFile = serde_json::from_str(&text)
-            .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", cfg_path.display())))?;
-        let mut p = Params::load(weights)
-            .map_err(|e| candle_core::Error::Msg(format!("{}: {e}", weights.display())))?;
+        let text =
+            std::fs::read_to_string(&cfg_path).map_err(|e| SkillsError::file(&cfg_path, e))?;
+        let file: PolicyFile =
+            serde_json::from_str(&text).map_err(|e| SkillsError::file(&cfg_path, e))?;
+        let mut p = Params::load(weights).map_err(|e| SkillsError::file(weights, e))?;
         let net = Policy::new(&file.config, &mut p)?;
         Ok((net, p, file.camera.unwrap_or_else(camera_before_zoom)))
     }
@@ -202,8 +205,7 @@ impl SkillPolicy {
     /// (1, 7), conditioning (1, D).
     fn inputs(&self, obs: &Observation, cond: &[f32]) -> Result<(Tensor, Tensor, Tensor)> {
         let side = self.policy.config().side as u32;
-        let frame = features::frame(obs, (side, side))
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+        let frame = features::frame(obs, (side, side)).map_err(candle_core::Error::wrap)?;
         let dev = Device::Cpu;
         let mut image = Vec::new();
         frame.push_image(&mut image);
@@ -290,18 +292,42 @@ pub fn accept_goal(
     text: &str,
     goal_id: &str,
     busy: bool,
-) -> std::result::Result<Task, String> {
+) -> std::result::Result<Task, GoalRefused> {
     let task = match Task::parse(text) {
         Some(t) if t.skill() == skill => t,
-        _ => return Err(format!("`{text}` is not a {skill} skill text")),
+        _ => {
+            return Err(GoalRefused::NotThisSkill {
+                text: text.to_string(),
+                skill: skill.to_string(),
+            })
+        }
     };
     if sayzen_schemas::keys::check_chunk(goal_id).is_err() {
-        return Err(format!("goal id `{goal_id}` is not a valid key chunk"));
+        return Err(GoalRefused::BadId(goal_id.to_string()));
     }
     if busy {
-        return Err("another goal is running".into());
+        return Err(GoalRefused::Busy);
     }
     Ok(task)
+}
+
+/// Why a skill does not take a goal ([`accept_goal`]).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum GoalRefused {
+    /// A text that is not one of this skill's.
+    #[error("`{text}` is not a {skill} skill text")]
+    NotThisSkill {
+        /// The goal's text.
+        text: String,
+        /// The skill.
+        skill: String,
+    },
+    /// A goal id that cannot be a key chunk.
+    #[error("goal id `{0}` is not a valid key chunk")]
+    BadId(String),
+    /// Another goal is running.
+    #[error("another goal is running")]
+    Busy,
 }
 
 /// [`drive`], and when the try did not reach `goal` (the skill's predicate, asked of the

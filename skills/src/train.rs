@@ -269,7 +269,7 @@ pub fn train_mixed(
     mut progress: impl FnMut(&LossPoint),
 ) -> Result<Vec<LossPoint>> {
     if data.is_empty() {
-        return Err(candle_core::Error::Msg("no training samples".into()));
+        return Err(crate::error::SkillsError::NoSamples.into());
     }
     let dev = Device::Cpu;
     let mut curve = Vec::with_capacity(cfg.steps);
@@ -314,7 +314,7 @@ pub fn fit(
     mut loss: impl FnMut(usize, &[usize]) -> Result<Tensor>,
 ) -> Result<()> {
     if samples == 0 {
-        return Err(candle_core::Error::Msg("no training samples".into()));
+        return Err(crate::error::SkillsError::NoSamples.into());
     }
     keep_freed_memory();
     let mut opt = AdamW::new(

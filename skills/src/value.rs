@@ -292,7 +292,10 @@ impl ValueNet {
     }
 
     /// [`check_camera`] for this network.
-    pub fn check_camera(&self, sim: Option<&CameraSettings>) -> std::result::Result<(), String> {
+    pub fn check_camera(
+        &self,
+        sim: Option<&CameraSettings>,
+    ) -> std::result::Result<(), crate::runner::CameraError> {
         check_camera(&self.camera, sim)
     }
 
@@ -347,8 +350,7 @@ impl ValueNet {
     /// P(success) for an observation, each candidate given by its conditioning.
     pub fn values_for(&self, obs: &Observation, conds: &[Vec<f32>]) -> Result<Vec<f32>> {
         let side = self.config().side as u32;
-        let frame = features::frame(obs, (side, side))
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+        let frame = features::frame(obs, (side, side)).map_err(candle_core::Error::wrap)?;
         self.values(&frame, conds)
     }
 }

@@ -34,13 +34,17 @@ fn a_trained_policy_names_its_camera_and_accepts_only_that_one() {
     assert_eq!(policy.check_camera(Some(&training_camera())), Ok(()));
     let mut wider = training_camera();
     wider.fov_y_deg += 5.0;
-    let err = policy.check_camera(Some(&wider)).unwrap_err();
+    let err = policy.check_camera(Some(&wider)).unwrap_err().to_string();
     let want = format!(
         "the sim renders 64×64 px, {}° field of view",
         wider.fov_y_deg
     );
     assert!(err.contains(&want), "{err}");
-    assert!(policy.check_camera(None).unwrap_err().contains("no camera"));
+    assert!(policy
+        .check_camera(None)
+        .unwrap_err()
+        .to_string()
+        .contains("no camera"));
 }
 
 #[test]
@@ -54,7 +58,10 @@ fn a_policy_file_from_before_the_field_is_read_as_the_old_camera() {
     let policy = SkillPolicy::load(&weights).unwrap();
     assert_eq!(policy.camera(), &camera_before_zoom());
     assert_ne!(camera_before_zoom(), training_camera());
-    let err = policy.check_camera(Some(&training_camera())).unwrap_err();
+    let err = policy
+        .check_camera(Some(&training_camera()))
+        .unwrap_err()
+        .to_string();
     assert!(
         err.contains("trained on a camera of 64×64 px, 55°"),
         "{err}"

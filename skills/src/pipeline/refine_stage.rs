@@ -56,7 +56,7 @@ pub fn run(
         let found = estimate
             .refined
             .as_ref()
-            .ok_or_else(|| candle_core::Error::Msg("the network has no finer keypoint".into()))?;
+            .ok_or(crate::error::SkillsError::NoRefine)?;
         let Some((loss, err)) = refine::losses(found, &b.targets.target, &b.targets.target_mask)?
         else {
             // No object inside any window of this batch: nothing to learn from it.

@@ -20,9 +20,9 @@ pub fn camera_before_zoom() -> CameraSettings {
 pub fn check_camera(
     trained: &CameraSettings,
     sim: Option<&CameraSettings>,
-) -> std::result::Result<(), String> {
+) -> std::result::Result<(), CameraError> {
     let Some(sim) = sim else {
-        return Err("the sim has no camera, and the network sees through one".into());
+        return Err(CameraError::NoCamera);
     };
     if sim == trained {
         return Ok(());
@@ -33,11 +33,26 @@ pub fn check_camera(
             c.width, c.height, c.fov_y_deg, c.eye, c.target
         )
     };
-    Err(format!(
-        "it was trained on a camera of {}, and the sim renders {}",
-        say(trained),
-        say(sim)
-    ))
+    Err(CameraError::Other {
+        trained: say(trained),
+        sim: say(sim),
+    })
+}
+
+/// Why a network cannot be used with a sim's camera.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum CameraError {
+    /// The sim renders nothing.
+    #[error("the sim has no camera, and the network sees through one")]
+    NoCamera,
+    /// Another camera than the network learned from (both in words).
+    #[error("it was trained on a camera of {trained}, and the sim renders {sim}")]
+    Other {
+        /// The camera it learned from.
+        trained: String,
+        /// The sim's.
+        sim: String,
+    },
 }
 
 /// The camera the demonstrations and evaluations render with.
