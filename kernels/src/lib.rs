@@ -475,44 +475,33 @@ fn signed(mut a: QActs) -> QActs {
 pub fn matmul(x: &[f32], m: usize, w: &QMatrix, kernel: Kernel) -> Vec<f32> {
     let simd = kernel == Kernel::Vnni;
     let a = QActs::new(x, m, w.k, simd);
+    // SAFETY (all three): the CPU has what each vector kernel needs (checked in the same
+    // condition), the bytes are as each takes them (signed for AVX2 and NEON, and no
+    // −128 in the matrix for AVX2), and the shapes are the ones `QMatrix` and
+    // `QActs::new` checked and built.
     if kernel == Kernel::Neon && neon::available() {
-        let a = signed(a);
-        let mut out = Vec::with_capacity(m * w.n);
-        // SAFETY: the bytes are signed, and the shapes are the ones `QMatrix` and
-        // `QActs::new` checked and built; every one of the `m · n` results is written
-        // before the length is set.
-        unsafe {
-            neon::matmul(&a, w, out.as_mut_ptr());
-            out.set_len(m * w.n);
-        }
-        return out;
+        return unsafe { written(m * w.n, |out| neon::matmul(&signed(a), w, out)) };
     }
     if kernel == Kernel::Avx2 && w.range != Range::Full && avx2::available() {
-        let a = signed(a);
-        let mut out = Vec::with_capacity(m * w.n);
-        // SAFETY: the CPU has AVX2 and FMA (checked just now), the matrix holds no −128,
-        // the bytes are signed, and the shapes are the ones `QMatrix` and `QActs::new` checked and built; every
-        // one of the `m · n` results is written before the length is set.
-        unsafe {
-            avx2::matmul(&a, w, out.as_mut_ptr());
-            out.set_len(m * w.n);
-        }
-        return out;
+        return unsafe { written(m * w.n, |out| avx2::matmul(&signed(a), w, out)) };
     }
     if simd && avx512::available() {
-        let mut out = Vec::with_capacity(m * w.n);
-        // SAFETY: the CPU has AVX-512F, BW and VNNI (checked just now), and the shapes
-        // are the ones `QMatrix` and `QActs::new` checked and built; the kernel writes
-        // every one of the `m · n` results (each row tile of each panel) before the
-        // length is set, so nothing is zeroed first.
-        unsafe {
-            avx512::matmul(&a, w, out.as_mut_ptr());
-            out.set_len(m * w.n);
-        }
-        return out;
+        return unsafe { written(m * w.n, |out| avx512::matmul(&a, w, out)) };
     }
     let mut out = vec![0f32; m * w.n];
     portable::matmul(&a, w, &mut out);
+    out
+}
+
+/// `len` results from `fill`, which writes every one of them (so nothing is zeroed
+/// first).
+///
+/// # Safety
+/// `fill` writes all `len` values at the pointer it is given.
+unsafe fn written(len: usize, fill: impl FnOnce(*mut f32)) -> Vec<f32> {
+    let mut out = Vec::with_capacity(len);
+    fill(out.as_mut_ptr());
+    out.set_len(len);
     out
 }
 

@@ -22,6 +22,10 @@ use candle_core::{DType, Device, Tensor, D};
 use crate::kernels::{self, Kernel, Part, QMatrix, Quant, Unfit};
 
 mod forward;
+mod gguf;
+
+pub use gguf::ModelError;
+use gguf::{hyper, md, read_layer, rotary, tr, Hyper, Shape};
 
 /// One transformer block's weights; the matrices are stored `(in, out)`, contiguous, so
 /// that `x · W` needs no transposed copy. Products that read the same input are joined
@@ -132,26 +136,6 @@ impl Raw {
     }
 }
 
-/// What a GGUF or the forward's own state lacks (carried in candle's error).
-#[derive(Debug, thiserror::Error)]
-pub enum ModelError {
-    /// A metadata key the model needs.
-    #[error("no `{0}` in the metadata")]
-    Missing(String),
-    /// An integer forward on a layer whose integer weights were not built.
-    #[error("layer {0} has no integer weights")]
-    NoIntegerWeights(usize),
-    /// A forward asked of the wrong kind of preparation.
-    #[error("the forward was not prepared: no {0}")]
-    Unprepared(&'static str),
-}
-
-impl From<ModelError> for candle_core::Error {
-    fn from(e: ModelError) -> Self {
-        candle_core::Error::wrap(e)
-    }
-}
-
 /// The parts side by side for the integer kernels.
 fn quantised(parts: &[Raw]) -> Result<QMatrix, Unfit> {
     let parts: Vec<Part> = parts.iter().map(Raw::part).collect::<Result<_, _>>()?;
@@ -193,165 +177,6 @@ pub struct Cache {
     v: Vec<Tensor>,
     /// Tokens in it.
     pub len: usize,
-}
-
-fn md<'a>(c: &'a gguf_file::Content, k: &str) -> candle_core::Result<&'a gguf_file::Value> {
-    c.metadata
-        .get(k)
-        .ok_or_else(|| ModelError::Missing(k.to_string()).into())
-}
-
-/// The sizes a layer's products must have.
-struct Shape {
-    d: usize,
-    n_head: usize,
-    n_kv: usize,
-    head_dim: usize,
-    gemma: bool,
-}
-
-/// Rotary tables `(positions, head_dim / 2)` for `base`.
-fn rotary(base: f32, head_dim: usize, positions: usize) -> candle_core::Result<(Tensor, Tensor)> {
-    let dev = Device::Cpu;
-    let theta: Vec<f32> = (0..head_dim)
-        .step_by(2)
-        .map(|i| 1.0 / base.powf(i as f32 / head_dim as f32))
-        .collect();
-    let theta = Tensor::new(theta.as_slice(), &dev)?.reshape((1, head_dim / 2))?;
-    let pos = Tensor::arange(0u32, positions as u32, &dev)?
-        .to_dtype(DType::F32)?
-        .reshape((positions, 1))?;
-    let angles = pos.broadcast_mul(&theta)?;
-    Ok((angles.cos()?, angles.sin()?))
-}
-
-/// Matrices multiplied are stored (in, out): GGUF's (out, in) transposed.
-fn tr(w: Tensor) -> candle_core::Result<Tensor> {
-    w.t()?.contiguous()
-}
-
-/// Layer `i`'s weights, each read by `read` (dequantised, and as stored).
-fn read_layer(
-    read: &mut impl FnMut(&str) -> candle_core::Result<(Tensor, Raw)>,
-    i: usize,
-    s: &Shape,
-) -> candle_core::Result<Layer> {
-    let p = |name: &str| format!("blk.{i}.{name}.weight");
-    // The attention's 1/√head_dim folded into the query weights (the rotary embedding is
-    // linear, so scaling before it is scaling after; for SmolLM2's 64 it is 1/8, exact in
-    // floating point); Gemma's into its query norm, which follows the product.
-    let head_scale = 1.0 / (s.head_dim as f64).sqrt();
-    let scale = if s.gemma { 1.0 } else { head_scale };
-    let ((wq, mut rq), (wk, rk), (wv, rv)) = (
-        read(&p("attn_q"))?,
-        read(&p("attn_k"))?,
-        read(&p("attn_v"))?,
-    );
-    rq.factor = scale as f32;
-    let wqkv = Tensor::cat(&[&(tr(wq)? * scale)?, &tr(wk)?, &tr(wv)?], 1)?;
-    let ((gate, rg), (up, ru)) = (read(&p("ffn_gate"))?, read(&p("ffn_up"))?);
-    let gate = tr(gate)?;
-    let ffn = gate.dim(1)?;
-    let gate_up = Tensor::cat(&[&gate, &tr(up)?], 1)?;
-    if wqkv.dims() != [s.d, (s.n_head + 2 * s.n_kv) * s.head_dim]
-        || gate_up.dims() != [s.d, 2 * ffn]
-    {
-        candle_core::bail!("layer {i}: projection shapes do not fit the metadata");
-    }
-    let ((wo, ro), (down, rd)) = (read(&p("attn_output"))?, read(&p("ffn_down"))?);
-    let gemma = match s.gemma {
-        true => Some(GemmaLayer {
-            q_norm: (read(&p("attn_q_norm"))?.0 * head_scale)?,
-            k_norm: read(&p("attn_k_norm"))?.0,
-            post_attn: read(&p("post_attention_norm"))?.0,
-            post_ffn: read(&p("post_ffw_norm"))?.0,
-            local: i % GEMMA_GLOBAL_EVERY != GEMMA_GLOBAL_EVERY - 1,
-        }),
-        false => None,
-    };
-    if let Some(g) = &gemma {
-        if g.q_norm.dims() != [s.head_dim] || g.k_norm.dims() != [s.head_dim] {
-            candle_core::bail!("layer {i}: query and key norms do not fit the head size");
-        }
-    }
-    Ok(Layer {
-        attn_norm: read(&p("attn_norm"))?.0,
-        wqkv,
-        wo: tr(wo)?,
-        ffn_norm: read(&p("ffn_norm"))?.0,
-        gate_up,
-        down: tr(down)?,
-        ffn,
-        raw: [vec![rq, rk, rv], vec![ro], vec![rg, ru], vec![rd]],
-        q: None,
-        lora: Default::default(),
-        gemma,
-    })
-}
-
-/// The model's sizes from the GGUF's metadata, checked.
-struct Hyper {
-    arch: String,
-    gemma: bool,
-    n_head: usize,
-    n_kv: usize,
-    n_layer: usize,
-    d: usize,
-    eps: f32,
-    base: f32,
-    head_dim: usize,
-}
-
-/// [`Hyper`] of `content`: llama or Gemma 3, heads that divide, a whole rotary embedding.
-fn hyper(content: &gguf_file::Content) -> candle_core::Result<Hyper> {
-    let arch = md(content, "general.architecture")
-        .and_then(|v| v.to_string().cloned())
-        .unwrap_or_else(|_| "llama".into());
-    let gemma = match arch.as_str() {
-        "llama" => false,
-        "gemma3" => true,
-        a => candle_core::bail!("architecture `{a}` is not supported (llama and gemma3 are)"),
-    };
-    let key = |k: &str| format!("{arch}.{k}");
-    let n_head = md(content, &key("attention.head_count"))?.to_u32()? as usize;
-    let n_kv = md(content, &key("attention.head_count_kv"))?.to_u32()? as usize;
-    let n_layer = md(content, &key("block_count"))?.to_u32()? as usize;
-    let d = md(content, &key("embedding_length"))?.to_u32()? as usize;
-    let eps = md(content, &key("attention.layer_norm_rms_epsilon"))?.to_f32()?;
-    let base = md(content, &key("rope.freq_base"))
-        .and_then(|v| v.to_f32())
-        .unwrap_or(10_000.0);
-    if n_head == 0 || n_kv == 0 || !n_head.is_multiple_of(n_kv) || !d.is_multiple_of(n_head) {
-        candle_core::bail!("unusable head counts: {n_head} heads, {n_kv} key/value heads");
-    }
-    // Gemma's heads are wider than d / n_head (270M: 4 of 256 in 640).
-    let head_dim = match md(content, &key("attention.key_length")) {
-        Ok(v) => v.to_u32()? as usize,
-        Err(_) => d / n_head,
-    };
-    let rope_dim = match md(content, &key("rope.dimension_count")) {
-        Ok(v) => v.to_u32()? as usize,
-        Err(_) => head_dim,
-    };
-    if head_dim == 0 || !head_dim.is_multiple_of(2) {
-        candle_core::bail!("unusable head size {head_dim}");
-    }
-    if rope_dim != head_dim {
-        candle_core::bail!(
-            "partial rotary embeddings ({rope_dim} of {head_dim}) are not supported"
-        );
-    }
-    Ok(Hyper {
-        arch,
-        gemma,
-        n_head,
-        n_kv,
-        n_layer,
-        d,
-        eps,
-        base,
-        head_dim,
-    })
 }
 
 impl Weights {
