@@ -199,6 +199,9 @@ pub fn look_ahead<E>(
             absent_share,
             set: set.iter().map(|&i| candidates[i].clone()).collect(),
         });
+        if let Some(why) = table.beyond_limit(&text) {
+            break Some(format!("refused: {why}"));
+        }
         if absent_share > cfg.refuse_absent {
             break Some(absent_refusal(
                 missing,

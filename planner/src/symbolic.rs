@@ -10,7 +10,7 @@
 
 use std::collections::BTreeMap;
 
-use sayzen_schemas::vocab::{Predicate, Task, Zone, DONE};
+use sayzen_schemas::vocab::{Predicate, Task, Zone, BOWL_HOLDS, DONE, TOWER_MAX};
 use sayzen_schemas::{ObjectKind, WorldState};
 
 /// A step: a skill task (the vocabulary's [`Task`], which reads the skills' own texts),
@@ -164,6 +164,44 @@ impl Symbolic {
         Ok(step)
     }
 
+    /// Blocks in the tower whose top is `block`: itself and every block under it.
+    fn storeys(&self, block: &str) -> usize {
+        let mut n = 1;
+        let mut at = block;
+        while let Some(Rest::On(below)) = self.rest.get(at) {
+            n += 1;
+            at = below;
+            if n > self.rest.len() {
+                break; // a cycle no step can make; never loop on one
+            }
+        }
+        n
+    }
+
+    /// Why `text`, a step the skills could take, asks for more than the sim holds: a
+    /// bowl with [`BOWL_HOLDS`] blocks in it already, or a tower of more than
+    /// [`TOWER_MAX`] blocks (the limits the scripted experts measure). `None` for every
+    /// other step.
+    pub fn beyond_limit(&self, text: &str) -> Option<String> {
+        match Step::parse(text)? {
+            Step::Task(Task::PlaceIn(b)) => {
+                let inside = self.rest.values().filter(|r| **r == Rest::In(b.clone()));
+                (inside.count() >= BOWL_HOLDS).then(|| {
+                    format!(
+                        "the {b} already holds {BOWL_HOLDS} blocks, as many as a bowl holds here"
+                    )
+                })
+            }
+            Step::Task(Task::PlaceOn(b)) if self.held.is_some() => {
+                let storeys = self.storeys(&b) + 1;
+                (storeys > TOWER_MAX).then(|| {
+                    format!("a tower of {storeys} blocks does not stand here (at most {TOWER_MAX})")
+                })
+            }
+            _ => None,
+        }
+    }
+
     /// Applies `text`: a pick makes the block held, a place puts the held block where it
     /// says. An infeasible step changes nothing.
     pub fn apply(&mut self, text: &str) -> Result<(), Infeasible> {
@@ -278,5 +316,39 @@ mod tests {
         let t = Symbolic::from_state(&state);
         assert_eq!(t.held(), Some("red block"));
         assert!(t.check("place it in the middle").is_ok());
+    }
+
+    #[test]
+    fn a_fifth_block_in_a_bowl_and_a_fifth_storey_are_beyond_the_limits() {
+        let blocks = ["red", "blue", "green", "yellow", "pink"].map(|c| format!("{c} block"));
+        let mut objects = blocks.to_vec();
+        objects.push("gray bowl".into());
+        let mut t = Symbolic::new(&objects);
+        for b in &blocks[..BOWL_HOLDS] {
+            assert_eq!(t.beyond_limit("place it in the gray bowl"), None);
+            t.apply(&format!("pick up the {b}")).unwrap();
+            assert_eq!(t.beyond_limit("place it in the gray bowl"), None);
+            t.apply("place it in the gray bowl").unwrap();
+        }
+        t.apply("pick up the pink block").unwrap();
+        let why = t.beyond_limit("place it in the gray bowl").unwrap();
+        assert!(
+            why.contains("gray bowl") && why.contains("4 blocks"),
+            "{why}"
+        );
+        // The limit is a reason to refuse, not infeasibility: the step still applies.
+        assert!(t.check("place it in the gray bowl").is_ok());
+
+        let mut t = Symbolic::new(&objects);
+        for w in blocks.windows(2).take(TOWER_MAX - 1) {
+            t.apply(&format!("pick up the {}", w[1])).unwrap();
+            assert_eq!(t.beyond_limit(&format!("place it on the {}", w[0])), None);
+            t.apply(&format!("place it on the {}", w[0])).unwrap();
+        }
+        t.apply("pick up the pink block").unwrap();
+        let why = t.beyond_limit("place it on the yellow block").unwrap();
+        assert!(why.contains("tower of 5"), "{why}");
+        assert_eq!(t.beyond_limit("place it on the left side"), None);
+        assert_eq!(t.beyond_limit("done"), None);
     }
 }

@@ -1,8 +1,10 @@
-//! The scripted experts where the earlier steps of a plan have crowded the target: every
-//! block of the scene into one bowl, and towers of three.
+//! The scripted experts where the earlier steps of a plan have crowded the target: three,
+//! four and five blocks into one bowl, and towers of three, four and five.
 //!
 //! `cargo run --release -p sayzen-sim --example crowded -- [EPISODES]` prints, for each
 //! case, how many episodes end with every goal predicate holding, and how the others end.
+//! It measures what the sim can hold: a plan asking for more than the experts can build
+//! here cannot be carried out by a learned skill either.
 
 use rand::{seq::SliceRandom, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -42,27 +44,39 @@ fn main() {
         .nth(1)
         .map(|a| a.parse().expect("EPISODES: a number"))
         .unwrap_or(50);
-    for case in ["three blocks into one bowl", "a tower of three"] {
+    let cases = [
+        (3, true),
+        (4, true),
+        (5, true),
+        (3, false),
+        (4, false),
+        (5, false),
+    ];
+    for (n, into_bowl) in cases {
+        let case = match into_bowl {
+            true => format!("{n} blocks into one bowl"),
+            false => format!("a tower of {n}"),
+        };
         let mut ok = 0;
         let mut fails = Vec::new();
         for e in 0..episodes {
             let mut rng = ChaCha8Rng::seed_from_u64(e ^ 0xc0de);
             let mut colours: Vec<&str> = COLORS.iter().map(|c| c.0).collect();
             colours.shuffle(&mut rng);
-            let blocks: Vec<String> = colours[..3].iter().map(|c| format!("{c} block")).collect();
+            let blocks: Vec<String> = colours[..n].iter().map(|c| format!("{c} block")).collect();
             let mut objects = blocks.clone();
-            let steps: Vec<(String, Task)> = if case.starts_with("three") {
-                let bowl = format!("{} bowl", colours[3]);
+            let steps: Vec<(String, Task)> = if into_bowl {
+                let bowl = format!("{} bowl", colours[n]);
                 objects.push(bowl.clone());
                 blocks
                     .iter()
                     .map(|b| (b.clone(), Task::PlaceIn(bowl.clone())))
                     .collect()
             } else {
-                vec![
-                    (blocks[1].clone(), Task::PlaceOn(blocks[0].clone())),
-                    (blocks[2].clone(), Task::PlaceOn(blocks[1].clone())),
-                ]
+                blocks
+                    .windows(2)
+                    .map(|w| (w[1].clone(), Task::PlaceOn(w[0].clone())))
+                    .collect()
             };
             let scene = SceneSpec {
                 objects,

@@ -282,3 +282,69 @@ fn two_orders_of_one_end_are_no_question_and_done_in_the_first_set_asks_or_refus
         "{la:?}"
     );
 }
+
+#[test]
+fn a_plan_that_fills_a_bowl_past_what_it_holds_is_refused_with_the_reason() {
+    let cfg = LookaheadConfig::default();
+    let colours = ["red", "blue", "green", "yellow", "pink"];
+    let mut objects: Vec<String> = colours.iter().map(|c| format!("{c} block")).collect();
+    objects.push("gray bowl".into());
+    let mut texts: Vec<String> = colours
+        .iter()
+        .map(|c| format!("pick up the {c} block"))
+        .collect();
+    texts.push("place it in the gray bowl".into());
+    texts.push(DONE.into());
+    // Every block into the gray bowl, one after another: the fifth is one too many.
+    let mut plan: Vec<(&'static str, f64)> = Vec::new();
+    for t in ["red", "blue", "green", "yellow", "pink"] {
+        plan.push((
+            Box::leak(format!("pick up the {t} block").into_boxed_str()),
+            0.0,
+        ));
+        plan.push(("place it in the gray bowl", 0.0));
+    }
+    plan.push((DONE, 0.0));
+    let la = look_ahead(
+        &Symbolic::new(&objects),
+        &texts,
+        &[],
+        &LookaheadConfig {
+            max_steps: 12,
+            ..cfg.clone()
+        },
+        &[],
+        scripted(plan.clone()),
+    )
+    .unwrap();
+    let reason = la.refusal.unwrap_or_default();
+    assert_eq!(
+        reason,
+        "refused: the gray bowl already holds 4 blocks, as many as a bowl holds here"
+    );
+    assert_eq!(
+        la.steps.len(),
+        10,
+        "it refuses at the fifth place, before anything moves"
+    );
+    // Four blocks go ahead.
+    let four: Vec<(&'static str, f64)> = plan[..8].iter().copied().chain([(DONE, 0.0)]).collect();
+    let objects4: Vec<String> = objects
+        .iter()
+        .filter(|o| *o != "pink block")
+        .cloned()
+        .collect();
+    let la = look_ahead(
+        &Symbolic::new(&objects4),
+        &texts,
+        &[],
+        &LookaheadConfig {
+            max_steps: 12,
+            ..cfg.clone()
+        },
+        &[],
+        scripted(four),
+    )
+    .unwrap();
+    assert_eq!(la.refusal, None);
+}

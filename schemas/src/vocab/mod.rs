@@ -16,7 +16,8 @@ mod tasks;
 pub use actors::{goal_id, skill_actor, skill_of_actor, PLANNER, RECORDER, SIM};
 pub use objects::{
     blocks, bowls, colour_of, kind_word, known_objects, parse_object, rgb, ObjectSpec, BLOCK_HALF,
-    BOWL_BASE, BOWL_HEIGHT, BOWL_RADIUS, BOWL_WALL, COLORS, MAX_OBJECTS, WORK_HALF,
+    BOWL_BASE, BOWL_HEIGHT, BOWL_HOLDS, BOWL_RADIUS, BOWL_WALL, COLORS, MAX_OBJECTS, TOWER_MAX,
+    WORK_HALF,
 };
 pub use predicates::{Predicate, Zone, ZONES, ZONE_EDGE};
 pub use settings::{CameraSettings, Clock, SimSettings};

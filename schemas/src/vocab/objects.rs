@@ -29,6 +29,15 @@ pub const BOWL_BASE: f64 = 0.008;
 /// Thickness of a bowl's wall.
 pub const BOWL_WALL: f64 = 0.008;
 
+/// Most blocks one bowl holds here: the largest number the scripted place expert puts
+/// into one bowl, one after another, with every block `in` it at the end in at least 9
+/// scenes of 10 (`cargo run --release -p sayzen-sim --example crowded -- 40`: three 39/40,
+/// four 36/40, five 32/40; docs/EXPERTS.md). A plan asking for more is refused.
+pub const BOWL_HOLDS: usize = 4;
+/// Most blocks one tower has here, measured as [`BOWL_HOLDS`] (towers of three and four
+/// 40/40, of five 36/40). A plan asking for a taller one is refused.
+pub const TOWER_MAX: usize = 4;
+
 /// Most objects a scene may hold.
 pub const MAX_OBJECTS: usize = 12;
 
