@@ -148,7 +148,7 @@ async fn connection(
                 Some(Err(e)) => return Err(e.into()),
                 Some(Ok(Message::Text(t))) => {
                     if let Err(e) = subs.handle(&t) {
-                        out.send(Message::text(foxglove::status(2, &e))).await?;
+                        out.send(Message::text(foxglove::status(2, &e.to_string()))).await?;
                     }
                 }
                 Some(Ok(Message::Close(_))) => return Ok(()),

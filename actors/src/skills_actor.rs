@@ -423,7 +423,7 @@ impl GoalRun {
         match expert.act(&state) {
             Step::Act(a) => Ok((a, state.tick, expert.phase().to_string())),
             Step::Done => Err((Outcome::Succeeded, "done".to_string())),
-            Step::Failed(why) => Err((Outcome::Failed, why)),
+            Step::Failed(why) => Err((Outcome::Failed, why.to_string())),
         }
     }
 

@@ -138,6 +138,11 @@ impl Channels {
     }
 }
 
+/// A client's operation that was not understood.
+#[derive(Debug, thiserror::Error)]
+#[error("operation not understood: {0}")]
+pub struct OpError(#[from] serde_json::Error);
+
 /// One connection's subscriptions.
 #[derive(Clone, Debug, Default)]
 pub struct Subscriptions {
@@ -147,9 +152,8 @@ pub struct Subscriptions {
 impl Subscriptions {
     /// Applies a client's text operation; an operation that is not understood is an
     /// error for the client and changes nothing.
-    pub fn handle(&mut self, text: &str) -> Result<(), String> {
-        let op: ClientOp =
-            serde_json::from_str(text).map_err(|e| format!("operation not understood: {e}"))?;
+    pub fn handle(&mut self, text: &str) -> Result<(), OpError> {
+        let op: ClientOp = serde_json::from_str(text)?;
         match op {
             ClientOp::Subscribe { subscriptions } => {
                 for s in subscriptions {

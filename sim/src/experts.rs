@@ -65,7 +65,48 @@ pub enum Step {
     /// The task is done (by the expert's own reading of the state).
     Done,
     /// The task cannot be done, and why.
-    Failed(String),
+    Failed(Failure),
+}
+
+/// Why an expert gave a task up.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum Failure {
+    /// It ran out of ticks.
+    #[error("no success within {0} ticks")]
+    OutOfTicks(u32),
+    /// The task names an object the table lacks.
+    #[error("there is no {0} on the table")]
+    Absent(String),
+    /// The pick names something that is not a block.
+    #[error("the {0} cannot be picked up")]
+    NotPickable(String),
+    /// A pick while a block is held.
+    #[error("already holding the {0}")]
+    AlreadyHolding(String),
+    /// A pick of a covered block.
+    #[error("something is on top of the {0}")]
+    Covered(String),
+    /// The cup did not take hold.
+    #[error("could not get a grip on the {0}")]
+    NoGrip(String),
+    /// A place with nothing held.
+    #[error("nothing is held")]
+    NothingHeld,
+    /// A place into something that is not a bowl.
+    #[error("the {0} is not a bowl")]
+    NotABowl(String),
+    /// A place of the held block onto itself.
+    #[error("cannot place the {0} on itself")]
+    OnItself(String),
+    /// A zone without room.
+    #[error("no free place at the {0} side")]
+    NoFreePlace(&'static str),
+    /// A pick task given to the place.
+    #[error("not a place task")]
+    NotAPlace,
+    /// The held block fell before its place.
+    #[error("the {0} was dropped")]
+    Dropped(String),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -224,7 +265,7 @@ impl Expert {
     pub fn act(&mut self, state: &WorldState) -> Step {
         self.ticks += 1;
         if self.ticks > TICK_BUDGET {
-            return Step::Failed(format!("no success within {TICK_BUDGET} ticks"));
+            return Step::Failed(Failure::OutOfTicks(TICK_BUDGET));
         }
         let tip = Vector3::from(msg_to_pose(&state.ee_pose).translation.vector);
         match self.task.clone() {
@@ -235,15 +276,15 @@ impl Expert {
 
     fn pick(&mut self, state: &WorldState, x: &str, tip: Vector3<f64>) -> Step {
         let Some(obj) = state.objects.iter().find(|o| o.name == x) else {
-            return Step::Failed(format!("there is no {x} on the table"));
+            return Step::Failed(Failure::Absent(x.to_string()));
         };
         if obj.kind != ObjectKind::Block {
-            return Step::Failed(format!("the {x} cannot be picked up"));
+            return Step::Failed(Failure::NotPickable(x.to_string()));
         }
         match (&state.held, self.phase) {
             (Some(h), Phase::Lift) if h == x => {}
             (Some(h), _) if h == x => self.phase = Phase::Lift,
-            (Some(h), _) => return Step::Failed(format!("already holding the {h}")),
+            (Some(h), _) => return Step::Failed(Failure::AlreadyHolding(h.clone())),
             (None, Phase::Lift) => self.phase = Phase::Rise,
             _ => {}
         }
@@ -256,7 +297,7 @@ impl Expert {
                 && (o.pose.position[0] - p.x).hypot(o.pose.position[1] - p.y) < 2.0 * BLOCK_HALF
                 && o.pose.position[2] > p.z + BLOCK_HALF
         }) {
-            return Step::Failed(format!("something is on top of the {x}"));
+            return Step::Failed(Failure::Covered(x.to_string()));
         }
         let above = Vector3::new(p.x, p.y, top + 0.08);
         loop {
@@ -293,7 +334,7 @@ impl Expert {
                         // Pressed past the face without a grip: back off and retry.
                         self.retries += 1;
                         if self.retries > 2 {
-                            return Step::Failed(format!("could not get a grip on the {x}"));
+                            return Step::Failed(Failure::NoGrip(x.to_string()));
                         }
                         self.phase = Phase::Approach;
                         return action([0.0, 0.0, 0.03], false);
@@ -328,7 +369,7 @@ impl Expert {
         state: &WorldState,
         task: &Task,
         held: &str,
-    ) -> Result<([f64; 2], f64), String> {
+    ) -> Result<([f64; 2], f64), Failure> {
         Ok(match task {
             Task::PlaceIn(y) => match state.objects.iter().find(|o| &o.name == y) {
                 Some(o) if o.kind == ObjectKind::Bowl => {
@@ -341,12 +382,12 @@ impl Expert {
                     let spot = [bx + dx, by + dy];
                     (spot, bowl_floor(state, spot, held))
                 }
-                Some(_) => return Err(format!("the {y} is not a bowl")),
-                None => return Err(format!("there is no {y} on the table")),
+                Some(_) => return Err(Failure::NotABowl(y.clone())),
+                None => return Err(Failure::Absent(y.clone())),
             },
             Task::PlaceOn(y) => {
                 if y == held {
-                    return Err(format!("cannot place the {y} on itself"));
+                    return Err(Failure::OnItself(y.clone()));
                 }
                 match state.objects.iter().find(|o| &o.name == y) {
                     Some(o) if o.kind == ObjectKind::Block => (
@@ -354,7 +395,7 @@ impl Expert {
                         o.pose.position[2] + BLOCK_HALF,
                     ),
                     Some(o) => ([o.pose.position[0], o.pose.position[1]], BOWL_BASE),
-                    None => return Err(format!("there is no {y} on the table")),
+                    None => return Err(Failure::Absent(y.clone())),
                 }
             }
             Task::PlaceAt(z) => {
@@ -363,10 +404,10 @@ impl Expert {
                 }
                 match self.spot {
                     Some(s) => (s, 0.0),
-                    None => return Err(format!("no free place at the {} side", z.name())),
+                    None => return Err(Failure::NoFreePlace(z.name())),
                 }
             }
-            Task::Pick(_) => return Err("not a place task".into()),
+            Task::Pick(_) => return Err(Failure::NotAPlace),
         })
     }
 
@@ -377,7 +418,7 @@ impl Expert {
                 h.clone()
             }
             (Some(h), _) => h.clone(),
-            (None, None) => return Step::Failed("nothing is held".to_string()),
+            (None, None) => return Step::Failed(Failure::NothingHeld),
         };
         // Where to put it, and how high the held block's bottom must come to.
         let (spot, floor) = match self.place_target(state, task, &held) {
@@ -395,7 +436,7 @@ impl Expert {
             match self.phase {
                 Phase::Rise => {
                     if !held_now {
-                        return Step::Failed(format!("the {held} was dropped"));
+                        return Step::Failed(Failure::Dropped(held.clone()));
                     }
                     if tip.z >= TRAVEL_Z - 0.02 || (tip.xy() - target.xy()).norm() < 0.005 {
                         self.phase = Phase::Approach;
@@ -408,7 +449,7 @@ impl Expert {
                 }
                 Phase::Approach => {
                     if !held_now {
-                        return Step::Failed(format!("the {held} was dropped"));
+                        return Step::Failed(Failure::Dropped(held.clone()));
                     }
                     if (tip.xy() - target.xy()).norm() < APPROACH_TOLERANCE {
                         self.phase = Phase::Descend;
@@ -420,7 +461,7 @@ impl Expert {
                 }
                 Phase::Descend => {
                     if !held_now {
-                        return Step::Failed(format!("the {held} was dropped"));
+                        return Step::Failed(Failure::Dropped(held.clone()));
                     }
                     // Let go within RELEASE_BAND of the release height: a learned place
                     // that stops a few millimetres above it (measured: stacks ending
@@ -460,7 +501,7 @@ impl Expert {
 
 /// Runs an expert on a world until it is done, fails, or runs out of ticks; then lets the
 /// world settle for a few ticks. Returns the number of ticks and the failure, if any.
-pub fn run(world: &mut World, expert: &mut Expert) -> (u32, Option<String>) {
+pub fn run(world: &mut World, expert: &mut Expert) -> (u32, Option<Failure>) {
     let mut ticks = 0;
     let mut suction = world.held().is_some();
     loop {

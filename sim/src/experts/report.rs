@@ -4,7 +4,7 @@ use rand::{seq::SliceRandom, Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sayzen_schemas::{Header, SceneSpec};
 
-use super::{run, Expert, Task};
+use super::{run, Expert, Failure, Task};
 use crate::predicates::ZONES;
 use crate::scene::COLORS;
 use crate::{SimConfig, World};
@@ -73,7 +73,7 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
         let Ok(mut world) = World::new(SimConfig::without_camera(), &scene) else {
             continue;
         };
-        let mut record = |k: usize, task: &Task, world: &World, t: u32, why: Option<String>| {
+        let mut record = |k: usize, task: &Task, world: &World, t: u32, why: Option<Failure>| {
             let r = &mut reports[k];
             r.episodes += 1;
             ticks[k] += t as u64;
@@ -84,7 +84,7 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
                 r.failures.push(format!(
                     "episode {e}: {}: {}",
                     task.text(),
-                    why.unwrap_or_else(|| "goal predicate false".into())
+                    why.map_or_else(|| "goal predicate false".to_string(), |w| w.to_string())
                 ));
             }
             ok
