@@ -208,31 +208,8 @@ impl TrainArgs {
         spec.settled()
     }
 
-    /// Trains; writes the weights, configs, reports and plots into `--out`.
-    pub fn run(self) -> Result<u8> {
-        if self.planner {
-            let tune = TuneConfig {
-                steps: self.steps.unwrap_or(TuneConfig::default().steps),
-                rank: self.rank,
-                layers: self.layers,
-                seed: self.seed,
-                ..Default::default()
-            };
-            let job = super::train_planner::PlannerTrain {
-                examples: self.examples,
-                tune,
-                llm: self.llm.clone(),
-                out: &self.out,
-            };
-            return super::train_planner::run(job, self.json);
-        }
-        let skills = self.skills()?;
-        let variant = Variant::parse(&self.variant).ok_or_else(|| {
-            usage(format!(
-                "unknown variant `{}` (film, xattn, tokens or onehot)",
-                self.variant
-            ))
-        })?;
+    /// The flags' combinations and ranges that make no run: a usage error naming the flag.
+    fn check_flags(&self, variant: Variant) -> Result<()> {
         if self.words == Some(true) && variant != Variant::Film {
             return Err(usage(
                 "--words true conditions FiLM layers: it needs --variant film",
@@ -283,6 +260,35 @@ impl TrainArgs {
         if let Some(init) = self.init.as_deref().filter(|p| !Path::new(p).is_file()) {
             return Err(usage(format!("--init {init}: no such weights file")));
         }
+        Ok(())
+    }
+
+    /// Trains; writes the weights, configs, reports and plots into `--out`.
+    pub fn run(self) -> Result<u8> {
+        if self.planner {
+            let tune = TuneConfig {
+                steps: self.steps.unwrap_or(TuneConfig::default().steps),
+                rank: self.rank,
+                layers: self.layers,
+                seed: self.seed,
+                ..Default::default()
+            };
+            let job = super::train_planner::PlannerTrain {
+                examples: self.examples,
+                tune,
+                llm: self.llm.clone(),
+                out: &self.out,
+            };
+            return super::train_planner::run(job, self.json);
+        }
+        let skills = self.skills()?;
+        let variant = Variant::parse(&self.variant).ok_or_else(|| {
+            usage(format!(
+                "unknown variant `{}` (film, xattn, tokens or onehot)",
+                self.variant
+            ))
+        })?;
+        self.check_flags(variant)?;
         let spec = self.spec(skills[0], variant);
         if self.value_only && spec.value_situations == 0 {
             return Err(usage("--value-only with no value situations (--value 0)"));
@@ -300,31 +306,12 @@ impl TrainArgs {
         let doc = if self.value_only {
             let values = pipeline::retrain_values(&spec, &skills, &encoder, out, &mut on)
                 .map_err(|e| anyhow!("training the {name} value networks: {e}"))?;
-            for (sk, v) in skills.iter().zip(&values) {
-                eprintln!(
-                    "{}-{}-value: ROC AUC feasible vs infeasible {:.3} (training colours) / {:.3} (held out) / {:.3} (same-colour distractor beside), {:.3} / {:.3} / {:.3} without absent objects; calibration error {:.3} / {:.3} / {:.3}",
-                    sk.name(), variant.name(),
-                    v.training.auc_feasible, v.held_out.auc_feasible, v.distractor.auc_feasible,
-                    v.training.auc_feasible_present, v.held_out.auc_feasible_present,
-                    v.distractor.auc_feasible_present,
-                    v.training.ece, v.held_out.ece, v.distractor.ece
-                );
-            }
+            print_values(&skills, variant, &values);
             serde_json::json!({ "seconds": started.elapsed().as_secs_f64(), "values": values })
         } else {
             let reports = pipeline::run_joint(&spec, &skills, &encoder, out, &mut on)
                 .map_err(|e| anyhow!("training {name}: {e}"))?;
-            for r in &reports {
-                eprintln!(
-                    "{}-{}: {} samples, {} params; success {:.1}% (training colours, {} episodes), {:.1}% (held out, {}), {:.1}% (same-colour distractor beside, {}), {:.1}% (crowded target, {}); {:.0} s data, {:.0} s training, {:.0} s evaluation",
-                    r.skill, variant.name(), r.samples, r.parameters,
-                    100.0 * r.training.rate, r.training.episodes,
-                    100.0 * r.held_out.rate, r.held_out.episodes,
-                    100.0 * r.distractor.rate, r.distractor.episodes,
-                    100.0 * r.crowded.rate, r.crowded.episodes,
-                    r.seconds[0], r.seconds[1], r.seconds[2]
-                );
-            }
+            print_reports(variant, &reports);
             serde_json::json!({ "seconds": started.elapsed().as_secs_f64(), "reports": reports })
         };
         progress.finish();
@@ -340,6 +327,35 @@ impl TrainArgs {
             println!("{what} in {wall:.0} s; files in {}/", self.out);
         }
         Ok(EXIT_OK)
+    }
+}
+
+/// The value networks' figures, one line a skill, on stderr.
+fn print_values(skills: &[Skill], variant: Variant, values: &[pipeline::ValueReport]) {
+    for (sk, v) in skills.iter().zip(values) {
+        eprintln!(
+            "{}-{}-value: ROC AUC feasible vs infeasible {:.3} (training colours) / {:.3} (held out) / {:.3} (same-colour distractor beside), {:.3} / {:.3} / {:.3} without absent objects; calibration error {:.3} / {:.3} / {:.3}",
+            sk.name(), variant.name(),
+            v.training.auc_feasible, v.held_out.auc_feasible, v.distractor.auc_feasible,
+            v.training.auc_feasible_present, v.held_out.auc_feasible_present,
+            v.distractor.auc_feasible_present,
+            v.training.ece, v.held_out.ece, v.distractor.ece
+        );
+    }
+}
+
+/// The policies' figures, one line a skill, on stderr.
+fn print_reports(variant: Variant, reports: &[pipeline::Report]) {
+    for r in reports {
+        eprintln!(
+            "{}-{}: {} samples, {} params; success {:.1}% (training colours, {} episodes), {:.1}% (held out, {}), {:.1}% (same-colour distractor beside, {}), {:.1}% (crowded target, {}); {:.0} s data, {:.0} s training, {:.0} s evaluation",
+            r.skill, variant.name(), r.samples, r.parameters,
+            100.0 * r.training.rate, r.training.episodes,
+            100.0 * r.held_out.rate, r.held_out.episodes,
+            100.0 * r.distractor.rate, r.distractor.episodes,
+            100.0 * r.crowded.rate, r.crowded.episodes,
+            r.seconds[0], r.seconds[1], r.seconds[2]
+        );
     }
 }
 
