@@ -87,12 +87,32 @@ impl Symbolic {
         }
     }
 
-    /// The table of a world state: its objects, and which one the gripper holds.
+    /// The table of a world state: its objects, which one the gripper holds, and which
+    /// blocks rest in a bowl or on another block (by the success predicates `in` and
+    /// `on` on the state, so that an earlier plan's bowls and towers count: a covered
+    /// block cannot be picked, a full bowl takes no more).
     pub fn from_state(state: &WorldState) -> Symbolic {
         let names: Vec<String> = state.objects.iter().map(|o| o.name.clone()).collect();
         let mut s = Symbolic::new(&names);
         for o in &state.objects {
             s.kinds.insert(o.name.clone(), o.kind);
+        }
+        for a in state.objects.iter().filter(|o| o.kind == ObjectKind::Block) {
+            let rest = state.objects.iter().find_map(|b| {
+                let (x, y) = (a.name.clone(), b.name.clone());
+                match b.kind {
+                    ObjectKind::Bowl if Predicate::In(x.clone(), y.clone()).holds(state) => {
+                        Some(Rest::In(y))
+                    }
+                    ObjectKind::Block if Predicate::On(x, y.clone()).holds(state) => {
+                        Some(Rest::On(y))
+                    }
+                    _ => None,
+                }
+            });
+            if let Some(rest) = rest {
+                s.rest.insert(a.name.clone(), rest);
+            }
         }
         if let Some(h) = state.held.as_ref().filter(|h| s.kinds.contains_key(*h)) {
             s.rest.remove(h);
@@ -350,5 +370,34 @@ mod tests {
         assert!(why.contains("tower of 5"), "{why}");
         assert_eq!(t.beyond_limit("place it on the left side"), None);
         assert_eq!(t.beyond_limit("done"), None);
+    }
+
+    #[test]
+    fn a_state_s_bowls_and_towers_are_read_from_its_poses() {
+        let object = |name: &str, kind, at: [f64; 3]| sayzen_schemas::ObjectState {
+            name: name.into(),
+            kind,
+            color: name.split(' ').next().unwrap_or_default().into(),
+            pose: sayzen_schemas::Pose {
+                position: at,
+                ..Default::default()
+            },
+        };
+        let state = WorldState {
+            objects: vec![
+                object("green bowl", ObjectKind::Bowl, [0.1, 0.1, 0.0]),
+                object("red block", ObjectKind::Block, [0.1, 0.1, 0.028]),
+                object("blue block", ObjectKind::Block, [-0.1, 0.0, 0.02]),
+                object("pink block", ObjectKind::Block, [-0.1, 0.0, 0.06]),
+            ],
+            ..Default::default()
+        };
+        let t = Symbolic::from_state(&state);
+        assert!(t.holds(&pred("in(red block, green bowl)")));
+        assert!(t.holds(&pred("on(pink block, blue block)")));
+        assert!(!t.holds(&pred("on(blue block, pink block)")));
+        // The covered block cannot be picked; the top one can.
+        assert!(t.check("pick up the blue block").is_err());
+        assert!(t.check("pick up the pink block").is_ok());
     }
 }
