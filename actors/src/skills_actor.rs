@@ -302,6 +302,7 @@ impl GoalRun {
         // ([`runner::SETTLE_TICKS`] answers that hold still with the suction as it was, so
         // that what was released has landed; in lockstep nothing moves between goals).
         let mut ended: Option<(Outcome, String, u32)> = None;
+        let mut home = false;
         let (outcome, reason) = loop {
             let obs = match next.take() {
                 Some(o) => o,
@@ -328,26 +329,42 @@ impl GoalRun {
                         ticks += 1;
                         continue;
                     }
-                    Err((o, why)) => ended = Some((o, why, 0)),
+                    Err((o, why)) => {
+                        // A learned goal that succeeded with nothing held (a place) then
+                        // takes the arm home, where the next pick was trained from.
+                        let learned = matches!(self.driver, SkillDriver::Learned { .. });
+                        home = learned && o == Outcome::Succeeded && obs.gripper.holding.is_none();
+                        ended = Some((o, why, 0));
+                    }
                 }
             }
             let Some((o, why, settled)) = ended.as_mut() else {
                 continue;
             };
-            let hold = Action {
-                suction,
-                ..Default::default()
+            let step = if *settled < runner::SETTLE_TICKS {
+                let hold = Action {
+                    suction,
+                    ..Default::default()
+                };
+                Some((hold, "settle"))
+            } else if *settled < runner::SETTLE_TICKS + runner::HOME_TICKS {
+                runner::go_home(&obs).map(|a| (a, "home"))
+            } else {
+                None
+            };
+            let Some((action, phase)) = step else {
+                break (*o, std::mem::take(why));
             };
             self.answer(
                 &cmd_pub,
                 &mut stamps,
-                (hold, obs.tick, "settle".into()),
+                (action, obs.tick, phase.into()),
                 ticks,
             )
             .await;
             answered = Some(obs.tick);
             *settled += 1;
-            if *settled == runner::SETTLE_TICKS {
+            if *settled == runner::SETTLE_TICKS && !home {
                 break (*o, std::mem::take(why));
             }
         };

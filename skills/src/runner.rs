@@ -242,6 +242,38 @@ pub fn back_off(obs: &Observation) -> Option<Action> {
     })
 }
 
+/// The next step home after a goal that left nothing held: straight up to
+/// [`sayzen_sim::HOME`]'s height first (clear of what it just built), then across to it;
+/// `None` once within 1 cm. Where a place lets go the arm stands above the bowl or the
+/// tower, between the camera and part of the table, and the next pick's value and policy
+/// were trained from near home: after a stack, the pick value of a block still on the
+/// table was 0.002–0.26 with the arm left above the tower and 0.82–0.97 at home
+/// (`--example afterstack`, docs/SKILLS.md).
+pub fn go_home(obs: &Observation) -> Option<Action> {
+    let [x, y, z] = obs.ee_pose.position;
+    let home = sayzen_sim::HOME;
+    let rise = home[2] - z;
+    let (dx, dy, dz) = if rise > 0.01 {
+        (0.0, 0.0, rise)
+    } else {
+        (home[0] - x, home[1] - y, rise)
+    };
+    if dx.hypot(dy) < 0.01 && dz.abs() < 0.01 {
+        return None;
+    }
+    Some(Action {
+        header: Header::new("home"),
+        dx: dx.clamp(-MAX_STEP[0], MAX_STEP[0]),
+        dy: dy.clamp(-MAX_STEP[1], MAX_STEP[1]),
+        dz: dz.clamp(-MAX_STEP[2], MAX_STEP[2]),
+        suction: false,
+        ..Default::default()
+    })
+}
+
+/// Most ticks [`go_home`] takes after a goal.
+pub const HOME_TICKS: u32 = 20;
+
 /// What a learned skill does on one observation of a running goal.
 #[derive(Clone, Debug, PartialEq)]
 pub enum GoalTick {
@@ -533,4 +565,39 @@ pub fn relabelled(
         samples,
         success: true,
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Where the cup is in an observation.
+    fn at(position: [f64; 3]) -> Observation {
+        let mut obs = Observation::default();
+        obs.ee_pose.position = position;
+        obs
+    }
+
+    #[test]
+    fn going_home_rises_clear_first_then_crosses_and_stops_there() {
+        // Above a tower, 15 cm up: straight up first, suction off.
+        let mut p = [0.12, 0.08, 0.15];
+        let first = go_home(&at(p)).unwrap();
+        assert_eq!((first.dx, first.dy), (0.0, 0.0));
+        assert!(first.dz > 0.0 && !first.suction);
+        let mut ticks = 0;
+        while let Some(a) = go_home(&at(p)) {
+            assert!(a.dx.abs() <= MAX_STEP[0] && a.dy.abs() <= MAX_STEP[1]);
+            assert!(a.dz.abs() <= MAX_STEP[2]);
+            // Never across while still low.
+            if a.dx != 0.0 || a.dy != 0.0 {
+                assert!(p[2] > sayzen_sim::HOME[2] - 0.011, "across at z {}", p[2]);
+            }
+            p = [p[0] + a.dx, p[1] + a.dy, p[2] + a.dz];
+            ticks += 1;
+            assert!(ticks <= HOME_TICKS, "not home within {HOME_TICKS} ticks");
+        }
+        let home = sayzen_sim::HOME;
+        assert!((p[0] - home[0]).hypot(p[1] - home[1]) < 0.01 && (p[2] - home[2]).abs() < 0.01);
+    }
 }
