@@ -298,11 +298,10 @@ impl GoalRun {
             }
         };
         let (mut ticks, mut answered, mut suction) = (0u64, None::<u64>, false);
-        // Once the driver has ended the goal: how, and the settle answers given since
-        // ([`runner::SETTLE_TICKS`] answers that hold still with the suction as it was, so
-        // that what was released has landed; in lockstep nothing moves between goals).
-        let mut ended: Option<(Outcome, String, u32)> = None;
-        let mut home = false;
+        // Once the driver has ended the goal: how, and what is sent after it
+        // ([`runner::AfterGoal`]: the settle, then the arm home after a learned place; in
+        // lockstep nothing moves between goals).
+        let mut ended: Option<(Outcome, String, runner::AfterGoal)> = None;
         let (outcome, reason) = loop {
             let obs = match next.take() {
                 Some(o) => o,
@@ -330,29 +329,15 @@ impl GoalRun {
                         continue;
                     }
                     Err((o, why)) => {
-                        // A learned goal that succeeded with nothing held (a place) then
-                        // takes the arm home, where the next pick was trained from.
                         let learned = matches!(self.driver, SkillDriver::Learned { .. });
-                        home = learned && o == Outcome::Succeeded && obs.gripper.holding.is_none();
-                        ended = Some((o, why, 0));
+                        ended = Some((o, why, runner::AfterGoal::new(learned, o, &obs)));
                     }
                 }
             }
-            let Some((o, why, settled)) = ended.as_mut() else {
+            let Some((o, why, after)) = ended.as_mut() else {
                 continue;
             };
-            let step = if *settled < runner::SETTLE_TICKS {
-                let hold = Action {
-                    suction,
-                    ..Default::default()
-                };
-                Some((hold, "settle"))
-            } else if *settled < runner::SETTLE_TICKS + runner::HOME_TICKS {
-                runner::go_home(&obs).map(|a| (a, "home"))
-            } else {
-                None
-            };
-            let Some((action, phase)) = step else {
+            let Some((action, phase)) = after.next(suction, &obs) else {
                 break (*o, std::mem::take(why));
             };
             self.answer(
@@ -363,8 +348,7 @@ impl GoalRun {
             )
             .await;
             answered = Some(obs.tick);
-            *settled += 1;
-            if *settled == runner::SETTLE_TICKS && !home {
+            if after.over() {
                 break (*o, std::mem::take(why));
             }
         };

@@ -5,27 +5,21 @@
 //! `cargo run --release -p sayzen-skills --example afterstack -- MODELS_DIR SUITE.jsonl`
 //! (every episode whose first two predicates are `on(B, A)`, `on(C, B)`).
 use sayzen_schemas::vocab::Predicate;
-use sayzen_schemas::{Action, Header, SceneSpec};
+use sayzen_schemas::{Header, SceneSpec};
 use sayzen_sim::experts::{run, Expert, Task};
-use sayzen_sim::{SimConfig, World, HOME};
+use sayzen_sim::{SimConfig, World};
 use sayzen_skills::data::Skill;
 use sayzen_skills::encoder::Encoder;
+use sayzen_skills::runner::{go_home, HOME_TICKS};
 use sayzen_skills::value::ValueNet;
 
-/// Steps the arm toward `HOME` (at most 5 cm a tick) for up to 30 ticks.
-fn go_home(world: &mut World) {
-    for _ in 0..30 {
-        let p = world.state(Header::new("home")).ee_pose.position;
-        let d = [HOME[0] - p[0], HOME[1] - p[1], HOME[2] - p[2]];
-        if d.iter().all(|v| v.abs() < 0.005) {
-            return;
-        }
-        world.step(&Action {
-            dx: d[0].clamp(-0.05, 0.05),
-            dy: d[1].clamp(-0.05, 0.05),
-            dz: d[2].clamp(-0.05, 0.05),
-            ..Default::default()
-        });
+/// Takes the arm home as the skill actor does after a place ([`go_home`]).
+fn home(world: &mut World) {
+    for _ in 0..HOME_TICKS {
+        match go_home(&world.observe(Header::new("home"))) {
+            Some(a) => world.step(&a),
+            None => return,
+        };
     }
 }
 
@@ -59,7 +53,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let value =
             |w: &World| pick.affordances(Skill::Pick, &enc, &text, &w.observe(Header::new("v")));
         let there = value(&world)?[0];
-        go_home(&mut world);
+        home(&mut world);
         let home = value(&world)?[0];
         n += 1;
         low_there += usize::from(there < 0.05);

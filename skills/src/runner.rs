@@ -274,6 +274,50 @@ pub fn go_home(obs: &Observation) -> Option<Action> {
 /// Most ticks [`go_home`] takes after a goal.
 pub const HOME_TICKS: u32 = 20;
 
+/// What a skill sends once its goal has ended: [`SETTLE_TICKS`] answers that hold still
+/// with the suction as it was (so that what was released has landed), then, after a
+/// learned goal that succeeded with nothing held (a place), up to [`HOME_TICKS`] steps
+/// of [`go_home`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct AfterGoal {
+    home: bool,
+    sent: u32,
+}
+
+impl AfterGoal {
+    /// After a goal of a `learned` skill that ended with `outcome`, on `obs`.
+    pub fn new(learned: bool, outcome: Outcome, obs: &Observation) -> AfterGoal {
+        AfterGoal {
+            home: learned && outcome == Outcome::Succeeded && obs.gripper.holding.is_none(),
+            sent: 0,
+        }
+    }
+
+    /// The answer to `obs` and its phase (`settle` or `home`); `None` when there is
+    /// nothing more to send. `suction` is the goal's last.
+    pub fn next(&mut self, suction: bool, obs: &Observation) -> Option<(Action, &'static str)> {
+        let step = if self.sent < SETTLE_TICKS {
+            let hold = Action {
+                suction,
+                ..Default::default()
+            };
+            Some((hold, "settle"))
+        } else if self.home && self.sent < SETTLE_TICKS + HOME_TICKS {
+            go_home(obs).map(|a| (a, "home"))
+        } else {
+            None
+        };
+        self.sent += u32::from(step.is_some());
+        step
+    }
+
+    /// Whether the answers sent are all there are, without waiting for another
+    /// observation: the settle is done and the arm does not go home.
+    pub fn over(&self) -> bool {
+        self.sent >= SETTLE_TICKS && !self.home
+    }
+}
+
 /// What a learned skill does on one observation of a running goal.
 #[derive(Clone, Debug, PartialEq)]
 pub enum GoalTick {
@@ -599,5 +643,39 @@ mod tests {
         }
         let home = sayzen_sim::HOME;
         assert!((p[0] - home[0]).hypot(p[1] - home[1]) < 0.01 && (p[2] - home[2]).abs() < 0.01);
+    }
+
+    #[test]
+    fn after_a_goal_the_skill_settles_and_only_a_learned_place_goes_home() {
+        let mut obs = at([0.12, 0.08, 0.15]);
+        // A pick that succeeded holds its block: settle, then over.
+        obs.gripper.holding = Some("red block".into());
+        let mut after = AfterGoal::new(true, Outcome::Succeeded, &obs);
+        for _ in 0..SETTLE_TICKS {
+            assert!(!after.over());
+            let (a, phase) = after.next(true, &obs).unwrap();
+            assert_eq!((phase, a.suction), ("settle", true));
+        }
+        assert!(after.over());
+        // A place that succeeded: settle, then home.
+        obs.gripper.holding = None;
+        let mut after = AfterGoal::new(true, Outcome::Succeeded, &obs);
+        for _ in 0..SETTLE_TICKS {
+            assert_eq!(after.next(false, &obs).unwrap().1, "settle");
+        }
+        assert!(!after.over());
+        assert_eq!(after.next(false, &obs).unwrap().1, "home");
+        // The experts, or a failed goal, do not go home.
+        for after in [
+            AfterGoal::new(false, Outcome::Succeeded, &obs),
+            AfterGoal::new(true, Outcome::Failed, &obs),
+        ] {
+            let mut after = after;
+            for _ in 0..SETTLE_TICKS {
+                after.next(false, &obs);
+            }
+            assert!(after.over());
+            assert_eq!(after.next(false, &obs), None);
+        }
     }
 }

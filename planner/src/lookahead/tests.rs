@@ -285,7 +285,11 @@ fn two_orders_of_one_end_are_no_question_and_done_in_the_first_set_asks_or_refus
 
 #[test]
 fn a_plan_that_fills_a_bowl_past_what_it_holds_is_refused_with_the_reason() {
-    let cfg = LookaheadConfig::default();
+    // Ten steps and "done" fit.
+    let cfg = LookaheadConfig {
+        max_steps: 12,
+        ..LookaheadConfig::default()
+    };
     let colours = ["red", "blue", "green", "yellow", "pink"];
     let mut objects: Vec<String> = colours.iter().map(|c| format!("{c} block")).collect();
     objects.push("gray bowl".into());
@@ -309,10 +313,7 @@ fn a_plan_that_fills_a_bowl_past_what_it_holds_is_refused_with_the_reason() {
         &Symbolic::new(&objects),
         &texts,
         &[],
-        &LookaheadConfig {
-            max_steps: 12,
-            ..cfg.clone()
-        },
+        &cfg,
         &[],
         scripted(plan.clone()),
     )
@@ -338,10 +339,7 @@ fn a_plan_that_fills_a_bowl_past_what_it_holds_is_refused_with_the_reason() {
         &Symbolic::new(&objects4),
         &texts,
         &[],
-        &LookaheadConfig {
-            max_steps: 12,
-            ..cfg.clone()
-        },
+        &cfg,
         &[],
         scripted(four),
     )
