@@ -248,7 +248,7 @@ pub fn back_off(obs: &Observation) -> Option<Action> {
 /// tower, between the camera and part of the table, and the next pick's value and policy
 /// were trained from near home: after a stack, the pick value of a block still on the
 /// table was 0.002–0.26 with the arm left above the tower and 0.82–0.97 at home
-/// (`--example afterstack`, docs/SKILLS.md).
+/// (`--example afterstack`, docs/EVAL.md).
 pub fn go_home(obs: &Observation) -> Option<Action> {
     let [x, y, z] = obs.ee_pose.position;
     let home = sayzen_sim::HOME;
