@@ -360,6 +360,12 @@ fn a_plan_cancelled_mid_step_cancels_its_goal_and_ends_cancelled() {
     run(async {
         let mut s = Scenario::new("faults-cancel").await;
         s.start("none").await;
+        // Subscribed before the plan starts: the cancel reaches the skill through the
+        // planner, on another link than this session's subscription, so a subscription
+        // declared after the step started could reach the skill after its result.
+        let results = bus::subscriber(&s.hub, s.keys.skill_result("pick", "*"))
+            .await
+            .unwrap();
         let plan = s
             .instruct("put the blue block in the green bowl", &[])
             .await;
@@ -368,9 +374,6 @@ fn a_plan_cancelled_mid_step_cancels_its_goal_and_ends_cancelled() {
                 break goal_id;
             }
         };
-        let results = bus::subscriber(&s.hub, s.keys.skill_result("pick", &goal))
-            .await
-            .unwrap();
         let cancel = CancelRequest {
             header: Header::new("test"),
             id: plan.clone(),
@@ -396,6 +399,7 @@ fn a_plan_cancelled_mid_step_cancels_its_goal_and_ends_cancelled() {
             .unwrap();
         let r: SkillResult =
             decode(sample.key_expr().as_str(), &sample.payload().to_bytes()).unwrap();
+        assert_eq!(r.goal_id, goal, "{r:?}");
         assert_eq!(r.outcome, Outcome::Cancelled, "{r:?}");
         let st: PlanStatus = bus::get(&s.hub, &s.keys.planner_plan(&plan), Duration::from_secs(5))
             .await
