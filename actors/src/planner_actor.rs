@@ -10,7 +10,6 @@
 //! the language model on the blocking pool, skill goals) and passes on what they say.
 
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use sayzen_planner::book::{PlanBook, KEEP_PLANS};
@@ -33,12 +32,6 @@ use crate::plan_log::PlanLog;
 
 mod queries;
 use queries::{on_answer, on_cancel, on_instruct, on_plans};
-
-/// How long the last placed block is left to settle before the success check.
-const SETTLE: Duration = Duration::from_millis(500);
-/// How long the settling waits to see whether the sim's time moves at all (at 10 Hz, at
-/// least one tick passes in any 200 ms of wall-clock time).
-const SETTLE_PROBE: Duration = Duration::from_millis(200);
 
 /// How a planner plans, and where it keeps its plans.
 #[derive(Clone, Debug, PartialEq, Default)]
@@ -170,7 +163,7 @@ impl Io<'_> {
             Request::StartGoal(_)
                 | Request::AwaitGoal(_)
                 | Request::CancelGoal(_)
-                | Request::Settle
+                | Request::FinalWorld
                 | Request::Finished(_)
         );
         if cancellable && *self.cancel.borrow() {
@@ -203,7 +196,7 @@ impl Io<'_> {
             Request::AwaitGoal(g) => return self.wait(&g).await,
             Request::CancelGoal(g) => return self.cancel_goal(&g).await,
             Request::AwaitAnswer(q) => return self.await_answer(&q).await,
-            Request::Settle => self.settle().await.map(Input::FinalState),
+            Request::FinalWorld => self.state().await.map(Input::FinalState),
             Request::Finished(_) => return Input::Failed("the plan has ended".into()),
         };
         r.unwrap_or_else(|e| Input::Failed(format!("{e:#}")))
@@ -233,21 +226,6 @@ impl Io<'_> {
 
     async fn state(&self) -> Result<WorldState> {
         bus::get(self.session, &self.keys.sim_state(), ASK).await
-    }
-
-    /// The world once the last placed block has settled ([`SETTLE`] of wall-clock time).
-    /// In lockstep no skill drives the sim after the plan's last goal (whose skill held
-    /// still for its block to land), so its time stands still: when the tick has not
-    /// moved after [`SETTLE_PROBE`], there is nothing to wait for.
-    async fn settle(&self) -> Result<WorldState> {
-        let before = self.state().await?;
-        tokio::time::sleep(SETTLE_PROBE).await;
-        let now = self.state().await?;
-        if now.tick == before.tick {
-            return Ok(now);
-        }
-        tokio::time::sleep(SETTLE.saturating_sub(SETTLE_PROBE)).await;
-        self.state().await
     }
 
     async fn affordances(&self, asks: &[AffordanceAsk]) -> Result<Vec<Vec<f64>>> {

@@ -4,9 +4,10 @@
 //! that names the tick it answers, which is what drives a lockstep sim.
 //!
 //! A goal is driven by a [`SkillDriver`]: the learned, language-conditioned policy of
-//! `sayzen_skills` (reads only `sim/obs`; `sayzen_skills::runner::goal_tick` decides each
-//! tick), or the scripted expert of `sayzen_sim::experts` (privileged state from
-//! `sim/state`). Which goals are taken is `sayzen_skills::runner::accept_goal`'s call.
+//! `sayzen_skills` (reads only `sim/obs`), or the scripted expert of `sayzen_sim::experts`
+//! (privileged state from `sim/state`). What each observation is answered with, and when
+//! the goal ends, is `sayzen_skills::goal::GoalLoop`'s call; which goals are taken,
+//! `sayzen_skills::goal::accept_goal`'s.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -15,13 +16,12 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 use sayzen_schemas::vocab::{self, Task, SKILLS};
 use sayzen_schemas::{
-    decode, encode, Action, AffordanceReply, AffordanceRequest, CancelRequest, GoalReply, Header,
-    Keys, Observation, Outcome, SkillFeedback, SkillGoal, SkillResult, SkillSpec, Stamper,
-    WorldState,
+    decode, encode, AffordanceReply, AffordanceRequest, CancelRequest, GoalReply, Header, Keys,
+    Observation, Outcome, SkillFeedback, SkillGoal, SkillResult, SkillSpec, Stamper, WorldState,
 };
-use sayzen_sim::experts::{Expert, Step};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::{self, GoalTick, SkillPolicy};
+use sayzen_skills::goal::{self, Driver, GoalLoop};
+use sayzen_skills::runner::SkillPolicy;
 use sayzen_skills::value::ValueNet;
 use tokio::sync::watch;
 use zenoh::pubsub::Publisher;
@@ -199,7 +199,7 @@ impl SkillActor {
             reason: None,
             instance: None,
         };
-        let task = match runner::accept_goal(self.skill, &goal.text, &goal.goal_id, busy) {
+        let task = match goal::accept_goal(self.skill, &goal.text, &goal.goal_id, busy) {
             Ok(t) => t,
             Err(why) => {
                 let why = why.to_string();
@@ -269,25 +269,25 @@ impl GoalRun {
     /// Answers observations until the goal ends: the sim's current one first (asked on
     /// `sim/obs`), then each that follows the tick last answered. In lockstep the sim
     /// waits for each answer, so a missing observation is the sim's fault and ends the
-    /// goal with that said.
+    /// goal with that said. What to answer is [`goal::GoalLoop`]'s call; this only reads
+    /// the bus and publishes.
     async fn run(self, mut cancel: watch::Receiver<bool>) -> Result<()> {
         let obs_sub = bus::subscriber(&self.session, self.keys.sim_obs()).await?;
         let cmd_pub = bus::publisher(&self.session, self.keys.sim_cmd()).await?;
         let actor = format!("skills/{}", self.skill);
         let mut stamps = (Stamper::new(actor.clone()), Stamper::new(actor.clone()));
-        let mut expert = Expert::new(self.task.clone());
-        // The learned policy's conditioning: the goal's text, embedded once.
-        let cond = match &self.driver {
+        let mut goal = match &self.driver {
+            // The learned policy's conditioning: the goal's text, embedded once.
             SkillDriver::Learned {
                 policy, encoder, ..
             } => match policy.condition(&self.task, &self.goal.text, |t| Ok(encoder.embed(t)?)) {
-                Ok(c) => Some(c),
+                Ok(cond) => GoalLoop::new(Driver::Learned { policy, cond }, TICK_BUDGET),
                 Err(e) => {
                     let why = format!("cannot embed the goal text: {e}");
                     return self.finish(Outcome::Failed, 0, why).await;
                 }
             },
-            SkillDriver::Expert => None,
+            SkillDriver::Expert => GoalLoop::expert(self.task.clone()),
         };
         let key = self.keys.sim_obs();
         let mut next = match bus::get::<Observation>(&self.session, &key, OBS_TIMEOUT).await {
@@ -297,62 +297,35 @@ impl GoalRun {
                 return self.finish(Outcome::Failed, 0, why).await;
             }
         };
-        let (mut ticks, mut answered, mut suction) = (0u64, None::<u64>, false);
-        // Once the driver has ended the goal: how, and what is sent after it
-        // ([`runner::AfterGoal`]: the settle, then the arm home after a learned place; in
-        // lockstep nothing moves between goals).
-        let mut ended: Option<(Outcome, String, runner::AfterGoal)> = None;
-        let (outcome, reason) = loop {
+        let mut answered = None::<u64>;
+        let end = loop {
             let obs = match next.take() {
                 Some(o) => o,
                 None => match self.next_obs(&obs_sub, &mut cancel, answered).await {
                     Ok(o) => o,
-                    Err(end) => break ended.map_or(end, |(o, why, _)| (o, why)),
+                    Err((o, why)) => break goal.interrupted(o, why),
                 },
             };
-            if ended.is_none() {
-                let step = match (&self.driver, &cond) {
-                    (SkillDriver::Learned { policy, .. }, Some(cond)) => {
-                        match runner::goal_tick(policy, &obs, cond, ticks, TICK_BUDGET) {
-                            GoalTick::Act(a, phase) => Ok((a, obs.tick, phase.to_string())),
-                            GoalTick::End(o, why) => Err((o, why)),
-                        }
-                    }
-                    _ => self.expert_tick(&mut expert).await,
-                };
-                match step {
-                    Ok(step) => {
-                        suction = step.0.suction;
-                        self.answer(&cmd_pub, &mut stamps, step, ticks + 1).await;
-                        answered = Some(obs.tick);
-                        ticks += 1;
-                        continue;
-                    }
-                    Err((o, why)) => {
-                        let learned = matches!(self.driver, SkillDriver::Learned { .. });
-                        ended = Some((o, why, runner::AfterGoal::new(learned, o, &obs)));
+            let turn = if goal.needs_state() {
+                let key = self.keys.sim_state();
+                match bus::get::<WorldState>(&self.session, &key, Duration::from_secs(2)).await {
+                    Ok(state) => goal.on_obs(&obs, Some(&state)),
+                    Err(e) => {
+                        goal.end(Outcome::Failed, format!("cannot read the world: {e}"), &obs)
                     }
                 }
+            } else {
+                goal.on_obs(&obs, None)
+            };
+            if let Some(answer) = turn.answer {
+                self.answer(&cmd_pub, &mut stamps, answer).await;
+                answered = Some(obs.tick);
             }
-            let Some((o, why, after)) = ended.as_mut() else {
-                continue;
-            };
-            let Some((action, phase)) = after.next(suction, &obs) else {
-                break (*o, std::mem::take(why));
-            };
-            self.answer(
-                &cmd_pub,
-                &mut stamps,
-                (action, obs.tick, phase.into()),
-                ticks,
-            )
-            .await;
-            answered = Some(obs.tick);
-            if after.over() {
-                break (*o, std::mem::take(why));
+            if let Some(end) = turn.end {
+                break end;
             }
         };
-        self.finish(outcome, ticks, reason).await
+        self.finish(end.outcome, end.ticks, end.reason).await
     }
 
     /// The first observation after tick `answered`, or how the goal ends.
@@ -387,14 +360,19 @@ impl GoalRun {
         }
     }
 
-    /// Publishes the answer to tick `tick` and the goal's feedback.
+    /// Publishes `answer` and the goal's feedback.
     async fn answer(
         &self,
         cmd_pub: &Publisher<'static>,
         stamps: &mut (Stamper, Stamper),
-        (mut a, tick, phase): (Action, u64, String),
-        ticks: u64,
+        answer: goal::Answer,
     ) {
+        let goal::Answer {
+            action: mut a,
+            tick,
+            phase,
+            ticks,
+        } = answer;
         a.header = stamps.0.next(tick, now_ns());
         a.header.goal = Some(self.goal.goal_id.clone());
         a.header.plan = Some(self.goal.plan_id.clone());
@@ -410,22 +388,6 @@ impl GoalRun {
         fb.header.goal = Some(self.goal.goal_id.clone());
         let key = self.keys.skill_feedback(self.skill, &self.goal.goal_id);
         let _ = bus::put(&self.session, &key, &fb).await;
-    }
-
-    /// The scripted expert's next action, or how the goal ends.
-    async fn expert_tick(
-        &self,
-        expert: &mut Expert,
-    ) -> std::result::Result<(Action, u64, String), (Outcome, String)> {
-        let key = self.keys.sim_state();
-        let state: WorldState = bus::get(&self.session, &key, Duration::from_secs(2))
-            .await
-            .map_err(|e| (Outcome::Failed, format!("cannot read the world: {e}")))?;
-        match expert.act(&state) {
-            Step::Act(a) => Ok((a, state.tick, expert.phase().to_string())),
-            Step::Done => Err((Outcome::Succeeded, "done".to_string())),
-            Step::Failed(why) => Err((Outcome::Failed, why.to_string())),
-        }
     }
 
     async fn finish(&self, outcome: Outcome, ticks: u64, reason: String) -> Result<()> {

@@ -1,6 +1,6 @@
 //! One plan's whole closed loop as a sans-io state machine: it says what to do next
 //! ([`Request`]: describe the skills, read the state, look ahead, ask affordances, score
-//! these texts after this history, run this skill goal, let the world settle) and takes
+//! these texts after this history, run this skill goal, read the final world) and takes
 //! what came of it as an [`Input`]. Every decision of a plan is made here: the
 //! look-ahead run once before the first step, "done" ruled out until a step has
 //! succeeded, which skill runs a chosen text, retries, refusals, cancel, the success
@@ -230,7 +230,7 @@ impl PlanLoop {
             (_, Request::Finished(_)) => return Err(self.wrong("anything")),
             // Too late to cancel: the goal is being cancelled, or the plan has ended
             // and only its check is left.
-            (Input::Cancel, Request::CancelGoal(_) | Request::Settle) => {
+            (Input::Cancel, Request::CancelGoal(_) | Request::FinalWorld) => {
                 return Err(self.wrong("a cancel"))
             }
             (Input::Failed(reason), _) => self.end(PlanState::Failed { reason }, &mut notes),
@@ -299,7 +299,7 @@ impl PlanLoop {
                 let cmd = self.plan.handle(select::Event::StepFinished(outcome));
                 self.follow(cmd, &mut notes)
             }
-            (Input::FinalState(world), Request::Settle) => {
+            (Input::FinalState(world), Request::FinalWorld) => {
                 let unmet: Vec<String> = self
                     .success
                     .iter()
@@ -542,7 +542,7 @@ impl PlanLoop {
                     self.note_chosen(last, notes);
                 }
                 if state == PlanState::Succeeded && !self.success.is_empty() {
-                    Request::Settle
+                    Request::FinalWorld
                 } else {
                     self.end(state, notes)
                 }

@@ -10,7 +10,7 @@ use sayzen_sim::experts::{run, Expert, Task};
 use sayzen_sim::{SimConfig, World};
 use sayzen_skills::data::Skill;
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::{go_home, HOME_TICKS};
+use sayzen_skills::goal::{go_home, HOME_TICKS};
 use sayzen_skills::value::ValueNet;
 
 /// Takes the arm home as the skill actor does after a place ([`go_home`]).

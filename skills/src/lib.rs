@@ -7,6 +7,7 @@ pub mod data;
 pub mod encoder;
 pub mod error;
 pub mod features;
+pub mod goal;
 pub mod models;
 pub mod nets;
 pub mod params;

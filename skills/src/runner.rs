@@ -1,11 +1,11 @@
 //! A trained policy at work: one observation in, one action out; and closed-loop
-//! evaluation of a skill in the sim.
+//! evaluation of a skill in the sim (a goal on the bus is [`crate::goal`]'s).
 
 use std::path::Path;
 
 use candle_core::{Device, Result, Tensor};
 use sayzen_schemas::vocab::CameraSettings;
-use sayzen_schemas::{Action, Header, Observation, Outcome, WorldState};
+use sayzen_schemas::{Action, Header, Observation, WorldState};
 use sayzen_sim::experts::{Expert, Task};
 use sayzen_sim::{SimConfig, World};
 use serde::{Deserialize, Serialize};
@@ -14,6 +14,7 @@ pub use crate::condition::{condition, object_words};
 use crate::data::{self, Colours, Paraphraser, Skill};
 use crate::error::SkillsError;
 use crate::features::{self, from_bin, MAX_STEP, PROPRIO};
+use crate::goal::{back_off, BACK_OFF_TICKS, SETTLE_TICKS};
 use crate::params::Params;
 use crate::policy::{Policy, PolicyConfig};
 
@@ -215,195 +216,6 @@ impl SkillPolicy {
         let cond = Tensor::from_vec(cond.to_vec(), (1, cond.len()), &dev)?;
         Ok((image, proprio, cond))
     }
-}
-
-/// Height a learned skill backs off to after it failed, metres: above every object and
-/// the experts' travel height, where the camera sees the table below the cup.
-pub const BACK_OFF_Z: f64 = 0.25;
-/// Ticks a back-off may take (a rise from the table at 5 cm a tick takes 5).
-pub const BACK_OFF_TICKS: u32 = 12;
-
-/// The next step of a back-off after a failed try: straight up to [`BACK_OFF_Z`], the
-/// suction as it is (a place that failed still holds its block); `None` once there.
-/// A policy that hovered beside a block sees the same image again if it stays, and
-/// hovers again; from above the scene it starts over, as it was trained to (measured
-/// in docs/SKILLS.md: the dev suite's picks, 55/64 on one try, 59/64 with two more
-/// tries after a back-off).
-pub fn back_off(obs: &Observation) -> Option<Action> {
-    let dz = BACK_OFF_Z - obs.ee_pose.position[2];
-    if dz < 0.01 {
-        return None;
-    }
-    Some(Action {
-        header: Header::new("back-off"),
-        dz: dz.min(MAX_STEP[2]),
-        suction: obs.gripper.suction,
-        ..Default::default()
-    })
-}
-
-/// The next step home after a goal that left nothing held: straight up to
-/// [`sayzen_sim::HOME`]'s height first (clear of what it just built), then across to it;
-/// `None` once within 1 cm. Where a place lets go the arm stands above the bowl or the
-/// tower, between the camera and part of the table, and the next pick's value and policy
-/// were trained from near home: after a stack, the pick value of a block still on the
-/// table was 0.002–0.26 with the arm left above the tower and 0.82–0.97 at home
-/// (`--example afterstack`, docs/EVAL.md).
-pub fn go_home(obs: &Observation) -> Option<Action> {
-    let [x, y, z] = obs.ee_pose.position;
-    let home = sayzen_sim::HOME;
-    let rise = home[2] - z;
-    let (dx, dy, dz) = if rise > 0.01 {
-        (0.0, 0.0, rise)
-    } else {
-        (home[0] - x, home[1] - y, rise)
-    };
-    if dx.hypot(dy) < 0.01 && dz.abs() < 0.01 {
-        return None;
-    }
-    Some(Action {
-        header: Header::new("home"),
-        dx: dx.clamp(-MAX_STEP[0], MAX_STEP[0]),
-        dy: dy.clamp(-MAX_STEP[1], MAX_STEP[1]),
-        dz: dz.clamp(-MAX_STEP[2], MAX_STEP[2]),
-        suction: false,
-        ..Default::default()
-    })
-}
-
-/// Most ticks [`go_home`] takes after a goal.
-pub const HOME_TICKS: u32 = 20;
-
-/// What a skill sends once its goal has ended: [`SETTLE_TICKS`] answers that hold still
-/// with the suction as it was (so that what was released has landed), then, after a
-/// learned goal that succeeded with nothing held (a place), up to [`HOME_TICKS`] steps
-/// of [`go_home`].
-#[derive(Clone, Debug, PartialEq)]
-pub struct AfterGoal {
-    home: bool,
-    sent: u32,
-}
-
-impl AfterGoal {
-    /// After a goal of a `learned` skill that ended with `outcome`, on `obs`.
-    pub fn new(learned: bool, outcome: Outcome, obs: &Observation) -> AfterGoal {
-        AfterGoal {
-            home: learned && outcome == Outcome::Succeeded && obs.gripper.holding.is_none(),
-            sent: 0,
-        }
-    }
-
-    /// The answer to `obs` and its phase (`settle` or `home`); `None` when there is
-    /// nothing more to send. `suction` is the goal's last.
-    pub fn next(&mut self, suction: bool, obs: &Observation) -> Option<(Action, &'static str)> {
-        let step = if self.sent < SETTLE_TICKS {
-            let hold = Action {
-                suction,
-                ..Default::default()
-            };
-            Some((hold, "settle"))
-        } else if self.home && self.sent < SETTLE_TICKS + HOME_TICKS {
-            go_home(obs).map(|a| (a, "home"))
-        } else {
-            None
-        };
-        self.sent += u32::from(step.is_some());
-        step
-    }
-
-    /// Whether the answers sent are all there are, without waiting for another
-    /// observation: the settle is done and the arm does not go home.
-    pub fn over(&self) -> bool {
-        self.sent >= SETTLE_TICKS && !self.home
-    }
-}
-
-/// What a learned skill does on one observation of a running goal.
-#[derive(Clone, Debug, PartialEq)]
-pub enum GoalTick {
-    /// Send this action; the phase it belongs to (`policy` or `back-off`).
-    Act(Action, &'static str),
-    /// The goal ends so, for this reason.
-    End(Outcome, String),
-}
-
-/// Ticks a skill holds still after its goal ends (the suction as it was), so that a
-/// released block has landed before the next step is planned.
-pub const SETTLE_TICKS: u32 = 5;
-
-/// One tick of a learned goal that has run `ticks` ticks: the policy's action until its
-/// terminate head fires; out of its `budget`, a back-off above the scene before it fails
-/// (so that a retry starts over instead of where this try hovered).
-pub fn goal_tick(
-    policy: &SkillPolicy,
-    obs: &Observation,
-    cond: &[f32],
-    ticks: u64,
-    budget: u64,
-) -> GoalTick {
-    if ticks >= budget {
-        return match back_off(obs) {
-            Some(a) if ticks < budget + u64::from(BACK_OFF_TICKS) => GoalTick::Act(a, "back-off"),
-            _ => GoalTick::End(
-                Outcome::Failed,
-                format!("tick budget of {budget} ran out before the policy said done (backed off)"),
-            ),
-        };
-    }
-    match policy.act(obs, cond) {
-        Ok((_, done)) if done > policy.terminate_threshold => GoalTick::End(
-            Outcome::Succeeded,
-            format!("terminate head fired (p = {done:.2})"),
-        ),
-        Ok((a, _)) => GoalTick::Act(a, "policy"),
-        Err(e) => GoalTick::End(Outcome::Failed, format!("policy: {e}")),
-    }
-}
-
-/// Whether a skill takes a goal: its text must be one of `skill`'s own (a [`Task`] of
-/// that skill), its id a valid key chunk, and no other goal may be running. Returns the
-/// task, or why not in words.
-pub fn accept_goal(
-    skill: &str,
-    text: &str,
-    goal_id: &str,
-    busy: bool,
-) -> std::result::Result<Task, GoalRefused> {
-    let task = match Task::parse(text) {
-        Some(t) if t.skill() == skill => t,
-        _ => {
-            return Err(GoalRefused::NotThisSkill {
-                text: text.to_string(),
-                skill: skill.to_string(),
-            })
-        }
-    };
-    if sayzen_schemas::keys::check_chunk(goal_id).is_err() {
-        return Err(GoalRefused::BadId(goal_id.to_string()));
-    }
-    if busy {
-        return Err(GoalRefused::Busy);
-    }
-    Ok(task)
-}
-
-/// Why a skill does not take a goal ([`accept_goal`]).
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum GoalRefused {
-    /// A text that is not one of this skill's.
-    #[error("`{text}` is not a {skill} skill text")]
-    NotThisSkill {
-        /// The goal's text.
-        text: String,
-        /// The skill.
-        skill: String,
-    },
-    /// A goal id that cannot be a key chunk.
-    #[error("goal id `{0}` is not a valid key chunk")]
-    BadId(String),
-    /// Another goal is running.
-    #[error("another goal is running")]
-    Busy,
 }
 
 /// [`drive`], and when the try did not reach `goal` (the skill's predicate, asked of the
@@ -609,73 +421,4 @@ pub fn relabelled(
         samples,
         success: true,
     }))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Where the cup is in an observation.
-    fn at(position: [f64; 3]) -> Observation {
-        let mut obs = Observation::default();
-        obs.ee_pose.position = position;
-        obs
-    }
-
-    #[test]
-    fn going_home_rises_clear_first_then_crosses_and_stops_there() {
-        // Above a tower, 15 cm up: straight up first, suction off.
-        let mut p = [0.12, 0.08, 0.15];
-        let first = go_home(&at(p)).unwrap();
-        assert_eq!((first.dx, first.dy), (0.0, 0.0));
-        assert!(first.dz > 0.0 && !first.suction);
-        let mut ticks = 0;
-        while let Some(a) = go_home(&at(p)) {
-            assert!(a.dx.abs() <= MAX_STEP[0] && a.dy.abs() <= MAX_STEP[1]);
-            assert!(a.dz.abs() <= MAX_STEP[2]);
-            // Never across while still low.
-            if a.dx != 0.0 || a.dy != 0.0 {
-                assert!(p[2] > sayzen_sim::HOME[2] - 0.011, "across at z {}", p[2]);
-            }
-            p = [p[0] + a.dx, p[1] + a.dy, p[2] + a.dz];
-            ticks += 1;
-            assert!(ticks <= HOME_TICKS, "not home within {HOME_TICKS} ticks");
-        }
-        let home = sayzen_sim::HOME;
-        assert!((p[0] - home[0]).hypot(p[1] - home[1]) < 0.01 && (p[2] - home[2]).abs() < 0.01);
-    }
-
-    #[test]
-    fn after_a_goal_the_skill_settles_and_only_a_learned_place_goes_home() {
-        let mut obs = at([0.12, 0.08, 0.15]);
-        // A pick that succeeded holds its block: settle, then over.
-        obs.gripper.holding = Some("red block".into());
-        let mut after = AfterGoal::new(true, Outcome::Succeeded, &obs);
-        for _ in 0..SETTLE_TICKS {
-            assert!(!after.over());
-            let (a, phase) = after.next(true, &obs).unwrap();
-            assert_eq!((phase, a.suction), ("settle", true));
-        }
-        assert!(after.over());
-        // A place that succeeded: settle, then home.
-        obs.gripper.holding = None;
-        let mut after = AfterGoal::new(true, Outcome::Succeeded, &obs);
-        for _ in 0..SETTLE_TICKS {
-            assert_eq!(after.next(false, &obs).unwrap().1, "settle");
-        }
-        assert!(!after.over());
-        assert_eq!(after.next(false, &obs).unwrap().1, "home");
-        // The experts, or a failed goal, do not go home.
-        for after in [
-            AfterGoal::new(false, Outcome::Succeeded, &obs),
-            AfterGoal::new(true, Outcome::Failed, &obs),
-        ] {
-            let mut after = after;
-            for _ in 0..SETTLE_TICKS {
-                after.next(false, &obs);
-            }
-            assert!(after.over());
-            assert_eq!(after.next(false, &obs), None);
-        }
-    }
 }

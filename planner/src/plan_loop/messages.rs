@@ -59,8 +59,10 @@ pub enum Request {
     /// Ask the user which option is meant (the plan's status says so, `asking`):
     /// [`Input::Answer`], or [`Input::Cancel`].
     AwaitAnswer(Question),
-    /// Let the last placed block settle, then read the world: [`Input::FinalState`].
-    Settle,
+    /// Read the world for the success check: [`Input::FinalState`]. The last goal's
+    /// skill held still until what it let go of had landed (`sayzen_skills::goal`), so
+    /// there is nothing to wait for.
+    FinalWorld,
     /// The plan has ended; nothing more to do.
     Finished(PlanStatus),
 }
@@ -144,7 +146,7 @@ impl Request {
             Request::AwaitGoal(_) => "a goal's result",
             Request::CancelGoal(_) => "a cancelled goal",
             Request::AwaitAnswer(_) => "an answer",
-            Request::Settle => "the final world state",
+            Request::FinalWorld => "the final world state",
             Request::Finished(_) => "nothing (it has ended)",
         }
     }

@@ -200,7 +200,7 @@ fn a_plan_picks_places_ends_with_done_and_checks_its_predicates() {
     assert_eq!(history, [PICK, PLACE]);
     assert_eq!(
         d.feed(Input::Scores(scores_for(&texts, &[DONE, PICK]))),
-        &Request::Settle
+        &Request::FinalWorld
     );
     d.feed(Input::FinalState(world(true)));
     let s = d.finished();
