@@ -211,25 +211,9 @@ pub fn look_ahead<E>(
             ));
         }
         if let (Some(_), None) = (cfg.qhat, answered) {
-            let done = candidates.iter().position(|c| c == DONE);
-            // "done" likely enough to be in the first step's set, but not the likeliest:
-            // the model cannot tell whether anything is to be done, so it asks whether
-            // the action it has in mind is meant ("none of these" refuses). ("done" the
-            // likeliest refuses below.)
-            let unsure =
-                history.is_empty() && text != DONE && done.is_some_and(|d| set.contains(&d));
-            let actions: Vec<usize> = set.into_iter().filter(|&i| Some(i) != done).collect();
-            if actions.len() >= 2 || unsure {
-                let options =
-                    distinct_ends(&table, &history, candidates, &actions, cfg, &mut score)?;
-                if options.len() >= 2 || (unsure && !options.is_empty()) {
-                    question = Some(Question {
-                        step: history.len(),
-                        history: history.clone(),
-                        options,
-                    });
-                    break None;
-                }
+            question = question_about(&table, &history, candidates, &text, set, cfg, &mut score)?;
+            if question.is_some() {
+                break None;
             }
         }
         if text == DONE {
@@ -254,6 +238,40 @@ pub fn look_ahead<E>(
         refusal,
         question,
     })
+}
+
+/// The question to ask about the step after `history`, whose prediction set is `set`
+/// and whose choice is `text`: two or more actions in the set that end in different
+/// tables; or "done" in the first step's set beside the action the model would take,
+/// likely enough but not the likeliest: the model cannot tell whether anything is to be
+/// done, so it asks whether that action is meant ("none of these" refuses; "done" the
+/// likeliest refuses in [`look_ahead`]).
+fn question_about<E, F>(
+    table: &Symbolic,
+    history: &[String],
+    candidates: &[String],
+    text: &str,
+    set: Vec<usize>,
+    cfg: &LookaheadConfig,
+    score: &mut F,
+) -> Result<Option<Question>, E>
+where
+    F: FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
+{
+    let done = candidates.iter().position(|c| c == DONE);
+    let unsure = history.is_empty() && text != DONE && done.is_some_and(|d| set.contains(&d));
+    let actions: Vec<usize> = set.into_iter().filter(|&i| Some(i) != done).collect();
+    if actions.len() < 2 && !unsure {
+        return Ok(None);
+    }
+    let options = distinct_ends(table, history, candidates, &actions, cfg, score)?;
+    Ok(
+        (options.len() >= 2 || (unsure && !options.is_empty())).then(|| Question {
+            step: history.len(),
+            history: history.to_vec(),
+            options,
+        }),
+    )
 }
 
 /// Why an instruction is refused when step `step` put `share` (over `limit`) of the

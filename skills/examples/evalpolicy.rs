@@ -6,7 +6,8 @@
 //! pick); `mean` runs the expected-value decoding only.
 use sayzen_skills::data::{Colours, Skill};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::{rollout, Decode, SkillPolicy};
+use sayzen_skills::rollout::rollout;
+use sayzen_skills::runner::{Decode, SkillPolicy};
 fn main() -> candle_core::Result<()> {
     let arg = |i: usize| std::env::args().nth(i);
     let Some(path) = arg(1) else {

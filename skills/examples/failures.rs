@@ -8,7 +8,8 @@ use sayzen_schemas::WorldState;
 use sayzen_sim::experts::Task;
 use sayzen_skills::data::{Colours, Skill};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::{rollout_to_end, SkillPolicy};
+use sayzen_skills::rollout::rollout_to_end;
+use sayzen_skills::runner::SkillPolicy;
 
 /// The object the goal is about: the block to pick, or where a place puts it.
 fn goal_object(task: &Task, block: &str) -> Option<String> {

@@ -26,7 +26,7 @@ fn main() -> candle_core::Result<()> {
     let seed = first + seed;
     let enc = Encoder::from_cache().map_err(|e| candle_core::Error::Msg(e.to_string()))?;
     let pol = SkillPolicy::load(std::path::Path::new(&path))?;
-    // As `runner::rollout_to_end` starts an episode.
+    // As `rollout::rollout_to_end` starts an episode.
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
         seed.wrapping_mul(0x9e37_79b9_7f4a_7c15),
     );

@@ -2,7 +2,8 @@
 //! `cargo run --release -p sayzen-skills --example relabelprobe -- WEIGHTS [SEEDS] [pick|place]`.
 use sayzen_skills::data::{Colours, Skill};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::{relabelled, SkillPolicy};
+use sayzen_skills::rollout::relabelled;
+use sayzen_skills::runner::SkillPolicy;
 
 fn main() -> candle_core::Result<()> {
     let arg = |i: usize| std::env::args().nth(i);

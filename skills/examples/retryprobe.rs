@@ -9,7 +9,8 @@ use sayzen_skills::data::{self, Colours, Paraphraser, Skill};
 use sayzen_skills::encoder::Encoder;
 use sayzen_skills::goal::{back_off, BACK_OFF_TICKS};
 use sayzen_skills::pipeline::EVAL_SEED;
-use sayzen_skills::runner::{drive, SkillPolicy};
+use sayzen_skills::rollout::drive;
+use sayzen_skills::runner::SkillPolicy;
 
 fn travel(world: &mut sayzen_sim::World, to: [f64; 2]) {
     for _ in 0..20 {

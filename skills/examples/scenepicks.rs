@@ -1,6 +1,6 @@
 //! Every block of each scene of a suite picked by the learned policy in lockstep
 //! (no bus, no wall clock), with the value network's estimate before it ran; up to
-//! TRIES tries, each after a back-off (`runner::drive_with_retries`, what the skill
+//! TRIES tries, each after a back-off (`rollout::drive_with_retries`, what the skill
 //! actor and the planner's retries do):
 //! `cargo run --release -p sayzen-skills --example scenepicks -- SUITE.jsonl [MODELS [TRIES]]`.
 use sayzen_schemas::{Header, SceneSpec};
@@ -37,7 +37,7 @@ fn main() -> anyhow::Result<()> {
             let value = val.values_for(&obs, &[vcond])?[0];
             let st0 = world.state(Header::new("probe"));
             let target = obj.clone();
-            let tries = sayzen_skills::runner::drive_with_retries(
+            let tries = sayzen_skills::rollout::drive_with_retries(
                 &pol,
                 &mut world,
                 &cond,

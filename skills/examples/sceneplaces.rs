@@ -7,7 +7,8 @@ use sayzen_sim::experts::Task;
 use sayzen_sim::predicates::Predicate;
 use sayzen_sim::{SimConfig, World};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::{condition, drive_with_retries, SkillPolicy};
+use sayzen_skills::rollout::drive_with_retries;
+use sayzen_skills::runner::{condition, SkillPolicy};
 use sayzen_skills::value::ValueNet;
 
 fn main() -> anyhow::Result<()> {

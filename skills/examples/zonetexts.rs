@@ -11,7 +11,8 @@ use sayzen_sim::predicates::{Zone, ZONES};
 use sayzen_sim::{SimConfig, World};
 use sayzen_skills::data::{scene, Colours};
 use sayzen_skills::encoder::Encoder;
-use sayzen_skills::runner::{drive, SkillPolicy};
+use sayzen_skills::rollout::drive;
+use sayzen_skills::runner::SkillPolicy;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();

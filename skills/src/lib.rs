@@ -14,6 +14,7 @@ pub mod params;
 pub mod pipeline;
 pub mod plot;
 pub mod policy;
+pub mod rollout;
 pub mod runner;
 pub mod train;
 pub mod value;

@@ -27,7 +27,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sayzen_schemas::vocab::CameraSettings;
-use sayzen_schemas::{Action, Header, Observation};
+use sayzen_schemas::{Action, Header, Observation, SceneSpec};
 use sayzen_sim::experts::{Expert, Task};
 use sayzen_sim::scene::COLORS;
 use sayzen_sim::{SimConfig, World};
@@ -36,7 +36,8 @@ use serde::Serialize;
 use crate::data::{self, Colours, Paraphraser, Skill};
 use crate::features::{self, Frame, CHANNELS, PROPRIO};
 use crate::policy::{self, Policy, PolicyConfig};
-use crate::runner::{check_camera, drive, training_camera, SkillPolicy};
+use crate::rollout::drive;
+use crate::runner::{check_camera, training_camera, SkillPolicy};
 use crate::train::TrainConfig;
 
 /// What kind of situation a value sample comes from.
@@ -101,16 +102,7 @@ pub fn situation(
         .into_iter()
         .cloned()
         .collect();
-    let absent = |kind: &str, rng: &mut ChaCha8Rng| -> Option<String> {
-        let mut cs: Vec<String> = COLORS
-            .iter()
-            .map(|c| format!("{} {kind}", c.0))
-            .filter(|n| !scene.objects.contains(n))
-            .filter(|n| colours == Colours::HeldOut || !data::held_out_role(n))
-            .collect();
-        cs.shuffle(rng);
-        cs.into_iter().next()
-    };
+    let absent = |kind: &str, rng: &mut ChaCha8Rng| absent_object(&scene, kind, colours, rng);
     let pick = |world: &mut World, b: &str| {
         sayzen_sim::experts::run(world, &mut Expert::new(Task::Pick(b.to_string())));
         world.held() == Some(b)
@@ -166,8 +158,38 @@ pub fn situation(
             (task, x, Case::Absent)
         }
     };
-    // Diversity: the arm starts a few random steps away from where the last motion left
-    // it (the suction kept as it is).
+    wander(&mut world, &mut rng);
+    let text = phrases.draw(&task, &mut rng);
+    Some(Situation {
+        world,
+        task,
+        block,
+        text,
+        case,
+    })
+}
+
+/// A `kind` ("block", "bowl") of a colour `scene` lacks, drawn from `rng`; of the
+/// held-out colours only with `colours` held out.
+fn absent_object(
+    scene: &SceneSpec,
+    kind: &str,
+    colours: Colours,
+    rng: &mut ChaCha8Rng,
+) -> Option<String> {
+    let mut cs: Vec<String> = COLORS
+        .iter()
+        .map(|c| format!("{} {kind}", c.0))
+        .filter(|n| !scene.objects.contains(n))
+        .filter(|n| colours == Colours::HeldOut || !data::held_out_role(n))
+        .collect();
+    cs.shuffle(rng);
+    cs.into_iter().next()
+}
+
+/// Diversity: the arm a few random steps away from where the last motion left it (the
+/// suction kept as it is).
+fn wander(world: &mut World, rng: &mut ChaCha8Rng) {
     let suction = world.held().is_some();
     for _ in 0..rng.gen_range(0..6) {
         world.step(&Action {
@@ -178,14 +200,6 @@ pub fn situation(
             ..Default::default()
         });
     }
-    let text = phrases.draw(&task, &mut rng);
-    Some(Situation {
-        world,
-        task,
-        block,
-        text,
-        case,
-    })
 }
 
 /// One labelled observation.
@@ -522,66 +536,4 @@ pub fn quality(samples: &[ValueSample], p: &[f32]) -> ValueQuality {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn situations_cover_every_kind_and_the_infeasible_ones_are_so() {
-        let phrases = Paraphraser::new();
-        for skill in [Skill::Pick, Skill::Place] {
-            let mut seen = std::collections::HashSet::new();
-            for seed in 0..60 {
-                let Some(s) = situation(seed, skill, Colours::Training, &phrases) else {
-                    continue;
-                };
-                seen.insert(s.case);
-                let state = s.world.state(Header::new("test"));
-                match s.case {
-                    Case::Feasible => {}
-                    Case::Absent => {
-                        let named = match &s.task {
-                            Task::Pick(x) | Task::PlaceIn(x) | Task::PlaceOn(x) => x.clone(),
-                            Task::PlaceAt(_) => panic!("a zone is never absent"),
-                        };
-                        assert!(state.objects.iter().all(|o| o.name != named), "{named}");
-                    }
-                    Case::Holding => {
-                        assert!(state.held.is_some() && state.held.as_deref() != Some(&s.block))
-                    }
-                    Case::Covered => assert!(state.objects.iter().any(|o| o.name != s.block
-                        && sayzen_sim::predicates::Predicate::On(o.name.clone(), s.block.clone())
-                            .holds(&state))),
-                    Case::NothingHeld => assert!(state.held.is_none()),
-                    Case::OnHeld => {
-                        assert_eq!(state.held.as_deref(), Some(s.block.as_str()));
-                        assert_eq!(s.task, Task::PlaceOn(s.block.clone()));
-                    }
-                }
-            }
-            let want: &[Case] = match skill {
-                Skill::Pick => &[Case::Feasible, Case::Absent, Case::Holding, Case::Covered],
-                Skill::Place => &[
-                    Case::Feasible,
-                    Case::Absent,
-                    Case::NothingHeld,
-                    Case::OnHeld,
-                ],
-            };
-            for c in want {
-                assert!(
-                    seen.contains(c),
-                    "{skill:?}: no {c:?} situation in 60 seeds"
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn auc_of_perfect_random_and_reversed_scores() {
-        let pos = [true, true, false, false];
-        assert_eq!(roc_auc(&[0.9, 0.8, 0.2, 0.1], &pos), 1.0);
-        assert_eq!(roc_auc(&[0.1, 0.2, 0.8, 0.9], &pos), 0.0);
-        assert_eq!(roc_auc(&[0.5, 0.5, 0.5, 0.5], &pos), 0.5);
-        assert!(roc_auc(&[0.5], &[true]).is_nan());
-    }
-}
+mod tests;

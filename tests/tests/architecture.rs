@@ -268,3 +268,92 @@ fn the_circle_finder_reads_grouped_uses_and_finds_a_circle() {
         circle(&edges)
     );
 }
+
+/// The functions of `code` longer than `limit` lines, as `name (lines)`: each `fn` from
+/// its line to the line that closes its body (braces counted; the crates' code puts no
+/// brace in a char literal).
+fn long_functions(code: &str, limit: usize) -> Vec<String> {
+    let lines: Vec<&str> = code.lines().collect();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        let words: Vec<&str> = lines[i].split_whitespace().collect();
+        let at = words.iter().position(|w| *w == "fn");
+        let prefix_ok = at.is_some_and(|k| {
+            words[..k]
+                .iter()
+                .all(|w| w.starts_with("pub") || matches!(*w, "async" | "unsafe" | "const"))
+        });
+        let (Some(k), true) = (at, prefix_ok) else {
+            i += 1;
+            continue;
+        };
+        let name = words
+            .get(k + 1)
+            .map_or("", |w| w.split(['(', '<']).next().unwrap_or(""));
+        let (mut depth, mut opened, mut j) = (0i64, false, i);
+        while j < lines.len() {
+            for ch in lines[j].chars() {
+                match ch {
+                    '{' => (depth, opened) = (depth + 1, true),
+                    '}' => depth -= 1,
+                    _ => {}
+                }
+            }
+            if (opened && depth <= 0) || (!opened && lines[j].trim_end().ends_with(';')) {
+                break;
+            }
+            j += 1;
+        }
+        if opened && j + 1 - i > limit {
+            out.push(format!("{name} ({} lines)", j + 1 - i));
+        }
+        i = if opened { j + 1 } else { i + 1 };
+    }
+    out
+}
+
+/// The first house's limits (docs/ARCHITECTURE.md): no source file of a crate's library
+/// or binary is over 600 lines (the message definitions apart) and no function in one
+/// is over 100.
+#[test]
+fn no_source_file_is_over_600_lines_and_no_function_over_100() {
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let crates = [
+        "schemas", "sim", "skills", "kernels", "planner", "recorder", "actors", "tests",
+    ];
+    let mut over = Vec::new();
+    for krate in crates {
+        for (_, path) in modules(&root.join(krate).join("src")) {
+            let code = std::fs::read_to_string(&path).expect("read a source file");
+            let rel = path
+                .strip_prefix(root)
+                .unwrap_or(&path)
+                .display()
+                .to_string();
+            let n = code.lines().count();
+            if n > 600 && !rel.ends_with("schemas/src/messages.rs") {
+                over.push(format!("{rel}: {n} lines"));
+            }
+            for f in long_functions(&code, 100) {
+                over.push(format!("{rel}: fn {f}"));
+            }
+        }
+    }
+    assert!(over.is_empty(), "over the limits:\n{}", over.join("\n"));
+}
+
+#[test]
+fn the_function_counter_counts_a_body_to_its_closing_brace() {
+    let body: String = (0..101)
+        .map(|i| format!("    let x{i} = {{ {i} }};\n"))
+        .collect();
+    let code = format!(
+        "pub fn short() -> u8 {{\n    1\n}}\n\npub(crate) async fn long() {{\n{body}}}\nfn decl();\n"
+    );
+    assert_eq!(
+        long_functions(&code, 100),
+        vec!["long (103 lines)".to_string()]
+    );
+    assert!(long_functions(&code, 103).is_empty());
+}

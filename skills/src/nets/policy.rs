@@ -32,7 +32,7 @@
 //! a motion (saturated steps, then small corrections) and a classification head keeps
 //! the modes apart where a regression head would average them.
 
-use candle_core::{Module, Result, Tensor, D};
+use candle_core::{Device, Module, Result, Tensor, D};
 use candle_nn::Linear;
 
 use super::config::{PolicyConfig, Variant, SOFTMAX_START};
@@ -116,6 +116,31 @@ pub struct Decision {
     pub terminate: f32,
 }
 
+/// CoordConv: two constant channels, x and y in [-1, 1], beside a `side`² image.
+fn coord_channels(side: usize, dev: &Device) -> Result<Tensor> {
+    let s = side;
+    let mut xy = Vec::with_capacity(2 * s * s);
+    xy.extend((0..s * s).map(|i| ((i % s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
+    xy.extend((0..s * s).map(|i| ((i / s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
+    Tensor::from_vec(xy, (1, 2, s, s), dev)
+}
+
+/// Ones, with zeros in the colour word's slot of a `cond_dim` conditioning: what the
+/// trunk's FiLM layers see when the colour word is the map's alone.
+fn trunk_mask(cond_dim: usize, dev: &Device) -> Result<Tensor> {
+    let dim = crate::encoder::DIM;
+    let mask: Vec<f32> = (0..cond_dim)
+        .map(|i| {
+            if (dim..2 * dim).contains(&i) {
+                0.0
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    Tensor::from_vec(mask, (1, cond_dim), dev)
+}
+
 impl Policy {
     /// Builds the network of `cfg`, its parameters drawn from or read by `p`.
     pub fn new(cfg: &PolicyConfig, p: &mut Params) -> Result<Policy> {
@@ -182,12 +207,7 @@ impl Policy {
         let fc2 = linear(p, "fc2", cfg.hidden, cfg.hidden)?;
         let head = linear(p, "head", cfg.hidden, cfg.outputs())?;
         let grid = Tensor::from_vec(pixel_grid(side), (side * side, 2), p.device())?;
-        // CoordConv: two constant channels, x and y in [-1, 1], beside the image.
-        let s = cfg.side;
-        let mut xy = Vec::with_capacity(2 * s * s);
-        xy.extend((0..s * s).map(|i| ((i % s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
-        xy.extend((0..s * s).map(|i| ((i / s) as f32 + 0.5) / s as f32 * 2.0 - 1.0));
-        let coords = Tensor::from_vec(xy, (1, 2, s, s), p.device())?;
+        let coords = coord_channels(cfg.side, p.device())?;
         // Drawn last, so that a network without it is the same for the same seed.
         let mut maps = Vec::new();
         if (cfg.colour_map || cfg.maps_alone) && cfg.words {
@@ -202,19 +222,8 @@ impl Policy {
         } else {
             None
         };
-        // Ones, with zeros in the colour word's slot: what the trunk's FiLM layers see.
         let trunk_mask = if cfg.colour_in_map_only && cfg.words {
-            let dim = crate::encoder::DIM;
-            let mask: Vec<f32> = (0..cfg.cond_dim)
-                .map(|i| {
-                    if (dim..2 * dim).contains(&i) {
-                        0.0
-                    } else {
-                        1.0
-                    }
-                })
-                .collect();
-            Some(Tensor::from_vec(mask, (1, cfg.cond_dim), p.device())?)
+            Some(trunk_mask(cfg.cond_dim, p.device())?)
         } else {
             None
         };

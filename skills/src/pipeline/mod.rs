@@ -22,7 +22,8 @@ use crate::data::{Colours, Skill};
 use crate::encoder::Encoder;
 use crate::params::Params;
 use crate::policy::{PolicyConfig, Variant};
-use crate::runner::{Rollout, SkillPolicy};
+use crate::rollout::Rollout;
+use crate::runner::SkillPolicy;
 use crate::train::{fresh, train, train_mixed, Dataset, LossPoint, Mix, TrainConfig};
 use crate::value::ValueQuality;
 

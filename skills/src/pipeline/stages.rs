@@ -8,7 +8,8 @@ use super::error::{Result, TrainError};
 use super::{Progress, Success, TrainSpec};
 use crate::data::{demonstrate, Colours, Paraphraser, Skill, Variation};
 use crate::encoder::Encoder;
-use crate::runner::{rollout, SkillPolicy};
+use crate::rollout::rollout;
+use crate::runner::SkillPolicy;
 use crate::value::{self, ValueSample};
 
 /// `work` for every seed of `seeds` on two threads, the outputs joined in seed order (so
@@ -196,7 +197,7 @@ pub(super) fn relabel(
     on_two_threads(&seeds, stage, progress, |seed| {
         let colours = scenes_of(spec, seed);
         let episodes =
-            crate::runner::relabelled(policy, &embed, seed, skill, colours, spec.max_ticks)?;
+            crate::rollout::relabelled(policy, &embed, seed, skill, colours, spec.max_ticks)?;
         Ok(episodes.into_iter().collect())
     })
 }

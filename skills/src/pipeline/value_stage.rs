@@ -28,48 +28,7 @@ pub fn run_value(
 ) -> Result<ValueReport> {
     let t0 = Instant::now();
     let base = spec.seed.wrapping_mul(7_000_003) ^ 0x7a1e_0000;
-    // The same share of same-colour distractor scenes as the demonstrations: the planner
-    // asks about picks beside a bowl of the block's colour too, and a value that never
-    // saw one rated them as it rated the policies that failed there.
-    let beside = (spec.value_situations as f64 * spec.distractor_share).round() as u64;
-    // And of crowded targets: after a stack or a bowl that already holds blocks, a
-    // value that never saw one stopped plans on their next step (docs/SKILLS.md).
-    let crowded = ((spec.value_situations - beside) as f64 * spec.crowded_share).round() as u64;
-    let plain = spec.value_situations - beside - crowded;
-    let mut data = value_samples(
-        policy,
-        encoder,
-        spec,
-        Colours::Training,
-        base..base + plain,
-        "value rollouts",
-        progress,
-    )?;
-    data.extend(value_samples(
-        policy,
-        encoder,
-        spec,
-        Colours::Distractor,
-        base + plain..base + plain + beside,
-        "value rollouts (same-colour distractors)",
-        progress,
-    )?);
-    let first = base + plain + beside;
-    if crowded > 0 {
-        data.extend(value_samples(
-            policy,
-            encoder,
-            spec,
-            Colours::Crowded,
-            first..first + crowded,
-            "value rollouts (crowded targets)",
-            progress,
-        )?);
-    }
-    let data = data
-        .into_iter()
-        .filter(|s| spec.value_absent || s.case != value::Case::Absent)
-        .collect::<Vec<_>>();
+    let data = value_data(spec, policy, encoder, base, progress)?;
     let cfg = policy.config().value();
     let embed = |t: &str| Ok(encoder.embed(t)?);
     let conds: Vec<Vec<f32>> = data
@@ -139,4 +98,57 @@ pub fn run_value(
         held_out,
         distractor,
     })
+}
+
+/// The value's training samples: rollouts of `policy` from situations drawn from seed
+/// `base` on, plain, beside a same-colour distractor and crowded, in `spec`'s shares.
+fn value_data(
+    spec: &TrainSpec,
+    policy: &SkillPolicy,
+    encoder: &Encoder,
+    base: u64,
+    progress: Progress,
+) -> Result<Vec<ValueSample>> {
+    // The same share of same-colour distractor scenes as the demonstrations: the planner
+    // asks about picks beside a bowl of the block's colour too, and a value that never
+    // saw one rated them as it rated the policies that failed there.
+    let beside = (spec.value_situations as f64 * spec.distractor_share).round() as u64;
+    // And of crowded targets: after a stack or a bowl that already holds blocks, a
+    // value that never saw one stopped plans on their next step (docs/SKILLS.md).
+    let crowded = ((spec.value_situations - beside) as f64 * spec.crowded_share).round() as u64;
+    let plain = spec.value_situations - beside - crowded;
+    let mut data = value_samples(
+        policy,
+        encoder,
+        spec,
+        Colours::Training,
+        base..base + plain,
+        "value rollouts",
+        progress,
+    )?;
+    data.extend(value_samples(
+        policy,
+        encoder,
+        spec,
+        Colours::Distractor,
+        base + plain..base + plain + beside,
+        "value rollouts (same-colour distractors)",
+        progress,
+    )?);
+    let first = base + plain + beside;
+    if crowded > 0 {
+        data.extend(value_samples(
+            policy,
+            encoder,
+            spec,
+            Colours::Crowded,
+            first..first + crowded,
+            "value rollouts (crowded targets)",
+            progress,
+        )?);
+    }
+    Ok(data
+        .into_iter()
+        .filter(|s| spec.value_absent || s.case != value::Case::Absent)
+        .collect())
 }
