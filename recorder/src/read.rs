@@ -91,6 +91,21 @@ impl Recording {
         gaps.into_iter().map(|(t, g)| (t, g.gaps())).collect()
     }
 
+    /// The robots its topics are under (`sayzen/<robot>/…`), each once, sorted.
+    pub fn robots(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        for m in &self.messages {
+            let mut parts = m.channel.topic.split('/');
+            if let (Some(sayzen_schemas::keys::ROOT), Some(robot)) = (parts.next(), parts.next()) {
+                if !out.iter().any(|r| r == robot) {
+                    out.push(robot.to_string());
+                }
+            }
+        }
+        out.sort();
+        out
+    }
+
     /// The messages in log-time order, ties kept in file order.
     pub fn by_log_time(&self) -> Vec<&RecordedMessage> {
         let mut v: Vec<&RecordedMessage> = self.messages.iter().collect();

@@ -78,6 +78,23 @@ fn records_channels_schemas_and_gaps() {
 }
 
 #[test]
+fn a_recording_names_the_robots_its_topics_are_under() {
+    let path = temp("robots.mcap");
+    let mut rec = Recorder::create(path.to_str().unwrap(), RecorderConfig::default()).unwrap();
+    rec.record("sayzen/evalbot/sim/cmd", &action(0), 10)
+        .unwrap();
+    rec.record("sayzen/arm2/sim/cmd", &action(0), 11).unwrap();
+    rec.record("sayzen/evalbot/sim/cmd", &action(1), 12)
+        .unwrap();
+    rec.record("elsewhere/x", &action(2), 13).unwrap();
+    rec.finish(30).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let r = read(path.to_str().unwrap(), &bytes).unwrap();
+    // And the recorder's own stats, under its robot (`bot` by default).
+    assert_eq!(r.robots(), ["arm2", "bot", "evalbot"]);
+}
+
+#[test]
 fn a_file_cut_after_a_flush_keeps_every_flushed_message() {
     let path = temp("cut.mcap");
     let cfg = RecorderConfig {

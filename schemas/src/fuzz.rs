@@ -263,35 +263,12 @@ pub fn mutate(seed_bytes: &[u8], rng: &mut u64) -> Vec<u8> {
 pub fn decode_all(bytes: &[u8], as_name: &str) -> bool {
     let mut accepted = false;
     macro_rules! all {
-        ($($t:ty),*) => {$(
+        ($($t:ident => $name:literal),* $(,)?) => {$(
             let ok = decode::<$t>("fuzz", bytes).is_ok();
-            if <$t as Message>::NAME == as_name { accepted = ok; }
+            if $name == as_name { accepted = ok; }
         )*};
     }
-    all!(
-        Observation,
-        Action,
-        WorldState,
-        EpisodeSpec,
-        SkillSpec,
-        AffordanceRequest,
-        AffordanceReply,
-        SkillGoal,
-        GoalReply,
-        SkillFeedback,
-        SkillResult,
-        CancelRequest,
-        AnswerRequest,
-        Instruction,
-        InstructReply,
-        PlanStatus,
-        PlanEvent,
-        RecorderStatus,
-        ActorStatus,
-        ErrorReply,
-        ReplayControl,
-        ReplayStatus
-    );
+    crate::messages::with_messages!(all);
     accepted
 }
 

@@ -5,6 +5,11 @@
 
 use thiserror::Error;
 
+use crate::{
+    Action, EpisodeSpec, Message, Observation, PlanEvent, RecorderStatus, SkillFeedback,
+    SkillResult,
+};
+
 /// The root chunk of every sayzen key.
 pub const ROOT: &str = "sayzen";
 /// The default robot name.
@@ -190,13 +195,13 @@ impl Keys {
 pub fn schema_of(relative: &str) -> Option<&'static str> {
     let parts: Vec<&str> = relative.split('/').collect();
     Some(match parts.as_slice() {
-        ["sim", "obs"] => "sayzen.Observation",
-        ["sim", "cmd"] => "sayzen.Action",
-        ["sim", "episode"] => "sayzen.EpisodeSpec",
-        ["skills", _, "feedback", _] => "sayzen.SkillFeedback",
-        ["skills", _, "result", _] => "sayzen.SkillResult",
-        ["planner", "events"] => "sayzen.PlanEvent",
-        ["recorder", "stats"] => "sayzen.RecorderStatus",
+        ["sim", "obs"] => Observation::NAME,
+        ["sim", "cmd"] => Action::NAME,
+        ["sim", "episode"] => EpisodeSpec::NAME,
+        ["skills", _, "feedback", _] => SkillFeedback::NAME,
+        ["skills", _, "result", _] => SkillResult::NAME,
+        ["planner", "events"] => PlanEvent::NAME,
+        ["recorder", "stats"] => RecorderStatus::NAME,
         ["viz", "scene"] => "foxglove.SceneUpdate",
         ["viz", "tf"] => "foxglove.FrameTransforms",
         ["viz", "camera"] => "foxglove.RawImage",

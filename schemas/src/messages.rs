@@ -21,30 +21,41 @@ macro_rules! message {
     };
 }
 
-message! {
-    Observation => "sayzen.Observation",
-    Action => "sayzen.Action",
-    WorldState => "sayzen.WorldState",
-    EpisodeSpec => "sayzen.EpisodeSpec",
-    SkillSpec => "sayzen.SkillSpec",
-    AffordanceRequest => "sayzen.AffordanceRequest",
-    AffordanceReply => "sayzen.AffordanceReply",
-    SkillGoal => "sayzen.SkillGoal",
-    GoalReply => "sayzen.GoalReply",
-    SkillFeedback => "sayzen.SkillFeedback",
-    SkillResult => "sayzen.SkillResult",
-    CancelRequest => "sayzen.CancelRequest",
-    AnswerRequest => "sayzen.AnswerRequest",
-    Instruction => "sayzen.Instruction",
-    InstructReply => "sayzen.InstructReply",
-    PlanStatus => "sayzen.PlanStatus",
-    PlanEvent => "sayzen.PlanEvent",
-    RecorderStatus => "sayzen.RecorderStatus",
-    ActorStatus => "sayzen.ActorStatus",
-    ErrorReply => "sayzen.ErrorReply",
-    ReplayControl => "sayzen.ReplayControl",
-    ReplayStatus => "sayzen.ReplayStatus",
+/// The one list of sayzen's message types and their schema names: `with_messages!(m)`
+/// calls macro `m` with `Type => "name", …`. Every list of the types is made from it:
+/// their [`Message`] impls and [`all_schemas`] here, `fuzz::decode_all`, the decode tests,
+/// and the schema names `keys::schema_of` gives.
+macro_rules! with_messages {
+    ($then:ident) => {
+        $then! {
+            Observation => "sayzen.Observation",
+            Action => "sayzen.Action",
+            WorldState => "sayzen.WorldState",
+            EpisodeSpec => "sayzen.EpisodeSpec",
+            SkillSpec => "sayzen.SkillSpec",
+            AffordanceRequest => "sayzen.AffordanceRequest",
+            AffordanceReply => "sayzen.AffordanceReply",
+            SkillGoal => "sayzen.SkillGoal",
+            GoalReply => "sayzen.GoalReply",
+            SkillFeedback => "sayzen.SkillFeedback",
+            SkillResult => "sayzen.SkillResult",
+            CancelRequest => "sayzen.CancelRequest",
+            AnswerRequest => "sayzen.AnswerRequest",
+            Instruction => "sayzen.Instruction",
+            InstructReply => "sayzen.InstructReply",
+            PlanStatus => "sayzen.PlanStatus",
+            PlanEvent => "sayzen.PlanEvent",
+            RecorderStatus => "sayzen.RecorderStatus",
+            ActorStatus => "sayzen.ActorStatus",
+            ErrorReply => "sayzen.ErrorReply",
+            ReplayControl => "sayzen.ReplayControl",
+            ReplayStatus => "sayzen.ReplayStatus",
+        }
+    };
 }
+pub(crate) use with_messages;
+
+with_messages!(message);
 
 /// A pose in the world frame: position in metres and orientation as a unit quaternion
 /// `[x, y, z, w]`.

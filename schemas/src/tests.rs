@@ -123,10 +123,10 @@ proptest! {
 
     #[test]
     fn arbitrary_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..512)) {
-        macro_rules! all { ($($t:ty),*) => { $( let _ = decode::<$t>("fuzz", &bytes); )* } }
-        all!(Observation, Action, WorldState, EpisodeSpec, SkillSpec, AffordanceRequest, AffordanceReply,
-             SkillGoal, GoalReply, SkillFeedback, SkillResult, CancelRequest, AnswerRequest, Instruction, InstructReply,
-             PlanStatus, PlanEvent, RecorderStatus, ActorStatus, ErrorReply);
+        macro_rules! all {
+            ($($t:ident => $name:literal),* $(,)?) => { $( let _ = decode::<$t>($name, &bytes); )* }
+        }
+        crate::messages::with_messages!(all);
     }
 
     #[test]

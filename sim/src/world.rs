@@ -268,24 +268,39 @@ impl World {
             .collect()
     }
 
-    /// Advances one control tick: clip the action, solve IK, move the joints within their
-    /// velocity limits over the physics substeps, and run the suction gripper.
+    /// Advances one control tick, in named phases: clip the action, let go (so that a
+    /// dropped object falls during this tick), solve IK for the moved tool pose, move the
+    /// joints within their velocity limits over the physics substeps, then try to grasp.
     pub fn step(&mut self, action: &Action) {
-        let clip = |v: f64, m: f64| if v.is_finite() { v.clamp(-m, m) } else { 0.0 };
-        let [mx, my, mz, myaw] = self.cfg.max_step;
-        let d = [
-            clip(action.dx, mx),
-            clip(action.dy, my),
-            clip(action.dz, mz),
-            clip(action.dyaw, myaw),
-        ];
-
-        // Release first, so a dropped object falls during this tick.
+        let d = self.clipped(action);
         if !action.suction {
             self.release();
         }
         self.suction = action.suction;
+        let goal = self.joint_goal(d);
+        self.move_joints(&goal);
+        if self.suction && self.held.is_none() {
+            self.try_grasp();
+        }
+        self.tick += 1;
+    }
 
+    /// The action's motion `[dx, dy, dz, dyaw]`, each within its largest step (and 0
+    /// where it is not a number).
+    fn clipped(&self, action: &Action) -> [f64; 4] {
+        let clip = |v: f64, m: f64| if v.is_finite() { v.clamp(-m, m) } else { 0.0 };
+        let [mx, my, mz, myaw] = self.cfg.max_step;
+        [
+            clip(action.dx, mx),
+            clip(action.dy, my),
+            clip(action.dz, mz),
+            clip(action.dyaw, myaw),
+        ]
+    }
+
+    /// The joint angles that put the tool at its pose moved by `d`, within the
+    /// workspace (IK from the current angles).
+    fn joint_goal(&self, d: [f64; 4]) -> arm::Joints {
         let tool = self.world_from_tool();
         let mut p = tool.translation.vector + Vector3::new(d[0], d[1], d[2]);
         for (axis, [lo, hi]) in WORKSPACE.iter().enumerate() {
@@ -294,8 +309,13 @@ impl World {
         let yaw = wrap_angle(arm::yaw_of(&tool.rotation) + d[3]);
         let target = self.world_from_base.inverse()
             * Isometry3::from_parts(Translation3::from(p), arm::down_with_yaw(yaw));
-        let goal = arm::inverse(&target, &self.q, 30);
+        arm::inverse(&target, &self.q, 30)
+    }
 
+    /// The physics substeps of one tick: each joint moves toward `goal` at most at its
+    /// velocity limit, the links (and a held object) follow, the world steps; then the
+    /// joint velocities are the tick's mean.
+    fn move_joints(&mut self, goal: &arm::Joints) {
         let dt = self.phys.integration_parameters.dt as f64;
         let q_start = self.q;
         for _ in 0..self.cfg.substeps {
@@ -310,10 +330,6 @@ impl World {
         for ((qd, q), q0) in self.qd.iter_mut().zip(self.q.iter()).zip(q_start.iter()) {
             *qd = (q - q0) / tick_dt;
         }
-        if self.suction && self.held.is_none() {
-            self.try_grasp();
-        }
-        self.tick += 1;
     }
 
     fn place_links(&mut self) {

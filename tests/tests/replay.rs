@@ -125,6 +125,16 @@ fn verify_finds_a_recording_identical_and_a_tampered_one_not() {
         .output()
         .expect("verify");
     assert_eq!(out.status.code(), Some(2));
+
+    // Another robot's recording: bad usage, naming the robot to pass.
+    let out = Command::new(sayzen_bin())
+        .args(["verify", "--robot", "arm2"])
+        .arg(rec)
+        .output()
+        .expect("verify");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("pass --robot bot"), "{stderr}");
 }
 
 #[test]

@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use sayzen_planner::rescore::{self, PlanCheck};
 use sayzen_recorder::replay::{Player, ReplayConfig};
 use sayzen_recorder::Recording;
-use sayzen_schemas::{decode, PlanEvent};
+use sayzen_schemas::{decode, Keys, PlanEvent};
 use sayzen_sim::verify::{self, Record, Verdict};
 
 use super::common::keys_of;
@@ -39,6 +39,25 @@ fn warn_about(file: &str, rec: &Recording) {
     for (topic, n) in rec.gaps().into_iter().filter(|(_, n)| *n > 0) {
         eprintln!("warning: {n} messages on {topic} were lost before the recorder (sequence gaps)");
     }
+}
+
+/// Bad usage when nothing in `rec` is under `keys`' robot but something is under
+/// another's: the recording's robot names what to pass.
+fn check_robot(file: &str, rec: &Recording, keys: &Keys) -> Result<()> {
+    let robots = rec.robots();
+    let ours = robots
+        .iter()
+        .any(|r| format!("{}/{r}", sayzen_schemas::keys::ROOT) == keys.prefix());
+    if ours || robots.is_empty() {
+        return Ok(());
+    }
+    let named: Vec<String> = robots.iter().map(|r| format!("`{r}`")).collect();
+    Err(usage(format!(
+        "{file} holds nothing under {}/ (its messages are under robot {}); pass --robot {}",
+        keys.prefix(),
+        named.join(", "),
+        robots[0]
+    )))
 }
 
 /// `sayzen replay FILE.mcap`.
@@ -159,6 +178,7 @@ impl VerifyArgs {
         let rec = load(file)?;
         warn_about(file, &rec);
         let keys = keys_of(z)?;
+        check_robot(file, &rec, &keys)?;
         let records =
             sim_records(&rec, keys.prefix()).map_err(|e| usage(format!("{file}: {e}")))?;
         // Both are CPU work: the physics, then the language model; the recording moves in.
