@@ -65,6 +65,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // Played to the end, so that the shares are seen whatever the threshold.
         refuse_absent: f64::INFINITY,
         qhat,
+        // `SAYZEN_ASK_UNSURE=0`: no "do you mean …?" when "done" shares the first set.
+        ask_unsure: std::env::var("SAYZEN_ASK_UNSURE").map_or(true, |v| v != "0"),
         ..Default::default()
     };
     // The constructions of a generated suite's lines.

@@ -51,6 +51,9 @@ pub struct LookaheadConfig {
     /// The calibrated `q̂` of the prediction sets ([`crate::conformal`]); `None`: no
     /// sets, no asking.
     pub qhat: Option<f64>,
+    /// Ask "do you mean …?" when "done" is in the first step's set beside the step the
+    /// model would take (with sets only); off: only sets of two or more actions ask.
+    pub ask_unsure: bool,
 }
 
 impl Default for LookaheadConfig {
@@ -61,6 +64,7 @@ impl Default for LookaheadConfig {
             max_steps: 8,
             refuse_absent: 0.33,
             qhat: None,
+            ask_unsure: true,
         }
     }
 }
@@ -259,7 +263,10 @@ where
     F: FnMut(&[String], &[String]) -> Result<Vec<CandidateLp>, E>,
 {
     let done = candidates.iter().position(|c| c == DONE);
-    let unsure = history.is_empty() && text != DONE && done.is_some_and(|d| set.contains(&d));
+    let unsure = cfg.ask_unsure
+        && history.is_empty()
+        && text != DONE
+        && done.is_some_and(|d| set.contains(&d));
     let actions: Vec<usize> = set.into_iter().filter(|&i| Some(i) != done).collect();
     if actions.len() < 2 && !unsure {
         return Ok(None);

@@ -273,6 +273,13 @@ fn two_orders_of_one_end_are_no_question_and_done_in_the_first_set_asks_or_refus
     let q = la.question.expect("a question");
     assert_eq!(q.options, ["pick up the red block"]);
     assert_eq!(q.text(), "do you mean: 1. pick up the red block?");
+    // Without that question the pick goes ahead.
+    let quiet = LookaheadConfig {
+        ask_unsure: false,
+        ..cfg.clone()
+    };
+    let la = look_ahead(&table, &texts, &[], &quiet, &[], split([0.6, 0.0, 0.4], 1)).unwrap();
+    assert_eq!((la.refusal, la.question), (None, None));
     // "done" the likeliest: refused.
     let la = look_ahead(&table, &texts, &[], &cfg, &[], split([0.3, 0.0, 0.7], 1)).unwrap();
     assert!(
