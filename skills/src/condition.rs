@@ -8,12 +8,7 @@ use crate::policy::{PolicyConfig, Variant, SKILL_IDS};
 
 /// The one-hot id of a task for the `onehot` variant: the kind of motion, not its object.
 pub fn skill_id(task: &Task) -> usize {
-    match task {
-        Task::Pick(_) => 0,
-        Task::PlaceIn(_) => 1,
-        Task::PlaceOn(_) => 2,
-        Task::PlaceAt(_) => 3,
-    }
+    task.kind().id()
 }
 
 /// The words of `task`'s object that join the instruction with

@@ -8,7 +8,7 @@
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sayzen_schemas::{Action, Header, Observation, SceneSpec};
+use sayzen_schemas::{vocab, Action, Header, Observation, SceneSpec};
 use sayzen_sim::experts::{bowl_spot, free_spot, Expert, Step, Task};
 use sayzen_sim::predicates::ZONES;
 use sayzen_sim::scene::COLORS;
@@ -68,29 +68,23 @@ pub enum Skill {
 }
 
 impl Skill {
+    /// The learned skills, in the vocabulary's order ([`vocab::SKILLS`]).
+    pub const ALL: [Skill; 2] = [Skill::Pick, Skill::Place];
+
     /// The skill's name on the bus.
     pub fn name(self) -> &'static str {
-        match self {
-            Skill::Pick => "pick",
-            Skill::Place => "place",
-        }
+        vocab::SKILLS[Skill::ALL.iter().position(|s| *s == self).unwrap_or(0)]
     }
 
     /// The skill named `name` on the bus.
     pub fn from_name(name: &str) -> Option<Skill> {
-        match name {
-            "pick" => Some(Skill::Pick),
-            "place" => Some(Skill::Place),
-            _ => None,
-        }
+        let i = vocab::SKILLS.iter().position(|s| *s == name)?;
+        Skill::ALL.get(i).copied()
     }
 
     /// The skill that carries out `task`.
     pub fn of(task: &Task) -> Skill {
-        match task {
-            Task::Pick(_) => Skill::Pick,
-            _ => Skill::Place,
-        }
+        Skill::from_name(task.skill()).unwrap_or(Skill::Pick)
     }
 }
 

@@ -132,14 +132,18 @@ pub struct TrainArgs {
 impl TrainArgs {
     /// The skills to train: `all` is one network shared by both (docs/SKILLS.md).
     fn skills(&self) -> Result<Vec<Skill>> {
-        match self.skill.as_str() {
-            "pick" => Ok(vec![Skill::Pick]),
-            "place" => Ok(vec![Skill::Place]),
-            "all" => Ok(vec![Skill::Pick, Skill::Place]),
-            other => Err(usage(format!(
-                "unknown skill `{other}` (pick, place or all)"
-            ))),
+        if self.skill == "all" {
+            return Ok(Skill::ALL.to_vec());
         }
+        Skill::from_name(&self.skill)
+            .map(|s| vec![s])
+            .ok_or_else(|| {
+                usage(format!(
+                    "unknown skill `{}` ({} or all)",
+                    self.skill,
+                    sayzen_schemas::vocab::SKILLS.join(", ")
+                ))
+            })
     }
 
     fn spec(&self, skill: Skill, variant: Variant) -> TrainSpec {

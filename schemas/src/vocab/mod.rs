@@ -21,7 +21,7 @@ pub use objects::{
 };
 pub use predicates::{Predicate, Zone, ZONES, ZONE_EDGE};
 pub use settings::{CameraSettings, Clock, SimSettings};
-pub use tasks::{skill_spec, templates, Task, DONE, SKILLS};
+pub use tasks::{skill_spec, templates, Task, TaskKind, DONE, SKILLS, TASK_KINDS};
 
 /// A word of the vocabulary that is not one.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]

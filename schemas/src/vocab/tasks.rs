@@ -44,6 +44,53 @@ pub fn skill_spec(skill: &str) -> Option<SkillSpec> {
     })
 }
 
+/// The kinds of task, in the order of their ids: what one-hot conditioning, reports and
+/// tallies number them by. [`Task::kind`] gives a task's.
+pub const TASK_KINDS: [TaskKind; 4] = [
+    TaskKind::Pick,
+    TaskKind::PlaceIn,
+    TaskKind::PlaceOn,
+    TaskKind::PlaceAt,
+];
+
+/// The kind of a [`Task`]: which template it fills.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TaskKind {
+    /// `pick up the X`.
+    Pick,
+    /// `place it in the Y`.
+    PlaceIn,
+    /// `place it on the Y`.
+    PlaceOn,
+    /// `place it on the SIDE side`, `place it in the middle`.
+    PlaceAt,
+}
+
+impl TaskKind {
+    /// Its id: its place in [`TASK_KINDS`].
+    pub fn id(self) -> usize {
+        TASK_KINDS.iter().position(|k| *k == self).unwrap_or(0)
+    }
+
+    /// Its name in reports (`pick`, `place-in`, `place-on`, `place-at`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TaskKind::Pick => "pick",
+            TaskKind::PlaceIn => "place-in",
+            TaskKind::PlaceOn => "place-on",
+            TaskKind::PlaceAt => "place-at",
+        }
+    }
+
+    /// The skill that carries it out.
+    pub fn skill(self) -> &'static str {
+        match self {
+            TaskKind::Pick => SKILLS[0],
+            _ => SKILLS[1],
+        }
+    }
+}
+
 /// What a skill is asked to do.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Task {
@@ -100,12 +147,19 @@ impl Task {
         }
     }
 
+    /// Its kind.
+    pub fn kind(&self) -> TaskKind {
+        match self {
+            Task::Pick(_) => TaskKind::Pick,
+            Task::PlaceIn(_) => TaskKind::PlaceIn,
+            Task::PlaceOn(_) => TaskKind::PlaceOn,
+            Task::PlaceAt(_) => TaskKind::PlaceAt,
+        }
+    }
+
     /// The skill that carries the task out.
     pub fn skill(&self) -> &'static str {
-        match self {
-            Task::Pick(_) => "pick",
-            Task::PlaceIn(_) | Task::PlaceOn(_) | Task::PlaceAt(_) => "place",
-        }
+        self.kind().skill()
     }
 
     /// The skill text of this task.
@@ -174,6 +228,12 @@ mod tests {
             );
         }
         assert_eq!(Task::parse("fly"), None);
+        // Each kind's id is its place, and its skill is one of the skills.
+        for (i, k) in TASK_KINDS.iter().enumerate() {
+            assert_eq!(k.id(), i);
+            assert!(SKILLS.contains(&k.skill()), "{k:?}");
+        }
+        assert_eq!(Task::PlaceAt(Zone::Left).kind().name(), "place-at");
         assert!(skill_spec("push").is_none());
     }
 }

@@ -49,15 +49,14 @@ pub fn random_scene(seed: u64) -> SceneSpec {
 /// Runs each expert over `episodes` random episodes (seeds `0..episodes`): pick a random
 /// block; then, from that held state, place it in a bowl, on another block, or at a zone.
 pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
-    let names = ["pick", "place-in", "place-on", "place-at"];
-    let mut reports: Vec<ExpertReport> = names
+    let mut reports: Vec<ExpertReport> = sayzen_schemas::vocab::TASK_KINDS
         .iter()
-        .map(|n| ExpertReport {
-            expert: n.to_string(),
+        .map(|k| ExpertReport {
+            expert: k.name().to_string(),
             ..Default::default()
         })
         .collect();
-    let mut ticks = [0u64; 4];
+    let mut ticks = [0u64; sayzen_schemas::vocab::TASK_KINDS.len()];
     for e in 0..episodes as u64 {
         let scene = random_scene(e);
         let mut rng = ChaCha8Rng::seed_from_u64(e);
@@ -91,10 +90,10 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
         };
         let pick = Task::Pick(x.clone());
         let (t, why) = run(&mut world, &mut Expert::new(pick.clone()));
-        if !record(0, &pick, &world, t, why) {
+        if !record(pick.kind().id(), &pick, &world, t, why) {
             continue;
         }
-        for (k, task) in places.iter().enumerate() {
+        for task in &places {
             // Each place starts from the same held state: re-run the pick on a fresh world.
             // Deterministic, so it reaches the held state the first pick reached.
             let Ok(mut w) = World::new(SimConfig::without_camera(), &scene) else {
@@ -105,7 +104,7 @@ pub fn evaluate(episodes: u32) -> Vec<ExpertReport> {
                 continue;
             }
             let (t, why) = run(&mut w, &mut Expert::new(task.clone()));
-            record(k + 1, task, &w, t, why);
+            record(task.kind().id(), task, &w, t, why);
         }
     }
     for (k, r) in reports.iter_mut().enumerate() {

@@ -61,7 +61,7 @@ pub enum Head {
 pub const SOFTMAX_START: f64 = 10.0;
 
 /// Number of one-hot skill ids of the `onehot` variant.
-pub const SKILL_IDS: usize = 4;
+pub const SKILL_IDS: usize = sayzen_schemas::vocab::TASK_KINDS.len();
 
 /// Shape of a policy network.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
