@@ -38,7 +38,14 @@ fn main() -> candle_core::Result<()> {
         (true, [true; 2], false, false),
         (true, [true, false], true, false),
         (true, [true, false], true, true),
-    ] {
+    ]
+    .into_iter()
+    // `TRAINBENCH_SHIPPED=1`: the last (the shipped network) alone, to profile it.
+    .skip(if std::env::var_os("TRAINBENCH_SHIPPED").is_some() {
+        5
+    } else {
+        0
+    }) {
         let pcfg = PolicyConfig::new(Variant::Film)
             .with_words(words)
             .with_colour_map(maps[0])
