@@ -27,6 +27,13 @@ fn main() -> ExitCode {
         )
         .init();
     let cli = sayzen::cmd::Cli::parse();
+    // candle reads its thread count from the environment; set before any thread exists
+    // (the runtime below), and only where the user has not.
+    if let Some(n) = cli.candle_threads() {
+        if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+            std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+        }
+    }
     let rt = match tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

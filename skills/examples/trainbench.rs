@@ -56,15 +56,30 @@ fn main() -> candle_core::Result<()> {
             "film, object words {words}, colour map {}, kind map {}, colour in the map only {only}, finer keypoint {refine}",
             maps[0], maps[1]
         );
-        run(&pcfg, &data, steps)?;
+        // `TRAINBENCH_SHARDS=1,2,1,2`: the same training with each batch in that many
+        // shards (`TrainConfig::shards`), taking turns in this process.
+        let shards: Vec<usize> = std::env::var("TRAINBENCH_SHARDS")
+            .ok()
+            .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
+            .unwrap_or_else(|| vec![1]);
+        for n in shards {
+            println!("shards {n}");
+            run(&pcfg, &data, steps, n)?;
+        }
     }
     Ok(())
 }
 
-fn run(pcfg: &PolicyConfig, data: &Dataset, steps: usize) -> candle_core::Result<()> {
+fn run(
+    pcfg: &PolicyConfig,
+    data: &Dataset,
+    steps: usize,
+    shards: usize,
+) -> candle_core::Result<()> {
     let (pol, params) = fresh(pcfg, 1)?;
     let tc = TrainConfig {
         steps,
+        shards,
         ..Default::default()
     };
     let mut last = Instant::now();

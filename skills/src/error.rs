@@ -32,6 +32,9 @@ pub enum SkillsError {
     /// The refine stage asked of a network without the finer keypoint.
     #[error("the network has no finer keypoint")]
     NoRefine,
+    /// A thread of a sharded training step panicked.
+    #[error("a shard of a training step panicked")]
+    ShardPanicked,
 }
 
 impl SkillsError {

@@ -161,6 +161,16 @@ pub struct TrainConfig {
     pub weight_decay: f64,
     /// Seed of the weights and of batch sampling.
     pub seed: u64,
+    /// Each batch split into this many shards, each shard's forward and backward on a
+    /// thread of its own, the step on the mean of their gradients (data parallelism
+    /// across cores, as DDP does; each shard's loss is its own mean). 1: the whole batch
+    /// in one pass.
+    #[serde(default = "one_shard")]
+    pub shards: usize,
+}
+
+fn one_shard() -> usize {
+    1
 }
 
 impl Default for TrainConfig {
@@ -171,6 +181,7 @@ impl Default for TrainConfig {
             lr: 1e-3,
             weight_decay: 1e-4,
             seed: 0,
+            shards: 1,
         }
     }
 }
@@ -194,6 +205,24 @@ pub struct LossPoint {
     pub map: f32,
     /// Squared image-position error of the finer keypoint on its crop (0 without it).
     pub refined: f32,
+}
+
+impl LossPoint {
+    /// The mean of the shards' `points` of one step (empty: zeros).
+    pub fn mean(points: &[LossPoint]) -> LossPoint {
+        let n = points.len().max(1) as f32;
+        let avg = |f: fn(&LossPoint) -> f32| points.iter().map(f).sum::<f32>() / n;
+        LossPoint {
+            step: points.first().map_or(0, |p| p.step),
+            total: avg(|p| p.total),
+            action: avg(|p| p.action),
+            suction: avg(|p| p.suction),
+            terminate: avg(|p| p.terminate),
+            keypoint: avg(|p| p.keypoint),
+            map: avg(|p| p.map),
+            refined: avg(|p| p.refined),
+        }
+    }
 }
 
 /// The rate at `step`: cosine decay from `cfg.lr` to a tenth of it.
@@ -271,36 +300,137 @@ pub fn train_mixed(
     if data.is_empty() {
         return Err(crate::error::SkillsError::NoSamples.into());
     }
-    let dev = Device::Cpu;
     let mut curve = Vec::with_capacity(cfg.steps);
+    let loss = |step: usize, idx: &[usize]| batch_loss(policy, data, mix, step, idx);
+    if cfg.shards > 1 {
+        fit_sharded(vars, cfg, data.len(), 0x0ba7_c4e5, loss, |points| {
+            let point = LossPoint::mean(&points);
+            progress(&point);
+            curve.push(point);
+        })?;
+        return Ok(curve);
+    }
     fit(vars, cfg, data.len(), 0x0ba7_c4e5, |step, idx| {
-        let idx = mix.map(idx, data.len());
-        let b = data.batch(&idx, policy.config(), &dev)?;
-        let (logits, keypoints) = policy.forward_with_keypoints(&b.image, &b.proprio, &b.cond)?;
-        let Loss {
-            total,
-            action,
-            suction,
-            terminate,
-            keypoint,
-            map,
-            refined,
-        } = policy::loss_with_keypoints(&logits, Some(&keypoints), &b.targets)?;
-        let point = LossPoint {
-            step,
-            total: total.to_scalar::<f32>()?,
-            action,
-            suction,
-            terminate,
-            keypoint,
-            map,
-            refined,
-        };
+        let (total, point) = loss(step, idx)?;
         progress(&point);
         curve.push(point);
         Ok(total)
     })?;
     Ok(curve)
+}
+
+/// The policy's loss on the samples `idx` (drawn as `mix` says) at step `step`, and its
+/// logged point.
+fn batch_loss(
+    policy: &Policy,
+    data: &Dataset,
+    mix: Mix,
+    step: usize,
+    idx: &[usize],
+) -> Result<(Tensor, LossPoint)> {
+    let idx = mix.map(idx, data.len());
+    let b = data.batch(&idx, policy.config(), &Device::Cpu)?;
+    let (logits, keypoints) = policy.forward_with_keypoints(&b.image, &b.proprio, &b.cond)?;
+    let Loss {
+        total,
+        action,
+        suction,
+        terminate,
+        keypoint,
+        map,
+        refined,
+    } = policy::loss_with_keypoints(&logits, Some(&keypoints), &b.targets)?;
+    let point = LossPoint {
+        step,
+        total: total.to_scalar::<f32>()?,
+        action,
+        suction,
+        terminate,
+        keypoint,
+        map,
+        refined,
+    };
+    Ok((total, point))
+}
+
+/// [`fit`] with each batch in `cfg.shards` shards ([`TrainConfig::shards`]): each
+/// shard's `loss` and its gradients on a thread of its own, then one AdamW step on their
+/// mean. The batches are [`fit`]'s (the same seed draws the same indices). `logged`
+/// gets each step's shard points.
+pub fn fit_sharded(
+    vars: Vec<candle_core::Var>,
+    cfg: &TrainConfig,
+    samples: usize,
+    salt: u64,
+    loss: impl Fn(usize, &[usize]) -> Result<(Tensor, LossPoint)> + Sync,
+    mut logged: impl FnMut(Vec<LossPoint>),
+) -> Result<()> {
+    if samples == 0 {
+        return Err(crate::error::SkillsError::NoSamples.into());
+    }
+    keep_freed_memory();
+    let mut opt = AdamW::new(
+        vars.clone(),
+        ParamsAdamW {
+            lr: cfg.lr,
+            weight_decay: cfg.weight_decay,
+            ..Default::default()
+        },
+    )?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ salt);
+    for step in 0..cfg.steps {
+        opt.set_learning_rate(learning_rate(cfg, step));
+        let idx: Vec<usize> = (0..cfg.batch.min(samples))
+            .map(|_| rng.gen_range(0..samples))
+            .collect();
+        let size = idx.len().div_ceil(cfg.shards.max(1));
+        let loss = &loss;
+        let shards: Vec<Result<(candle_core::backprop::GradStore, LossPoint)>> =
+            std::thread::scope(|s| {
+                let handles: Vec<_> = idx
+                    .chunks(size)
+                    .map(|part| {
+                        s.spawn(move || {
+                            let (l, point) = loss(step, part)?;
+                            Ok((l.backward()?, point))
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join().unwrap_or_else(|_| {
+                            Err(crate::error::SkillsError::ShardPanicked.into())
+                        })
+                    })
+                    .collect()
+            });
+        let mut grads = Vec::with_capacity(shards.len());
+        let mut points = Vec::with_capacity(shards.len());
+        for r in shards {
+            let (g, p) = r?;
+            grads.push(g);
+            points.push(p);
+        }
+        let n = grads.len() as f64;
+        let Some(mut mean) = grads.pop() else {
+            continue;
+        };
+        for var in &vars {
+            let Some(mut g) = mean.remove(var.as_tensor()) else {
+                continue;
+            };
+            for other in &grads {
+                if let Some(o) = other.get(var.as_tensor()) {
+                    g = (g + o)?;
+                }
+            }
+            mean.insert(var.as_tensor(), (g / n)?);
+        }
+        opt.step(&mean)?;
+        logged(points);
+    }
+    Ok(())
 }
 
 /// The optimiser loop every network here shares: `cfg.steps` AdamW steps over `vars`,

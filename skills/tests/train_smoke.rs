@@ -69,6 +69,58 @@ fn a_few_steps_lower_the_loss_and_are_reproducible() {
 }
 
 #[test]
+fn a_sharded_batch_trains_as_the_whole_one_does_and_is_reproducible() {
+    let data = dataset(12);
+    let cfg = PolicyConfig::new(Variant::Film);
+    let tc = TrainConfig {
+        steps: 40,
+        batch: 16,
+        lr: 2e-3,
+        shards: 2,
+        ..Default::default()
+    };
+    let mean = |s: &[sayzen_skills::train::LossPoint]| {
+        s.iter().map(|p| p.total).sum::<f32>() / s.len() as f32
+    };
+    let (policy, params) = fresh(&cfg, 7).unwrap();
+    let curve = train(&policy, params.vars(), &data, &tc, |_| {}).unwrap();
+    assert_eq!(curve.len(), 40);
+    let (first, last) = (mean(&curve[..5]), mean(&curve[curve.len() - 5..]));
+    assert!(last < 0.8 * first, "loss {first} -> {last}");
+    // The first step's loss is the whole batch's, the mean of its two halves'.
+    let (policy1, params1) = fresh(&cfg, 7).unwrap();
+    let one = TrainConfig {
+        steps: 1,
+        shards: 1,
+        ..tc.clone()
+    };
+    let whole = train(&policy1, params1.vars(), &data, &one, |_| {}).unwrap();
+    let rel = (whole[0].action - curve[0].action).abs() / whole[0].action;
+    assert!(
+        rel < 1e-4,
+        "{} against {}",
+        whole[0].action,
+        curve[0].action
+    );
+    // Threads or not, the same seed gives the same weights, bit for bit.
+    let run = || {
+        let (policy, params) = fresh(&cfg, 3).unwrap();
+        let short = TrainConfig {
+            steps: 3,
+            ..tc.clone()
+        };
+        train(&policy, params.vars(), &data, &short, |_| {}).unwrap();
+        params
+            .vars()
+            .iter()
+            .flat_map(|v| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            .map(f32::to_bits)
+            .collect::<Vec<u32>>()
+    };
+    assert_eq!(run(), run());
+}
+
+#[test]
 fn every_variant_builds_and_runs() {
     let data = dataset(2);
     for cfg in [

@@ -36,6 +36,17 @@ pub struct Cli {
     command: Command,
 }
 
+impl Cli {
+    /// The threads candle should run for this command, if not its default
+    /// (`sayzen train --shards N`: one, each shard being a thread of its own).
+    pub fn candle_threads(&self) -> Option<usize> {
+        match &self.command {
+            Command::Train(a) => a.candle_threads(),
+            _ => None,
+        }
+    }
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Fixed pick-and-place plan for "put the X block in the Y bowl", no language model:

@@ -99,6 +99,11 @@ pub struct TrainArgs {
     /// fresh ones; with --steps 0 only the DAgger rounds train.
     #[arg(long, value_name = "WEIGHTS")]
     init: Option<String>,
+    /// Split each policy training batch into this many shards, each on a core of its own
+    /// (data parallel; candle then runs one thread per shard). 1: the whole batch in one
+    /// pass, the shipped weights' recipe.
+    #[arg(long, default_value_t = 1)]
+    shards: usize,
     /// Folder to write into.
     #[arg(long, default_value = "models")]
     out: String,
@@ -154,6 +159,7 @@ impl TrainArgs {
         if let Some(s) = self.steps {
             spec.train.steps = s;
         }
+        spec.train.shards = self.shards;
         if let Some(d) = self.distractors {
             spec.distractor_share = d;
         }
@@ -213,7 +219,16 @@ impl TrainArgs {
     }
 
     /// The flags' combinations and ranges that make no run: a usage error naming the flag.
+    /// The threads candle should run: one a shard when the batches are sharded (each
+    /// shard is a thread of its own), else candle's default.
+    pub fn candle_threads(&self) -> Option<usize> {
+        (self.shards > 1 && !self.planner).then_some(1)
+    }
+
     fn check_flags(&self, variant: Variant) -> Result<()> {
+        if self.shards == 0 || self.shards > 64 {
+            return Err(usage("--shards must be between 1 and 64"));
+        }
         if self.words == Some(true) && variant != Variant::Film {
             return Err(usage(
                 "--words true conditions FiLM layers: it needs --variant film",
