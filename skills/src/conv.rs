@@ -26,7 +26,7 @@ impl Conv {
     pub fn new(weight: Tensor, bias: Tensor, stride: usize) -> Result<Conv> {
         let (_, _, k, k2) = weight.dims4()?;
         if k != k2 || stride == 0 {
-            candle_core::bail!("conv: kernel {k}×{k2}, stride {stride}");
+            return Err(crate::error::SkillsError::ConvShape { k, k2, stride }.into());
         }
         Ok(Conv {
             weight,
@@ -104,7 +104,7 @@ fn contiguous<'a>(storage: &'a CpuStorage, layout: &Layout) -> Result<&'a [f32]>
     let data = storage.as_slice::<f32>()?;
     match layout.contiguous_offsets() {
         Some((start, end)) => Ok(&data[start..end]),
-        None => candle_core::bail!("unfold: a non-contiguous tensor"),
+        None => Err(crate::error::SkillsError::NotContiguous.into()),
     }
 }
 

@@ -35,6 +35,29 @@ pub enum SkillsError {
     /// A thread of a sharded training step panicked.
     #[error("a shard of a training step panicked")]
     ShardPanicked,
+    /// A weights file of another head than the one asked for.
+    #[error("{path} is not a {want} ({why})")]
+    WrongHead {
+        /// The file.
+        path: String,
+        /// What was asked for ("policy", "value network").
+        want: &'static str,
+        /// What it is.
+        why: &'static str,
+    },
+    /// A convolution of a kernel that is not square, or a stride of 0.
+    #[error("conv: kernel {k}×{k2}, stride {stride}")]
+    ConvShape {
+        /// Kernel height.
+        k: usize,
+        /// Kernel width.
+        k2: usize,
+        /// Stride.
+        stride: usize,
+    },
+    /// Our unfold asked of a tensor that is not contiguous.
+    #[error("unfold: a non-contiguous tensor")]
+    NotContiguous,
 }
 
 impl SkillsError {

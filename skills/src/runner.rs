@@ -76,10 +76,12 @@ impl SkillPolicy {
     pub fn load(weights: &Path) -> Result<SkillPolicy> {
         let (net, _, camera) = SkillPolicy::load_file(weights)?;
         if net.config().head != crate::policy::Head::Action {
-            candle_core::bail!(
-                "{} is not a policy (it has a value head)",
-                weights.display()
-            );
+            return Err(SkillsError::WrongHead {
+                path: weights.display().to_string(),
+                want: "policy",
+                why: "it has a value head",
+            }
+            .into());
         }
         Ok(SkillPolicy {
             camera,

@@ -300,7 +300,12 @@ impl ValueNet {
     pub fn load(weights: &std::path::Path) -> Result<ValueNet> {
         let (p, _, camera) = SkillPolicy::load_file(weights)?;
         if p.config().head != policy::Head::Value {
-            candle_core::bail!("{} is not a value network", weights.display());
+            return Err(crate::error::SkillsError::WrongHead {
+                path: weights.display().to_string(),
+                want: "value network",
+                why: "it has an action head",
+            }
+            .into());
         }
         Ok(ValueNet { net: p, camera })
     }
@@ -408,7 +413,7 @@ pub fn train_value(
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<Vec<f32>> {
     if data.is_empty() {
-        candle_core::bail!("no value samples");
+        return Err(crate::error::SkillsError::NoSamples.into());
     }
     let dev = Device::Cpu;
     let mut curve = Vec::with_capacity(cfg.steps);

@@ -6,7 +6,7 @@
 
 use candle_core::{Device, Tensor};
 
-use super::{Cache, Layer, Weights};
+use super::{Cache, Layer, ModelError, Weights};
 use crate::kernels::{self, ops, QMatrix};
 
 impl Weights {
@@ -352,10 +352,10 @@ fn rope_row(x: &[f32], cos: &[f32], sin: &[f32], neox: bool, out: &mut [f32]) {
 fn with_f32<T>(t: &Tensor, f: impl FnOnce(&[f32]) -> T) -> candle_core::Result<T> {
     let (storage, layout) = t.storage_and_layout();
     let candle_core::Storage::Cpu(cpu) = &*storage else {
-        candle_core::bail!("the cache is not on the CPU");
+        return Err(ModelError::Cache("on the CPU").into());
     };
     let Some((a, b)) = layout.contiguous_offsets() else {
-        candle_core::bail!("the cache is not contiguous");
+        return Err(ModelError::Cache("contiguous").into());
     };
     Ok(f(&cpu.as_slice::<f32>()?[a..b]))
 }

@@ -15,6 +15,62 @@ pub enum ModelError {
     /// A forward asked of the wrong kind of preparation.
     #[error("the forward was not prepared: no {0}")]
     Unprepared(&'static str),
+    /// A tensor of a rank the model has no use for.
+    #[error("`{name}`: a {rank}-dimensional tensor")]
+    Rank {
+        /// The tensor.
+        name: String,
+        /// Its number of dimensions.
+        rank: usize,
+    },
+    /// A position past the model's context.
+    #[error("position {last} is past the model's {max} positions")]
+    PastPositions {
+        /// The position asked for.
+        last: usize,
+        /// The model's positions.
+        max: usize,
+    },
+    /// A forward of no tokens.
+    #[error("no tokens to run")]
+    NoTokens,
+    /// The KV cache where the forward cannot read it in place.
+    #[error("the cache is not {0}")]
+    Cache(&'static str),
+    /// A tree forward whose parents do not make a tree in order.
+    #[error("tree of {nodes} nodes: {what}")]
+    Tree {
+        /// The nodes.
+        nodes: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// A layer's tensors of other sizes than the metadata says.
+    #[error("layer {layer}: {what} do not fit the metadata")]
+    LayerShape {
+        /// The layer.
+        layer: usize,
+        /// Which tensors.
+        what: &'static str,
+    },
+    /// An architecture the forward does not have.
+    #[error("architecture `{0}` is not supported (llama and gemma3 are)")]
+    Architecture(String),
+    /// Head counts or sizes the forward cannot split.
+    #[error("unusable heads: {0}")]
+    Heads(String),
+    /// Two matrices whose inner sizes differ.
+    #[error("product of ({m}, {k}) and ({k2}, {n})")]
+    Product {
+        /// Rows of the left.
+        m: usize,
+        /// Columns of the left.
+        k: usize,
+        /// Rows of the right.
+        k2: usize,
+        /// Columns of the right.
+        n: usize,
+    },
 }
 
 impl From<ModelError> for candle_core::Error {
@@ -91,7 +147,11 @@ pub(super) fn read_layer(
     if wqkv.dims() != [s.d, (s.n_head + 2 * s.n_kv) * s.head_dim]
         || gate_up.dims() != [s.d, 2 * ffn]
     {
-        candle_core::bail!("layer {i}: projection shapes do not fit the metadata");
+        return Err(ModelError::LayerShape {
+            layer: i,
+            what: "projection shapes",
+        }
+        .into());
     }
     let ((wo, ro), (down, rd)) = (read(&p("attn_output"))?, read(&p("ffn_down"))?);
     let gemma = match s.gemma {
@@ -106,7 +166,11 @@ pub(super) fn read_layer(
     };
     if let Some(g) = &gemma {
         if g.q_norm.dims() != [s.head_dim] || g.k_norm.dims() != [s.head_dim] {
-            candle_core::bail!("layer {i}: query and key norms do not fit the head size");
+            return Err(ModelError::LayerShape {
+                layer: i,
+                what: "query and key norms",
+            }
+            .into());
         }
     }
     Ok(Layer {
@@ -145,7 +209,7 @@ pub(super) fn hyper(content: &gguf_file::Content) -> candle_core::Result<Hyper> 
     let gemma = match arch.as_str() {
         "llama" => false,
         "gemma3" => true,
-        a => candle_core::bail!("architecture `{a}` is not supported (llama and gemma3 are)"),
+        a => return Err(ModelError::Architecture(a.to_string()).into()),
     };
     let key = |k: &str| format!("{arch}.{k}");
     let n_head = md(content, &key("attention.head_count"))?.to_u32()? as usize;
@@ -157,7 +221,8 @@ pub(super) fn hyper(content: &gguf_file::Content) -> candle_core::Result<Hyper> 
         .and_then(|v| v.to_f32())
         .unwrap_or(10_000.0);
     if n_head == 0 || n_kv == 0 || !n_head.is_multiple_of(n_kv) || !d.is_multiple_of(n_head) {
-        candle_core::bail!("unusable head counts: {n_head} heads, {n_kv} key/value heads");
+        let heads = format!("{n_head} heads, {n_kv} key/value heads");
+        return Err(ModelError::Heads(heads).into());
     }
     // Gemma's heads are wider than d / n_head (270M: 4 of 256 in 640).
     let head_dim = match md(content, &key("attention.key_length")) {
@@ -169,12 +234,11 @@ pub(super) fn hyper(content: &gguf_file::Content) -> candle_core::Result<Hyper> 
         Err(_) => head_dim,
     };
     if head_dim == 0 || !head_dim.is_multiple_of(2) {
-        candle_core::bail!("unusable head size {head_dim}");
+        return Err(ModelError::Heads(format!("head size {head_dim}")).into());
     }
     if rope_dim != head_dim {
-        candle_core::bail!(
-            "partial rotary embeddings ({rope_dim} of {head_dim}) are not supported"
-        );
+        let partial = format!("partial rotary embeddings ({rope_dim} of {head_dim})");
+        return Err(ModelError::Heads(partial).into());
     }
     Ok(Hyper {
         arch,

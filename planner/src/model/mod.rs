@@ -205,7 +205,13 @@ impl Weights {
             let (n, k) = match q.shape().dims() {
                 [n, k] => (*n, *k),
                 [k] => (1, *k),
-                d => candle_core::bail!("`{name}`: a {}-dimensional tensor", d.len()),
+                d => {
+                    return Err(ModelError::Rank {
+                        name: name.to_string(),
+                        rank: d.len(),
+                    }
+                    .into())
+                }
             };
             let raw = Raw {
                 dtype: q.dtype(),
@@ -350,10 +356,11 @@ impl Weights {
 
     fn check_positions(&self, last: usize) -> candle_core::Result<()> {
         if last >= self.max_positions {
-            candle_core::bail!(
-                "position {last} is past the model's {} positions",
-                self.max_positions
-            );
+            return Err(ModelError::PastPositions {
+                last,
+                max: self.max_positions,
+            }
+            .into());
         }
         Ok(())
     }
@@ -363,7 +370,7 @@ impl Weights {
     pub fn extend(&self, cache: &Cache, tokens: &[u32]) -> candle_core::Result<(Cache, Vec<f32>)> {
         let m = tokens.len();
         if m == 0 {
-            candle_core::bail!("no tokens to run");
+            return Err(ModelError::NoTokens.into());
         }
         let t0 = cache.len;
         self.check_positions(t0 + m - 1)?;
@@ -415,7 +422,8 @@ impl Weights {
             return Ok(Vec::new());
         }
         if parent.len() != m {
-            candle_core::bail!("{} parents for {m} nodes", parent.len());
+            let what = format!("{} parents", parent.len());
+            return Err(ModelError::Tree { nodes: m, what }.into());
         }
         let t0 = cache.len;
         let mut depth = vec![0usize; m];
@@ -427,7 +435,8 @@ impl Weights {
             let mut p = parent[i];
             if let Some(q) = p {
                 if q >= i {
-                    candle_core::bail!("node {i}'s parent {q} does not come before it");
+                    let what = format!("node {i}'s parent {q} does not come before it");
+                    return Err(ModelError::Tree { nodes: m, what }.into());
                 }
                 depth[i] = depth[q] + 1;
             }
@@ -441,7 +450,8 @@ impl Weights {
         let positions: Vec<u32> = depth.iter().map(|d| (t0 + d) as u32).collect();
         let mask = Tensor::from_vec(mask, (m, t0 + m), &Device::Cpu)?;
         if let Some(&w) = wanted.iter().find(|&&w| w >= m) {
-            candle_core::bail!("node {w} wanted of {m}");
+            let what = format!("node {w} wanted");
+            return Err(ModelError::Tree { nodes: m, what }.into());
         }
         let (hidden, _, _) = self.forward(cache, tokens, &positions, &mask)?;
         let rows: Vec<u32> = wanted.iter().map(|&w| w as u32).collect();

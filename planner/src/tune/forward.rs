@@ -30,7 +30,7 @@ impl CustomOp2 for Frozen {
         let (m, k) = l1.shape().dims2()?;
         let (k2, n) = l2.shape().dims2()?;
         if k != k2 {
-            candle_core::bail!("frozen product of ({m}, {k}) and ({k2}, {n})");
+            return Err(crate::model::ModelError::Product { m, k, k2, n }.into());
         }
         Ok((s1.matmul(s2, (1, m, n, k), l1, l2)?, Shape::from((m, n))))
     }
