@@ -13,7 +13,7 @@
 //! set; asked: the look-ahead asked at least once).
 use sayzen_planner::conformal::Calibration;
 use sayzen_planner::llm::{Llm, StepScorer};
-use sayzen_planner::lookahead::{look_ahead_state, Answer, LookaheadConfig};
+use sayzen_planner::lookahead::{look_ahead_state, Answer, Lookahead, LookaheadConfig};
 use sayzen_planner::prompt::{self, Format};
 use sayzen_planner::select::Normalise;
 use sayzen_planner::tune::Adapter;
@@ -36,22 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some("descend") => sayzen_planner::select::Choose::Descend,
         _ => sayzen_planner::select::Choose::Best,
     };
-    // A tuned model: `SAYZEN_ADAPTER=FILE` merges the adapter and prompts in its format.
-    let mut llm = Llm::load(std::path::Path::new(model))?;
-    let format = match std::env::var("SAYZEN_ADAPTER") {
-        Ok(path) => {
-            let adapter = Adapter::load(std::path::Path::new(&path))?;
-            llm.apply_adapter(&adapter)?;
-            Format::parse(&adapter.format).ok_or("the adapter's prompt format is unknown")?
-        }
-        Err(_) => Format::FewShot,
-    };
-    // An optional preamble file in place of the shipped one, to compare prompts.
-    let preamble = match args.get(4) {
-        Some(path) if path != "-" => std::fs::read_to_string(path)?,
-        _ => format.preamble().to_string(),
-    };
-    let mut scorer = StepScorer::with_preamble(llm, format, &preamble)?;
+    let (mut scorer, format) = scorer(model, args.get(4))?;
     let qhat = match std::env::var("SAYZEN_CALIBRATION") {
         Ok(path) => Some(Calibration::load(std::path::Path::new(&path))?.qhat),
         Err(_) => None,
@@ -88,23 +73,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .zip(&constructions)
     {
-        let state = sayzen_planner::suite::scene_state(&ep.scene.objects);
-        let mut answers: Vec<Answer> = Vec::new();
-        let la = loop {
-            let la = look_ahead_state(&skills, &state, absent, &cfg, &answers, |h, t| {
-                scorer.step(&ep.scene.objects, &ep.instruction, h, t)
-            })?;
-            match &la.question {
-                Some(q) if answers.len() < 4 => match ep.answer_for(&q.history, &q.options) {
-                    Some(k) => answers.push(Answer {
-                        step: q.step,
-                        text: q.options[k].clone(),
-                    }),
-                    None => break la,
-                },
-                _ => break la,
-            }
-        };
+        let (la, answers) = play(&mut scorer, &skills, &cfg, absent, ep)?;
         let asked = !answers.is_empty() || la.question.is_some();
         let chosen: Vec<String> = la.steps.iter().map(|s| s.text.clone()).collect();
         let worst = la.steps.iter().map(|s| s.lp.worst_gap).fold(0.0, f64::max);
@@ -136,21 +105,77 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "{:<22} {:<18} worst gap {worst:5.2} absent {absent_max:.3} asked {asked:<5} plan ok {ok:<5} {:?}",
             ep.id, ep.category, ep.instruction
         );
-        for s in &la.steps {
-            println!(
-                "      {:<30} lp {:7.2} mean {:6.2} gap {:5.2} p {:.2} absent {:.2} set {:?}",
-                s.text,
-                s.lp.logprob,
-                s.lp.logprob / s.lp.tokens as f64,
-                s.lp.worst_gap,
-                s.prob,
-                s.absent_share,
-                s.set
-            );
-        }
+        print_steps(&la);
     }
     for (c, [ok, n, false_refusals, asked]) in by_way.iter().chain(&tally) {
         println!("{c:<40} {ok}/{n} right, {false_refusals} feasible refused, {asked} asked");
     }
     Ok(())
+}
+
+/// The look-ahead of episode `ep`, a user answering each question (at most four) with the
+/// option that brings its predicates one step nearer; and the answers given.
+fn play(
+    scorer: &mut StepScorer,
+    skills: &[sayzen_schemas::SkillSpec],
+    cfg: &LookaheadConfig,
+    absent: bool,
+    ep: &sayzen_planner::suite::Episode,
+) -> Result<(Lookahead, Vec<Answer>), Box<dyn std::error::Error>> {
+    let state = sayzen_planner::suite::scene_state(&ep.scene.objects);
+    let mut answers: Vec<Answer> = Vec::new();
+    loop {
+        let la = look_ahead_state(skills, &state, absent, cfg, &answers, |h, t| {
+            scorer.step(&ep.scene.objects, &ep.instruction, h, t)
+        })?;
+        match &la.question {
+            Some(q) if answers.len() < 4 => match ep.answer_for(&q.history, &q.options) {
+                Some(k) => answers.push(Answer {
+                    step: q.step,
+                    text: q.options[k].clone(),
+                }),
+                None => return Ok((la, answers)),
+            },
+            _ => return Ok((la, answers)),
+        }
+    }
+}
+
+/// Every chosen step of `la` with its scores and set.
+fn print_steps(la: &Lookahead) {
+    for s in &la.steps {
+        println!(
+            "      {:<30} lp {:7.2} mean {:6.2} gap {:5.2} p {:.2} absent {:.2} set {:?}",
+            s.text,
+            s.lp.logprob,
+            s.lp.logprob / s.lp.tokens as f64,
+            s.lp.worst_gap,
+            s.prob,
+            s.absent_share,
+            s.set
+        );
+    }
+}
+
+/// The model's scorer: tuned by `SAYZEN_ADAPTER=FILE` (merged, prompting in its format)
+/// or the base model's few-shot; with the `preamble` file in place of the format's own
+/// (to compare prompts; `-` or none: the shipped one).
+fn scorer(
+    model: &str,
+    preamble: Option<&String>,
+) -> Result<(StepScorer, Format), Box<dyn std::error::Error>> {
+    let mut llm = Llm::load(std::path::Path::new(model))?;
+    let format = match std::env::var("SAYZEN_ADAPTER") {
+        Ok(path) => {
+            let adapter = Adapter::load(std::path::Path::new(&path))?;
+            llm.apply_adapter(&adapter)?;
+            Format::parse(&adapter.format).ok_or("the adapter's prompt format is unknown")?
+        }
+        Err(_) => Format::FewShot,
+    };
+    let preamble = match preamble {
+        Some(path) if path != "-" => std::fs::read_to_string(path)?,
+        _ => format.preamble().to_string(),
+    };
+    Ok((StepScorer::with_preamble(llm, format, &preamble)?, format))
 }

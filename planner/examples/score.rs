@@ -60,24 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             reps,
         )?;
     }
-    // The preamble's prefill `reps` times: the first (the pool's threads start, the
-    // buffers' pages are first touched) and the p50.
-    let mut prefill = Vec::new();
-    let mut base = None;
-    for _ in 0..reps {
-        let t = Instant::now();
-        base = Some(llm.prime(&pre_toks)?);
-        prefill.push(t.elapsed().as_secs_f64());
-    }
-    let base = base.ok_or("no repetitions")?;
-    let p = p50(prefill.clone());
-    println!(
-        "prefill: {} tokens p50 {:.3} s over {reps} = {:.0} tokens/s (the first {:.3} s)",
-        pre_toks.len(),
-        p,
-        pre_toks.len() as f64 / p,
-        prefill[0]
-    );
+    let base = prefill(&mut llm, &pre_toks, reps)?;
     // SCORE_PREFILL_ONLY: no more (to profile the prefill).
     if std::env::var_os("SCORE_PREFILL_ONLY").is_some() {
         return Ok(());
@@ -133,6 +116,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("  {:8.3}  {}", result[i].logprob, texts[i]);
     }
     Ok(())
+}
+
+/// The preamble's prefill `reps` times, printed: the first (the pool's threads start, the
+/// buffers' pages are first touched) and the p50. Returns its cache.
+fn prefill(
+    llm: &mut Llm,
+    pre_toks: &[u32],
+    reps: usize,
+) -> Result<sayzen_planner::llm::Primed, Box<dyn std::error::Error>> {
+    let mut times = Vec::new();
+    let mut base = None;
+    for _ in 0..reps {
+        let t = Instant::now();
+        base = Some(llm.prime(pre_toks)?);
+        times.push(t.elapsed().as_secs_f64());
+    }
+    let base = base.ok_or("no repetitions")?;
+    let p = p50(times.clone());
+    println!(
+        "prefill: {} tokens p50 {:.3} s over {reps} = {:.0} tokens/s (the first {:.3} s)",
+        pre_toks.len(),
+        p,
+        pre_toks.len() as f64 / p,
+        times[0]
+    );
+    Ok(base)
 }
 
 /// The tuned model's prompt (`scene-1`): a one-line preamble, the table's objects in the

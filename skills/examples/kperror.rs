@@ -52,15 +52,7 @@ fn main() {
                 let (trunk, best) = pol.keypoints(&obs, &cond).unwrap();
                 let k = if coarse { trunk } else { best };
                 let e = ((k[0] - t[0]).powi(2) + (k[1] - t[1]).powi(2)).sqrt() * half;
-                let tool = world.world_from_tool().translation.vector;
-                let (_, pose) = world
-                    .objects()
-                    .into_iter()
-                    .find(|(o, _)| o.name == x)
-                    .unwrap();
-                let d = ((tool.x - pose.translation.x).powi(2)
-                    + (tool.y - pose.translation.y).powi(2))
-                .sqrt();
+                let d = tool_distance(&world, &x);
                 let b = if d > 0.10 {
                     0
                 } else if d > 0.03 {
@@ -71,24 +63,9 @@ fn main() {
                 list[b].push(e);
                 episode.push(e);
                 if let (Some(dir), true) = (&png, mode == 0 && e > 5.0 && tick % 3 == 0) {
-                    let fr = world.render().unwrap();
-                    let mut rgb = fr.rgb.clone();
-                    let s = fr.width as i32;
-                    for (p, col) in [(t, [255u8, 255, 255]), (k, [0u8, 0, 0])] {
-                        let px = ((p[0] + 1.0) * half) as i32;
-                        let py = ((p[1] + 1.0) * half) as i32;
-                        if px >= 0 && py >= 0 && px < s && py < s {
-                            let i = (py * s + px) as usize * 3;
-                            rgb[i..i + 3].copy_from_slice(&col);
-                        }
-                    }
                     let path =
                         format!("{dir}/s{seed}_t{tick:02}_d{:.0}cm_e{e:.1}px.png", d * 100.0);
-                    let f = std::fs::File::create(path).unwrap();
-                    let mut en = png::Encoder::new(f, fr.width, fr.height);
-                    en.set_color(png::ColorType::Rgb);
-                    en.set_depth(png::BitDepth::Eight);
-                    en.write_header().unwrap().write_image_data(&rgb).unwrap();
+                    save_marked(&world, &path, [t, k], half);
                 }
                 let a = if mode == 0 {
                     match expert.act(&world.state(Header::new("kp"))) {
@@ -132,4 +109,36 @@ fn main() {
             );
         }
     }
+}
+
+/// The camera's image of `world` with the true position (white) and the estimate (black)
+/// marked, as a PNG at `path`; `half` is half the image side in pixels.
+fn save_marked(world: &World, path: &str, [t, k]: [[f32; 2]; 2], half: f32) {
+    let fr = world.render().unwrap();
+    let mut rgb = fr.rgb.clone();
+    let s = fr.width as i32;
+    for (p, col) in [(t, [255u8, 255, 255]), (k, [0u8, 0, 0])] {
+        let px = ((p[0] + 1.0) * half) as i32;
+        let py = ((p[1] + 1.0) * half) as i32;
+        if px >= 0 && py >= 0 && px < s && py < s {
+            let i = (py * s + px) as usize * 3;
+            rgb[i..i + 3].copy_from_slice(&col);
+        }
+    }
+    let f = std::fs::File::create(path).unwrap();
+    let mut en = png::Encoder::new(f, fr.width, fr.height);
+    en.set_color(png::ColorType::Rgb);
+    en.set_depth(png::BitDepth::Eight);
+    en.write_header().unwrap().write_image_data(&rgb).unwrap();
+}
+
+/// The cup's distance from object `x` across the table (x and y), metres.
+fn tool_distance(world: &World, x: &str) -> f64 {
+    let tool = world.world_from_tool().translation.vector;
+    let (_, pose) = world
+        .objects()
+        .into_iter()
+        .find(|(o, _)| o.name == x)
+        .unwrap();
+    ((tool.x - pose.translation.x).powi(2) + (tool.y - pose.translation.y).powi(2)).sqrt()
 }

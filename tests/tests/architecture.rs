@@ -313,9 +313,9 @@ fn long_functions(code: &str, limit: usize) -> Vec<String> {
     out
 }
 
-/// The first house's limits (docs/ARCHITECTURE.md): no source file of a crate's library
-/// or binary is over 600 lines (the message definitions apart) and no function in one
-/// is over 100.
+/// The first house's limits (docs/ARCHITECTURE.md): no source file of a crate (its
+/// library, binary, examples and benches) is over 600 lines (the message definitions
+/// apart) and no function in one is over 100.
 #[test]
 fn no_source_file_is_over_600_lines_and_no_function_over_100() {
     let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
@@ -323,8 +323,12 @@ fn no_source_file_is_over_600_lines_and_no_function_over_100() {
         "schemas", "sim", "skills", "kernels", "planner", "recorder", "actors", "tests",
     ];
     let mut over = Vec::new();
-    for krate in crates {
-        for (_, path) in modules(&root.join(krate).join("src")) {
+    let folders = crates
+        .iter()
+        .flat_map(|k| ["src", "examples", "benches"].map(|f| root.join(k).join(f)))
+        .filter(|d| d.is_dir());
+    for folder in folders {
+        for (_, path) in modules(&folder) {
             let code = std::fs::read_to_string(&path).expect("read a source file");
             let rel = path
                 .strip_prefix(root)
