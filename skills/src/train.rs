@@ -1,5 +1,6 @@
 //! Datasets of demonstrations and the training loop of the policies.
 
+use candle_core::backprop::GradStore;
 use candle_core::{Device, Result, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{Rng, SeedableRng};
@@ -365,72 +366,61 @@ pub fn fit_sharded(
     loss: impl Fn(usize, &[usize]) -> Result<(Tensor, LossPoint)> + Sync,
     mut logged: impl FnMut(Vec<LossPoint>),
 ) -> Result<()> {
-    if samples == 0 {
-        return Err(crate::error::SkillsError::NoSamples.into());
-    }
-    keep_freed_memory();
-    let mut opt = AdamW::new(
-        vars.clone(),
-        ParamsAdamW {
-            lr: cfg.lr,
-            weight_decay: cfg.weight_decay,
-            ..Default::default()
-        },
-    )?;
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ salt);
-    for step in 0..cfg.steps {
-        opt.set_learning_rate(learning_rate(cfg, step));
-        let idx: Vec<usize> = (0..cfg.batch.min(samples))
-            .map(|_| rng.gen_range(0..samples))
-            .collect();
-        let size = idx.len().div_ceil(cfg.shards.max(1));
-        let loss = &loss;
-        let shards: Vec<Result<(candle_core::backprop::GradStore, LossPoint)>> =
-            std::thread::scope(|s| {
-                let handles: Vec<_> = idx
-                    .chunks(size)
-                    .map(|part| {
-                        s.spawn(move || {
-                            let (l, point) = loss(step, part)?;
-                            Ok((l.backward()?, point))
-                        })
+    let loss = &loss;
+    steps(vars.clone(), cfg, samples, salt, |opt, step, idx| {
+        let size = idx.len().div_ceil(cfg.shards.max(1)).max(1);
+        let shards: Vec<Result<(GradStore, LossPoint)>> = std::thread::scope(|s| {
+            let handles: Vec<_> = idx
+                .chunks(size)
+                .map(|part| {
+                    s.spawn(move || {
+                        let (l, point) = loss(step, part)?;
+                        Ok((l.backward()?, point))
                     })
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| {
-                        h.join().unwrap_or_else(|_| {
-                            Err(crate::error::SkillsError::ShardPanicked.into())
-                        })
-                    })
-                    .collect()
-            });
-        let mut grads = Vec::with_capacity(shards.len());
-        let mut points = Vec::with_capacity(shards.len());
-        for r in shards {
-            let (g, p) = r?;
-            grads.push(g);
-            points.push(p);
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(crate::error::SkillsError::ShardPanicked.into()))
+                })
+                .collect()
+        });
+        let (grads, points): (Vec<GradStore>, Vec<LossPoint>) = shards
+            .into_iter()
+            .collect::<Result<Vec<_>>>()?
+            .into_iter()
+            .unzip();
+        if let Some(mean) = mean_gradients(&vars, grads)? {
+            opt.step(&mean)?;
         }
-        let n = grads.len() as f64;
-        let Some(mut mean) = grads.pop() else {
+        logged(points);
+        Ok(())
+    })
+}
+
+/// The mean of the shards' gradients of every one of `vars`; `None` without shards.
+fn mean_gradients(
+    vars: &[candle_core::Var],
+    mut grads: Vec<GradStore>,
+) -> Result<Option<GradStore>> {
+    let n = grads.len() as f64;
+    let Some(mut mean) = grads.pop() else {
+        return Ok(None);
+    };
+    for var in vars {
+        let Some(mut g) = mean.remove(var.as_tensor()) else {
             continue;
         };
-        for var in &vars {
-            let Some(mut g) = mean.remove(var.as_tensor()) else {
-                continue;
-            };
-            for other in &grads {
-                if let Some(o) = other.get(var.as_tensor()) {
-                    g = (g + o)?;
-                }
+        for other in &grads {
+            if let Some(o) = other.get(var.as_tensor()) {
+                g = (g + o)?;
             }
-            mean.insert(var.as_tensor(), (g / n)?);
         }
-        opt.step(&mean)?;
-        logged(points);
+        mean.insert(var.as_tensor(), (g / n)?);
     }
-    Ok(())
+    Ok(Some(mean))
 }
 
 /// The optimiser loop every network here shares: `cfg.steps` AdamW steps over `vars`,
@@ -442,6 +432,21 @@ pub fn fit(
     samples: usize,
     salt: u64,
     mut loss: impl FnMut(usize, &[usize]) -> Result<Tensor>,
+) -> Result<()> {
+    steps(vars, cfg, samples, salt, |opt, step, idx| {
+        opt.backward_step(&loss(step, idx)?)
+    })
+}
+
+/// What [`fit`] and [`fit_sharded`] share: the optimiser over `vars`, its learning rate
+/// at each of `cfg.steps` steps, and each step's batch of sample indices drawn from
+/// `cfg.seed ^ salt`, given to `step` to take the step.
+fn steps(
+    vars: Vec<candle_core::Var>,
+    cfg: &TrainConfig,
+    samples: usize,
+    salt: u64,
+    mut step: impl FnMut(&mut AdamW, usize, &[usize]) -> Result<()>,
 ) -> Result<()> {
     if samples == 0 {
         return Err(crate::error::SkillsError::NoSamples.into());
@@ -456,13 +461,12 @@ pub fn fit(
         },
     )?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ salt);
-    for step in 0..cfg.steps {
-        opt.set_learning_rate(learning_rate(cfg, step));
+    for k in 0..cfg.steps {
+        opt.set_learning_rate(learning_rate(cfg, k));
         let idx: Vec<usize> = (0..cfg.batch.min(samples))
             .map(|_| rng.gen_range(0..samples))
             .collect();
-        let l = loss(step, &idx)?;
-        opt.backward_step(&l)?;
+        step(&mut opt, k, &idx)?;
     }
     Ok(())
 }

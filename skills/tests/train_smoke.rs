@@ -30,6 +30,22 @@ fn dataset(episodes: u64) -> Dataset {
     data
 }
 
+/// The weights' bits after three steps of `tc` from seed 3.
+fn three_steps(cfg: &PolicyConfig, tc: &TrainConfig, data: &Dataset) -> Vec<u32> {
+    let (policy, params) = fresh(cfg, 3).unwrap();
+    let short = TrainConfig {
+        steps: 3,
+        ..tc.clone()
+    };
+    train(&policy, params.vars(), data, &short, |_| {}).unwrap();
+    params
+        .vars()
+        .iter()
+        .flat_map(|v| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+        .map(f32::to_bits)
+        .collect()
+}
+
 #[test]
 fn a_few_steps_lower_the_loss_and_are_reproducible() {
     let data = dataset(12);
@@ -51,21 +67,7 @@ fn a_few_steps_lower_the_loss_and_are_reproducible() {
     assert!(last < 0.8 * first, "loss {first} -> {last}");
 
     // The same seed, the same steps: the same weights, bit for bit.
-    let run = || {
-        let (policy, params) = fresh(&cfg, 3).unwrap();
-        let short = TrainConfig {
-            steps: 3,
-            ..tc.clone()
-        };
-        train(&policy, params.vars(), &data, &short, |_| {}).unwrap();
-        params
-            .vars()
-            .iter()
-            .flat_map(|v| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
-            .map(f32::to_bits)
-            .collect::<Vec<u32>>()
-    };
-    assert_eq!(run(), run());
+    assert_eq!(three_steps(&cfg, &tc, &data), three_steps(&cfg, &tc, &data));
 }
 
 #[test]
@@ -103,21 +105,7 @@ fn a_sharded_batch_trains_as_the_whole_one_does_and_is_reproducible() {
         curve[0].action
     );
     // Threads or not, the same seed gives the same weights, bit for bit.
-    let run = || {
-        let (policy, params) = fresh(&cfg, 3).unwrap();
-        let short = TrainConfig {
-            steps: 3,
-            ..tc.clone()
-        };
-        train(&policy, params.vars(), &data, &short, |_| {}).unwrap();
-        params
-            .vars()
-            .iter()
-            .flat_map(|v| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
-            .map(f32::to_bits)
-            .collect::<Vec<u32>>()
-    };
-    assert_eq!(run(), run());
+    assert_eq!(three_steps(&cfg, &tc, &data), three_steps(&cfg, &tc, &data));
 }
 
 #[test]

@@ -70,6 +70,11 @@ fn the_pure_crates_depend_only_downwards() {
     }
 }
 
+/// Every crate's folder.
+const CRATES: [&str; 8] = [
+    "schemas", "sim", "skills", "kernels", "planner", "recorder", "actors", "tests",
+];
+
 /// A crate's modules (`a::b` for `src/a/b.rs` or `src/a/b/mod.rs`) and their files.
 fn modules(src: &std::path::Path) -> Vec<(Vec<String>, std::path::PathBuf)> {
     let mut out = Vec::new();
@@ -235,10 +240,7 @@ fn circle(edges: &BTreeSet<(Vec<String>, String, String)>) -> Option<Vec<String>
 #[test]
 fn no_crate_has_an_import_circle_among_its_modules() {
     let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
-    let crates = [
-        "schemas", "sim", "skills", "kernels", "planner", "recorder", "actors", "tests",
-    ];
-    for krate in crates {
+    for krate in CRATES {
         let src = root.join(krate).join("src");
         let edges = sibling_edges(&src);
         assert!(
@@ -319,11 +321,8 @@ fn long_functions(code: &str, limit: usize) -> Vec<String> {
 #[test]
 fn no_source_file_is_over_600_lines_and_no_function_over_100() {
     let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
-    let crates = [
-        "schemas", "sim", "skills", "kernels", "planner", "recorder", "actors", "tests",
-    ];
     let mut over = Vec::new();
-    let folders = crates
+    let folders = CRATES
         .iter()
         .flat_map(|k| ["src", "examples", "benches"].map(|f| root.join(k).join(f)))
         .filter(|d| d.is_dir());
