@@ -6,7 +6,7 @@ use sayzen_planner::corpus::{generate, CorpusConfig, Split};
 use sayzen_planner::kernels::Kernel;
 use sayzen_planner::llm::Llm;
 use sayzen_planner::prompt::Format;
-use sayzen_planner::tune;
+use sayzen_planner::tune::{self, Attention};
 
 fn gemma() -> Llm {
     let args = PlannerArgs {
@@ -88,7 +88,14 @@ fn gemma_tokenizes_as_llama_cpp_and_runs_one_forward_every_way() {
     )[2];
     let seq = tune::sequence(&llm, Format::Scene, ex).expect("tokens");
     let targets = seq.tokens.len() - seq.first_target;
-    let loss = tune::mean_loss(&llm, Format::Scene, std::slice::from_ref(&seq), 640).expect("loss");
+    let loss = tune::mean_loss(
+        &llm,
+        Format::Scene,
+        std::slice::from_ref(&seq),
+        640,
+        Attention::Blocks,
+    )
+    .expect("loss");
     let head = llm
         .tokenize_start(Format::Scene.preamble())
         .expect("tokens");

@@ -95,7 +95,8 @@ pub fn run(t: PlannerTrain, json: bool) -> Result<u8> {
         sequences(&llm, &held)?,
     );
     let loss = |llm: &Llm, s: &[Sequence]| {
-        tune::mean_loss(llm, Format::Scene, s, t.tune.batch_tokens).map_err(anyhow::Error::from)
+        tune::mean_loss(llm, Format::Scene, s, t.tune.batch_tokens, t.tune.attention)
+            .map_err(anyhow::Error::from)
     };
     let before = (loss(&llm, &valid_s)?, loss(&llm, &held_s)?);
     let mut progress = Progress::new("planner".into());

@@ -68,6 +68,106 @@ pub(crate) struct Packed {
     pub(crate) mask: Vec<f32>,
     pub(crate) rows: Vec<u32>,
     pub(crate) targets: Vec<u32>,
+    /// The shared head's length: rows `0..head`.
+    pub(crate) head: usize,
+    /// Each sequence's first row and length, after the head.
+    pub(crate) segments: Vec<(usize, usize)>,
+    /// How the attention is computed.
+    pub(crate) attention: Attention,
+}
+
+/// How a packed batch's attention is computed; both give the same values.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Attention {
+    /// Block by block: the head, then each sequence against the head and itself (the
+    /// default).
+    #[default]
+    Blocks,
+    /// The whole batch as one block under its mask, every masked-out product computed
+    /// too: the reference the blocks are measured and tested against.
+    Dense,
+}
+
+/// One block of the batch's attention: the query rows `rows` attend to the key rows
+/// `keys` (the head for the head itself; the head and the sequence for a sequence),
+/// under `mask`, the `(rep · rows, keys)` part of the batch's mask for each query head
+/// of a key head. Everything outside the blocks is −∞ in the batch's mask, so
+/// attending block by block is the batch's attention without its masked-out products
+/// (a batch of six 100-token sequences does a sixth of the work).
+pub(super) struct Block {
+    rows: (usize, usize),
+    keys: Vec<(usize, usize)>,
+    mask: Tensor,
+}
+
+impl Block {
+    /// The blocks of `batch`, their masks taken from `mask` (`(m, m)`, row-major).
+    pub(super) fn all(batch: &Packed, mask: &[f32], rep: usize) -> candle_core::Result<Vec<Block>> {
+        let m = batch.tokens.len();
+        let head = (0, batch.head);
+        let mut blocks = Vec::with_capacity(batch.segments.len() + 1);
+        if batch.attention == Attention::Dense {
+            blocks.push(((0, m), vec![(0, m)]));
+        } else if batch.head > 0 {
+            blocks.push((head, vec![head]));
+        }
+        for &seg in batch
+            .segments
+            .iter()
+            .filter(|_| batch.attention == Attention::Blocks)
+        {
+            blocks.push((
+                seg,
+                if batch.head > 0 {
+                    vec![head, seg]
+                } else {
+                    vec![seg]
+                },
+            ));
+        }
+        blocks
+            .into_iter()
+            .map(|(rows, keys)| {
+                let width: usize = keys.iter().map(|k| k.1).sum();
+                let mut part = Vec::with_capacity(rows.1 * width);
+                for r in rows.0..rows.0 + rows.1 {
+                    for &(k0, kn) in &keys {
+                        part.extend_from_slice(&mask[r * m + k0..r * m + k0 + kn]);
+                    }
+                }
+                let part = Tensor::from_vec(part, (rows.1, width), &Device::Cpu)?;
+                let mask = Tensor::cat(&vec![&part; rep], 0)?;
+                Ok(Block { rows, keys, mask })
+            })
+            .collect()
+    }
+
+    /// This block's attention output `(1, n_head, rows, hd)` from `q` `(1, n_head, m,
+    /// hd)` and `k`, `v` `(1, n_kv, m, hd)`.
+    pub(super) fn attend(
+        &self,
+        q: &Tensor,
+        k: &Tensor,
+        v: &Tensor,
+        rep: usize,
+    ) -> candle_core::Result<Tensor> {
+        let (_, n_head, _, hd) = q.dims4()?;
+        let n_kv = n_head / rep;
+        let (r0, rn) = self.rows;
+        let q = q.narrow(2, r0, rn)?.reshape((1, n_kv, rep * rn, hd))?;
+        let pick = |t: &Tensor| -> candle_core::Result<Tensor> {
+            let parts = self
+                .keys
+                .iter()
+                .map(|&(k0, kn)| t.narrow(2, k0, kn))
+                .collect::<candle_core::Result<Vec<_>>>()?;
+            Tensor::cat(&parts, 2)?.contiguous()
+        };
+        let (k, v) = (pick(k)?, pick(v)?);
+        let att = q.matmul(&k.t()?)?.broadcast_add(&self.mask)?;
+        let att = candle_nn::ops::softmax(&att, D::Minus1)?;
+        att.matmul(&v)?.reshape((1, n_head, rn, hd))
+    }
 }
 
 fn rms(x: &Tensor, w: &Tensor, eps: f32) -> candle_core::Result<Tensor> {
@@ -134,8 +234,7 @@ pub(crate) fn hidden(w: &Weights, ad: Adapted, batch: &Packed) -> candle_core::R
     let sin = w.sin.index_select(&pos, 0)?;
     let rep = w.n_head / w.n_kv;
     let (hd, nq, nkv) = (w.head_dim, w.n_head * w.head_dim, w.n_kv * w.head_dim);
-    let stack = |mask: Vec<f32>| Tensor::cat(&vec![&Tensor::from_vec(mask, (m, m), &dev)?; rep], 0);
-    let mask = stack(batch.mask.clone())?;
+    let blocks = Block::all(batch, &batch.mask, rep)?;
     // Gemma: the embeddings times √d; the local layers' rotary tables and window.
     let mut local = None;
     if let Some(g) = &w.gemma {
@@ -145,7 +244,7 @@ pub(crate) fn hidden(w: &Weights, ad: Adapted, batch: &Packed) -> candle_core::R
         local = Some((
             g.cos_local.index_select(&pos, 0)?,
             g.sin_local.index_select(&pos, 0)?,
-            stack(windowed)?,
+            Block::all(batch, &windowed, rep)?,
         ));
     }
     for (i, l) in w.layers.iter().enumerate() {
@@ -170,20 +269,18 @@ pub(crate) fn hidden(w: &Weights, ad: Adapted, batch: &Packed) -> candle_core::R
             .reshape((1, m, w.n_kv, hd))?
             .transpose(1, 2)?
             .contiguous()?;
-        let (cos, sin, mask) = match (&l.gemma, &local) {
-            (Some(g), Some((c, s, lm))) if g.local => (c, s, lm),
-            _ => (&cos, &sin, &mask),
+        let (cos, sin, blocks) = match (&l.gemma, &local) {
+            (Some(g), Some((c, s, lb))) if g.local => (c, s, lb),
+            _ => (&cos, &sin, &blocks),
         };
         let turn = if w.neox { rope_neox } else { rope };
-        let q = turn(&q, cos, sin)?.reshape((1, w.n_kv, rep * m, hd))?;
+        let q = turn(&q, cos, sin)?;
         let k = turn(&k, cos, sin)?;
-        let att = q.matmul(&k.t()?)?.broadcast_add(mask)?;
-        let att = candle_nn::ops::softmax(&att, D::Minus1)?;
-        let y = att
-            .matmul(&v)?
-            .reshape((1, w.n_head, m, hd))?
-            .transpose(1, 2)?
-            .reshape((m, nq))?;
+        let ys = blocks
+            .iter()
+            .map(|b| b.attend(&q, &k, &v, rep))
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        let y = Tensor::cat(&ys, 2)?.transpose(1, 2)?.reshape((m, nq))?;
         let mut y = lin(&y, &l.wo, a.map(|a| &a[1]), scale)?;
         if let Some(g) = &l.gemma {
             y = rms(&y, &g.post_attn, w.eps)?;

@@ -21,6 +21,7 @@ use crate::prompt::Format;
 mod forward;
 
 pub use crate::adapter::{Adapter, AdapterError, TARGETS};
+pub use forward::Attention;
 use forward::{LayerLora, Lora, Packed};
 
 /// Training settings.
@@ -42,6 +43,8 @@ pub struct TuneConfig {
     pub layers: usize,
     /// Seed of the initial values and the batch order.
     pub seed: u64,
+    /// How each batch's attention is computed (the same values either way).
+    pub attention: Attention,
 }
 
 impl Default for TuneConfig {
@@ -55,6 +58,7 @@ impl Default for TuneConfig {
             batch_tokens: 640,
             layers: 16,
             seed: 0,
+            attention: Attention::Blocks,
         }
     }
 }
@@ -107,7 +111,7 @@ pub fn sequence(llm: &Llm, format: Format, ex: &Example) -> Result<Sequence, Llm
 /// Packs `seqs` after one shared `head` (the preamble) into one batch, as the planner
 /// runs them: the head causally from position 0, each sequence after it (positions from
 /// the head's length) attending to the head and causally to itself only.
-fn pack(head: &[u32], seqs: &[&Sequence]) -> Packed {
+fn pack(head: &[u32], seqs: &[&Sequence], attention: Attention) -> Packed {
     let h = head.len();
     let m: usize = h + seqs.iter().map(|s| s.tokens.len()).sum::<usize>();
     let mut p = Packed {
@@ -116,6 +120,9 @@ fn pack(head: &[u32], seqs: &[&Sequence]) -> Packed {
         mask: vec![f32::NEG_INFINITY; m * m],
         rows: Vec::new(),
         targets: Vec::new(),
+        head: h,
+        segments: Vec::new(),
+        attention,
     };
     for i in 0..h {
         p.mask[i * m..i * m + i + 1].fill(0.0);
@@ -134,6 +141,7 @@ fn pack(head: &[u32], seqs: &[&Sequence]) -> Packed {
         }
         p.tokens.extend(&s.tokens);
         p.positions.extend(h as u32..(h + n) as u32);
+        p.segments.push((at, n));
         at += n;
     }
     p
@@ -255,9 +263,9 @@ pub fn train(
         }
         let idx = queue.pop().unwrap_or_default();
         let seqs: Vec<&Sequence> = idx.iter().map(|&i| &train[i]).collect();
-        let batch = pack(&head, &seqs);
         let lr = lr_at(cfg, step);
         opt.set_learning_rate(lr);
+        let batch = pack(&head, &seqs, cfg.attention);
         let loss = forward::loss(w, ad, &batch)?;
         opt.backward_step(&loss)?;
         on_step(&StepLog {
@@ -292,12 +300,14 @@ pub fn train(
 }
 
 /// The mean cross-entropy of `seqs`' plan tokens under `llm` as it is (with whatever
-/// adapter it has merged) after `format`'s preamble, in batches of `batch_tokens`.
+/// adapter it has merged) after `format`'s preamble, in batches of `batch_tokens`, the
+/// attention computed as `attention` says.
 pub fn mean_loss(
     llm: &Llm,
     format: Format,
     seqs: &[Sequence],
     batch_tokens: usize,
+    attention: Attention,
 ) -> Result<f64, LlmError> {
     let w = llm.weights();
     let head = llm.tokenize_start(format.preamble())?;
@@ -310,7 +320,7 @@ pub fn mean_loss(
     let (mut sum, mut n) = (0.0, 0usize);
     for b in batches(seqs, batch_tokens, &mut rng) {
         let seqs: Vec<&Sequence> = b.iter().map(|&i| &seqs[i]).collect();
-        let batch = pack(&head, &seqs);
+        let batch = pack(&head, &seqs, attention);
         let l = forward::loss(w, base, &batch)?.to_scalar::<f32>()? as f64;
         sum += l * batch.targets.len() as f64;
         n += batch.targets.len();

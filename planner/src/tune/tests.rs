@@ -17,7 +17,7 @@ fn plans_read_as_the_numbered_steps() {
 #[test]
 fn a_packed_batch_shares_the_head_and_keeps_sequences_apart() {
     let (a, b) = (seq(&[10, 11, 12], 1), seq(&[20, 21], 1));
-    let p = pack(&[1, 2], &[&a, &b]);
+    let p = pack(&[1, 2], &[&a, &b], Attention::Blocks);
     assert_eq!(p.tokens, [1, 2, 10, 11, 12, 20, 21]);
     assert_eq!(p.positions, [0, 1, 2, 3, 4, 2, 3]);
     let m = p.tokens.len();
@@ -34,6 +34,45 @@ fn a_packed_batch_shares_the_head_and_keeps_sequences_apart() {
     // Targets: each sequence's tokens from `first_target`, predicted by the row before.
     assert_eq!(p.targets, [11, 12, 21]);
     assert_eq!(p.rows, [2, 3, 5]);
+    // The blocks: the head, then each sequence beside the head.
+    assert_eq!(p.head, 2);
+    assert_eq!(p.segments, [(2, 3), (5, 2)]);
+}
+
+#[test]
+fn attending_block_by_block_is_the_dense_masked_attention() {
+    use candle_core::{Device, Tensor};
+    let (a, b, c) = (
+        seq(&[10, 11, 12, 13], 1),
+        seq(&[20, 21], 1),
+        seq(&[30, 31, 32], 2),
+    );
+    let (rep, n_kv, hd) = (3, 2, 4);
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut rand = |shape: (usize, usize, usize, usize)| {
+        let n = shape.0 * shape.1 * shape.2 * shape.3;
+        let v: Vec<f32> = (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        Tensor::from_vec(v, shape, &Device::Cpu).unwrap()
+    };
+    let dense = pack(&[1, 2], &[&a, &b, &c], Attention::Dense);
+    let blocks = pack(&[1, 2], &[&a, &b, &c], Attention::Blocks);
+    let m = dense.tokens.len();
+    let q = rand((1, n_kv * rep, m, hd));
+    let (k, v) = (rand((1, n_kv, m, hd)), rand((1, n_kv, m, hd)));
+    let run = |p: &Packed| {
+        let bs = forward::Block::all(p, &p.mask, rep).unwrap();
+        let ys: Vec<Tensor> = bs
+            .iter()
+            .map(|b| b.attend(&q, &k, &v, rep).unwrap())
+            .collect();
+        (bs.len(), Tensor::cat(&ys, 2).unwrap())
+    };
+    let ((nd, yd), (nb, yb)) = (run(&dense), run(&blocks));
+    // One block for the whole batch, against the head and one for each sequence.
+    assert_eq!((nd, nb), (1, 4));
+    assert_eq!(yb.dims(), [1, n_kv * rep, m, hd]);
+    let diff = (yd - yb).unwrap().abs().unwrap().max_all().unwrap();
+    assert!(diff.to_scalar::<f32>().unwrap() < 1e-6);
 }
 
 #[test]
