@@ -358,18 +358,18 @@ fn batch_loss(
 /// shard's `loss` and its gradients on a thread of its own, then one AdamW step on their
 /// mean. The batches are [`fit`]'s (the same seed draws the same indices). `logged`
 /// gets each step's shard points.
-pub fn fit_sharded(
+pub fn fit_sharded<P: Send>(
     vars: Vec<candle_core::Var>,
     cfg: &TrainConfig,
     samples: usize,
     salt: u64,
-    loss: impl Fn(usize, &[usize]) -> Result<(Tensor, LossPoint)> + Sync,
-    mut logged: impl FnMut(Vec<LossPoint>),
+    loss: impl Fn(usize, &[usize]) -> Result<(Tensor, P)> + Sync,
+    mut logged: impl FnMut(Vec<P>),
 ) -> Result<()> {
     let loss = &loss;
     steps(vars.clone(), cfg, samples, salt, |opt, step, idx| {
         let size = idx.len().div_ceil(cfg.shards.max(1)).max(1);
-        let shards: Vec<Result<(GradStore, LossPoint)>> = std::thread::scope(|s| {
+        let shards: Vec<Result<(GradStore, P)>> = std::thread::scope(|s| {
             let handles: Vec<_> = idx
                 .chunks(size)
                 .map(|part| {
@@ -387,7 +387,7 @@ pub fn fit_sharded(
                 })
                 .collect()
         });
-        let (grads, points): (Vec<GradStore>, Vec<LossPoint>) = shards
+        let (grads, points): (Vec<GradStore>, Vec<P>) = shards
             .into_iter()
             .collect::<Result<Vec<_>>>()?
             .into_iter()

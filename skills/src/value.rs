@@ -403,12 +403,13 @@ fn batch(frames: &[&Frame], conds: &[Vec<f32>], dev: &Device) -> Result<(Tensor,
 }
 
 /// Trains a value network on `data` (conditioning of sample `i` is `cond(i)`); returns
-/// the loss of every step.
+/// the loss of every step. With `cfg.shards` above 1 each batch is split across threads
+/// ([`crate::train::fit_sharded`]), and a step's loss is its shards' mean.
 pub fn train_value(
     net: &Policy,
     vars: Vec<candle_core::Var>,
     data: &[ValueSample],
-    cond: &dyn Fn(usize) -> Vec<f32>,
+    cond: &(dyn Fn(usize) -> Vec<f32> + Sync),
     cfg: &TrainConfig,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<Vec<f32>> {
@@ -416,8 +417,7 @@ pub fn train_value(
         return Err(crate::error::SkillsError::NoSamples.into());
     }
     let dev = Device::Cpu;
-    let mut curve = Vec::with_capacity(cfg.steps);
-    crate::train::fit(vars, cfg, data.len(), 0x0a1f_fd0c, |step, idx| {
+    let loss = |_step: usize, idx: &[usize]| -> Result<(Tensor, f32)> {
         let frames: Vec<&Frame> = idx.iter().map(|&i| &data[i].frame).collect();
         let conds: Vec<Vec<f32>> = idx.iter().map(|&i| cond(i)).collect();
         let labels: Vec<f32> = idx.iter().map(|&i| data[i].label as u8 as f32).collect();
@@ -425,10 +425,24 @@ pub fn train_value(
         let labels = Tensor::from_vec(labels, idx.len(), &dev)?;
         let loss = policy::value_loss(&net.forward(&image, &proprio, &c)?, &labels)?;
         let l = loss.to_scalar::<f32>()?;
-        progress(step, l);
+        Ok((loss, l))
+    };
+    let mut curve = Vec::with_capacity(cfg.steps);
+    let mut log = |l: f32| {
+        progress(curve.len(), l);
         curve.push(l);
-        Ok(loss)
-    })?;
+    };
+    if cfg.shards > 1 {
+        crate::train::fit_sharded(vars, cfg, data.len(), 0x0a1f_fd0c, loss, |ls| {
+            log(ls.iter().sum::<f32>() / ls.len().max(1) as f32)
+        })?;
+    } else {
+        crate::train::fit(vars, cfg, data.len(), 0x0a1f_fd0c, |step, idx| {
+            let (loss, l) = loss(step, idx)?;
+            log(l);
+            Ok(loss)
+        })?;
+    }
     Ok(curve)
 }
 

@@ -49,3 +49,64 @@ fn the_value_stage_measures_beside_same_colour_distractors_too() {
     assert!(dir.join("pick-film-value.safetensors").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_sharded_value_batch_trains_as_the_whole_one_does() {
+    use sayzen_skills::condition::condition;
+    use sayzen_skills::data::Colours;
+    use sayzen_skills::params::Params;
+    use sayzen_skills::policy::Policy;
+    use sayzen_skills::runner::SkillPolicy;
+    use sayzen_skills::train::TrainConfig;
+    use sayzen_skills::value;
+
+    let weights =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/pick-film.safetensors");
+    let policy = SkillPolicy::load(&weights).unwrap();
+    let encoder = Encoder::from_cache().unwrap();
+    let embed = |t: &str| Ok(encoder.embed(t)?);
+    let mut data = Vec::new();
+    for seed in 0..6 {
+        data.extend(
+            value::samples(&policy, &embed, seed, Skill::Pick, Colours::Training, 40).unwrap(),
+        );
+    }
+    assert!(data.len() >= 8, "{} samples", data.len());
+    let cfg = policy.config().value();
+    let conds: Vec<Vec<f32>> = data
+        .iter()
+        .map(|s| condition(&cfg, &s.task, &s.text, |t| Ok(encoder.embed(t)?)).unwrap())
+        .collect();
+    let (_, policy_params) = SkillPolicy::load_with_params(&weights).unwrap();
+    let curve = |shards: usize, steps: usize| {
+        let mut params = Params::warm(3, &policy_params);
+        let net = Policy::new(&cfg, &mut params).unwrap();
+        let tc = TrainConfig {
+            steps,
+            batch: 8,
+            lr: 5e-4,
+            shards,
+            ..Default::default()
+        };
+        value::train_value(
+            &net,
+            params.vars(),
+            &data,
+            &|i| conds[i].clone(),
+            &tc,
+            &mut |_, _| {},
+        )
+        .unwrap()
+    };
+    // The first step's loss is the whole batch's, the mean of its two halves'; every
+    // step is logged once.
+    let (whole, halves) = (curve(1, 1), curve(2, 3));
+    assert_eq!(halves.len(), 3);
+    assert!(halves.iter().all(|l| l.is_finite()));
+    assert!(
+        (whole[0] - halves[0]).abs() < 1e-4 * whole[0].abs().max(1.0),
+        "{} against {}",
+        whole[0],
+        halves[0]
+    );
+}

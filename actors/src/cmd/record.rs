@@ -10,7 +10,7 @@ use sayzen_planner::rescore::{self, PlanCheck};
 use sayzen_recorder::replay::{Player, ReplayConfig};
 use sayzen_recorder::Recording;
 use sayzen_schemas::{decode, Keys, PlanEvent};
-use sayzen_sim::verify::{self, Record, Verdict};
+use sayzen_sim::verify::{self, Record};
 
 use super::common::keys_of;
 use super::exit::{internal, usage, Exit, EXIT_FAILED, EXIT_OK};
@@ -184,15 +184,14 @@ impl VerifyArgs {
         // Both are CPU work: the physics, then the language model; the recording moves in.
         let (prefix, planner) = (keys.prefix().to_string(), self.planner.clone());
         let (sim, plans) = tokio::task::spawn_blocking(move || {
-            let sim: std::result::Result<Verdict, String> =
-                verify::verify(&records).map_err(|e| e.to_string());
+            let sim = verify::verify(&records);
             (sim, rescore_plans(&rec, &prefix, &planner))
         })
         .await?;
         let plans = match plans {
             Ok(p) => p,
             Err(e) if e.downcast_ref::<Exit>().is_some() => return Err(e),
-            Err(e) => return Err(anyhow!("re-scoring: {e}")),
+            Err(e) => return Err(e.context("re-scoring")),
         };
         let sim_ok = matches!(&sim, Ok(v) if v.identical());
         let plans_ok = plans.iter().all(|p| p.mismatch.is_none());
@@ -203,7 +202,7 @@ impl VerifyArgs {
                 serde_json::json!({
                     "file": file,
                     "identical": identical,
-                    "simulation": match &sim { Ok(v) => serde_json::to_value(v)?, Err(e) => serde_json::json!({"error": e}) },
+                    "simulation": match &sim { Ok(v) => serde_json::to_value(v)?, Err(e) => serde_json::json!({"error": e.to_string()}) },
                     "plans": plans,
                 })
             );

@@ -99,9 +99,11 @@ pub struct TrainArgs {
     /// fresh ones; with --steps 0 only the DAgger rounds train.
     #[arg(long, value_name = "WEIGHTS")]
     init: Option<String>,
-    /// Split each policy training batch into this many shards, each on a core of its own
-    /// (data parallel; candle then runs one thread per shard). 1: the whole batch in one
-    /// pass, the shipped weights' recipe.
+    /// Split each training batch of the skills (the policy's, the refine stage's and the
+    /// value networks') into this many shards, each on a core of its own (data parallel;
+    /// candle then runs one thread per shard). 1: the whole batch in one pass, the
+    /// shipped weights' recipe. Not for --planner, whose products are large enough for
+    /// candle's own threads.
     #[arg(long, default_value_t = 1)]
     shards: usize,
     /// Folder to write into.
@@ -160,6 +162,7 @@ impl TrainArgs {
             spec.train.steps = s;
         }
         spec.train.shards = self.shards;
+        spec.value_train.shards = self.shards;
         if let Some(d) = self.distractors {
             spec.distractor_share = d;
         }
@@ -218,13 +221,13 @@ impl TrainArgs {
         spec.settled()
     }
 
-    /// The flags' combinations and ranges that make no run: a usage error naming the flag.
     /// The threads candle should run: one a shard when the batches are sharded (each
     /// shard is a thread of its own), else candle's default.
     pub fn candle_threads(&self) -> Option<usize> {
         (self.shards > 1 && !self.planner).then_some(1)
     }
 
+    /// The flags' combinations and ranges that make no run: a usage error naming the flag.
     fn check_flags(&self, variant: Variant) -> Result<()> {
         if self.shards == 0 || self.shards > 64 {
             return Err(usage("--shards must be between 1 and 64"));
@@ -285,6 +288,11 @@ impl TrainArgs {
     /// Trains; writes the weights, configs, reports and plots into `--out`.
     pub fn run(self) -> Result<u8> {
         if self.planner {
+            if self.shards != 1 {
+                return Err(usage(
+                    "--shards splits the skills' batches; --planner trains on candle's own threads",
+                ));
+            }
             let tune = TuneConfig {
                 steps: self.steps.unwrap_or(TuneConfig::default().steps),
                 rank: self.rank,
@@ -546,6 +554,12 @@ mod tests {
         assert!(refusal(&["--dagger-lr", "NaN"]).contains("--dagger-lr"));
         let missing = refusal(&["--init", "/nonexistent/pick-film.safetensors"]);
         assert!(missing.contains("no such weights file"), "{missing}");
+        assert!(refusal(&["--shards", "0"]).contains("--shards must be between 1 and 64"));
+        let planner = refusal(&["--planner", "--shards", "2"]);
+        assert!(
+            planner.contains("--planner trains on candle's own threads"),
+            "{planner}"
+        );
     }
 
     #[test]

@@ -5,13 +5,13 @@
 //! the true position instead, the shipped pick picks 199 of 200 beside a same-colour
 //! bowl, against 192 (docs/SKILLS.md, "Twenty-third session").
 
-use candle_core::Device;
+use candle_core::{Device, Tensor};
 
 use super::{Progress, Result, TrainSpec};
 use crate::nets::refine;
 use crate::params::Params;
 use crate::policy::{Policy, PolicyConfig};
-use crate::train::{fit, Dataset, TrainConfig};
+use crate::train::{fit, fit_sharded, Dataset, TrainConfig};
 
 /// Salt of the refine stage's fresh parameters and of its batches.
 const SALT: u64 = 0x7e_f14e;
@@ -48,30 +48,45 @@ pub fn run(
         ..spec.train.clone()
     };
     let dev = Device::Cpu;
-    let (mut curve, mut window) = (Vec::new(), Vec::new());
-    let steps = spec.refine as u64;
-    fit(vars, &tc, data.len(), SALT, |step, idx| {
+    // A batch's loss and its squared position error (none: no object inside any
+    // window of the batch, nothing to learn from it).
+    let loss = |_step: usize, idx: &[usize]| -> candle_core::Result<(Tensor, Option<f32>)> {
         let b = data.batch(idx, &cfg, &dev)?;
         let (_, estimate) = net.forward_with_keypoints(&b.image, &b.proprio, &b.cond)?;
         let found = estimate
             .refined
             .as_ref()
             .ok_or(crate::error::SkillsError::NoRefine)?;
-        let Some((loss, err)) = refine::losses(found, &b.targets.target, &b.targets.target_mask)?
-        else {
-            // No object inside any window of this batch: nothing to learn from it.
-            return found.log_map.sum_all()? * 0.0;
-        };
-        window.push(err.to_scalar::<f32>()?);
+        match refine::losses(found, &b.targets.target, &b.targets.target_mask)? {
+            Some((loss, err)) => Ok((loss, Some(err.to_scalar::<f32>()?))),
+            None => Ok(((found.log_map.sum_all()? * 0.0)?, None)),
+        }
+    };
+    let (mut curve, mut window, mut step) = (Vec::new(), Vec::new(), 0u64);
+    let steps = spec.refine as u64;
+    let mut log = |errs: &[Option<f32>]| {
+        let errs: Vec<f32> = errs.iter().flatten().copied().collect();
+        if !errs.is_empty() {
+            window.push(errs.iter().sum::<f32>() / errs.len() as f32);
+        }
         if window.len() == 10 {
             curve.push(window.iter().sum::<f32>() / 10.0);
             window.clear();
         }
         if step % 10 == 0 {
-            progress("refine", step as u64, steps);
+            progress("refine", step, steps);
         }
-        Ok(loss)
-    })?;
+        step += 1;
+    };
+    if tc.shards > 1 {
+        fit_sharded(vars, &tc, data.len(), SALT, loss, |errs| log(&errs))?;
+    } else {
+        fit(vars, &tc, data.len(), SALT, |step, idx| {
+            let (l, err) = loss(step, idx)?;
+            log(&[err]);
+            Ok(l)
+        })?;
+    }
     progress("refine", steps, steps);
     Ok(Refined {
         cfg,
