@@ -121,8 +121,8 @@ pub struct TrainArgs {
     /// for Gemma 3, into --out).
     #[arg(long)]
     planner: bool,
-    /// With --planner: generated training examples.
-    #[arg(long, default_value_t = 2000)]
+    /// With --planner: generated training examples (2400: the shipped adapter's recipe).
+    #[arg(long, default_value_t = 2400)]
     examples: usize,
     /// With --planner: rank of each low-rank update.
     #[arg(long, default_value_t = TuneConfig::default().rank)]
