@@ -88,6 +88,9 @@ pub enum Attention {
     Dense,
 }
 
+/// A run of a packed batch's rows: the first and how many.
+type Rows = (usize, usize);
+
 /// One block of the batch's attention: the query rows `rows` attend to the key rows
 /// `keys` (the head for the head itself; the head and the sequence for a sequence),
 /// under `mask`, the `(rep · rows, keys)` part of the batch's mask for each query head
@@ -95,8 +98,8 @@ pub enum Attention {
 /// attending block by block is the batch's attention without its masked-out products
 /// (a batch of six 100-token sequences does a sixth of the work).
 pub(super) struct Block {
-    rows: (usize, usize),
-    keys: Vec<(usize, usize)>,
+    rows: Rows,
+    keys: Vec<Rows>,
     mask: Tensor,
 }
 
@@ -105,26 +108,21 @@ impl Block {
     pub(super) fn all(batch: &Packed, mask: &[f32], rep: usize) -> candle_core::Result<Vec<Block>> {
         let m = batch.tokens.len();
         let head = (0, batch.head);
-        let mut blocks = Vec::with_capacity(batch.segments.len() + 1);
-        if batch.attention == Attention::Dense {
-            blocks.push(((0, m), vec![(0, m)]));
-        } else if batch.head > 0 {
-            blocks.push((head, vec![head]));
-        }
-        for &seg in batch
-            .segments
-            .iter()
-            .filter(|_| batch.attention == Attention::Blocks)
-        {
-            blocks.push((
-                seg,
-                if batch.head > 0 {
-                    vec![head, seg]
-                } else {
-                    vec![seg]
-                },
-            ));
-        }
+        let blocks: Vec<(Rows, Vec<Rows>)> = match batch.attention {
+            Attention::Dense => vec![((0, m), vec![(0, m)])],
+            Attention::Blocks => (batch.head > 0)
+                .then(|| (head, vec![head]))
+                .into_iter()
+                .chain(batch.segments.iter().map(|&seg| {
+                    let keys = if batch.head > 0 {
+                        vec![head, seg]
+                    } else {
+                        vec![seg]
+                    };
+                    (seg, keys)
+                }))
+                .collect(),
+        };
         blocks
             .into_iter()
             .map(|(rows, keys)| {
